@@ -130,7 +130,7 @@ def _em_group(x, mask, means0, max_iter: int, tol: float, min_sigma: float, max_
         return lp, jnp.sum(mask * logsumexp(lp, axis=1))
 
     def update(params):
-        w, mu, sig = params
+        _, mu, sig = params
         lp, ll = log_joint(params)
         r = jnp.exp(lp - logsumexp(lp, axis=1, keepdims=True)) * mask[:, None]
         s = jnp.sum(r, axis=0)
@@ -166,6 +166,16 @@ def _em_group(x, mask, means0, max_iter: int, tol: float, min_sigma: float, max_
     (params, _, _, iters), history = jax.lax.scan(body, init, None, length=max_iter)
     _, ll = log_joint(params)
     return params, ll, history, iters
+
+
+def _keep_better(candidate, incumbent):
+    """Per group, the EM result with the higher final log-likelihood."""
+    better = candidate[1] > incumbent[1]
+    return jax.tree.map(
+        lambda a, b: jnp.where(better.reshape((-1,) + (1,) * (a.ndim - 1)), a, b),
+        candidate,
+        incumbent,
+    )
 
 
 def fit_mixture(
@@ -206,25 +216,19 @@ def fit_mixture(
     xj = jnp.asarray(np.where(flat_m, flat_x, 0.0), dtype)
     mj = jnp.asarray(flat_m, dtype)
     run = jax.jit(
-        jax.vmap(
-            lambda xs, ms, mu0: _em_group(xs, ms, mu0, max_iter, tol, min_sigma, max_sigma)
-        )
+        jax.vmap(lambda xs, ms, mu0: _em_group(xs, ms, mu0, max_iter, tol, min_sigma, max_sigma))
     )
     rng = np.random.default_rng(seed)
     best = None
     for attempt in range(max(1, n_init)):
         gen = None if attempt == 0 else rng
-        means0 = np.stack([_initial_means(g[gm], k, gen) for g, gm in zip(flat_x, flat_m)])
+        starts = [_initial_means(g[gm], k, gen) for g, gm in zip(flat_x, flat_m, strict=True)]
+        means0 = np.stack(starts)
         out = run(xj, mj, jnp.asarray(means0, dtype))
         if best is None:
             best = out
         else:
-            better = out[1] > best[1]
-            best = jax.tree.map(
-                lambda a, b: jnp.where(better.reshape((-1,) + (1,) * (a.ndim - 1)), a, b),
-                out,
-                best,
-            )
+            best = _keep_better(out, best)
     (w, mu, sig), ll, history, iters = best
     shape_k = (*group_shape, k)
     return MixtureFit(

@@ -100,7 +100,8 @@ def test_em_recovers_a_known_wrapped_mixture(weights, means, sds) -> None:
 def test_em_log_likelihood_never_decreases(seed: int) -> None:
     rng = np.random.default_rng(seed)
     # hard cases: near-uniform data (wide components hit the η correction), few points, k = 8
-    x = np.concatenate([rng.uniform(-math.pi, math.pi, 150), _sample(rng, [1.0], [170.0], [3.0], 30)])
+    uniform = rng.uniform(-math.pi, math.pi, 150)
+    x = np.concatenate([uniform, _sample(rng, [1.0], [170.0], [3.0], 30)])
     fit = fit_mixture(x, 8, max_iter=150, tol=0.0)
     steps = np.diff(fit.history)
     assert np.all(steps >= -1e-9 * abs(fit.log_likelihood)), steps.min()
