@@ -145,38 +145,42 @@ def best_rotation_arrays(
 ) -> tuple[jax.Array, jax.Array]:
     """min_{r < n_rotations} GA(roll(a, r), b) and the first minimising r, for every b.
 
-    Pure JAX (jittable): the m rows of the DP by ``lax.scan``, each row for all rotations
-    and references at once, references on the last axis.  In row i the occlusion chain
-    along the reference, V[i, j] = min(T[j], V[i, j−1] + g_b[j]), is the cumulative minimum
+    Pure JAX (jittable, vmappable over observations of one padded size): a loop over the
+    DP rows, each row for all rotations and references at once, references on the last
+    axis.  In row i the occlusion chain along the reference,
+    V[i, j] = min(T[j], V[i, j−1] + g_b[j]), is the cumulative minimum
     V[i, j] = G[j] + min_{k ≤ j} (T[k] − G[k]) with G the prefix sums of g_b (an
-    associative scan: ``lax.cummin`` is several times slower on the CPU).
-    ``n_rotations`` (static) defaults to all m rotations; 1 gives plain GA(a, b).
-    Returns float costs of shape (R,) and int32 rotations of shape (R,).
+    associative scan: ``lax.cummin`` is several times slower on the CPU).  An observation
+    of length m padded to P positions runs m rows and its rotations r ≥ m are excluded.
+    ``n_rotations`` (static) defaults to all of them; 1 gives plain GA(a, b).  Returns
+    float costs of shape (R,) and int32 rotations of shape (R,).
     """
-    codes, a_w, a_g = (jnp.asarray(x) for x in observed)
+    codes, a_w, a_g, m = (jnp.asarray(x) for x in observed)
     b_code, b_w, b_g, b_len = (jnp.asarray(x) for x in references)
     dtype = jnp.result_type(float)
     a_w, a_g, b_w, b_g = (x.astype(dtype) for x in (a_w, a_g, b_w, b_g))
     matrix = jnp.asarray(matrix, dtype)
-    m = codes.shape[0]
-    n_rot = m if n_rotations is None else int(n_rotations)
+    size = codes.shape[0]
+    n_rot = size if n_rotations is None else int(n_rotations)
     # sub[i, j, r] = w(a_i) · (M[a_i, b_rj] · w(b_rj)), the order of CostModel.substitution_cost
     sub = a_w[:, None, None] * (matrix[codes][:, b_code.T] * b_w.T[None])
     b_g = b_g.T
     cum_gap = jnp.concatenate([jnp.zeros_like(b_g[:1]), jnp.cumsum(b_g, axis=0)], axis=0)
-    rows = (jnp.arange(m)[:, None] + jnp.arange(n_rot)[None, :]) % m  # (step, rotation)
+    rotation = jnp.arange(n_rot)
 
-    def step(v, row):  # v: (rotation, L + 1, R)
-        ga = a_g[row][:, None, None]
+    def row(i, v):  # v: (rotation, L + 1, R) holds DP row i of every rotation
+        s = (i + rotation) % m
+        ga = a_g[s][:, None, None]
         first = v[:, :1] + ga
-        inner = jnp.minimum(v[:, :-1] + sub[row], v[:, 1:] + ga)
+        inner = jnp.minimum(v[:, :-1] + sub[s], v[:, 1:] + ga)
         t = jnp.concatenate([first, inner], axis=1) - cum_gap
-        return jax.lax.associative_scan(jnp.minimum, t, axis=1) + cum_gap, None
+        return jax.lax.associative_scan(jnp.minimum, t, axis=1) + cum_gap
 
-    v0 = jnp.broadcast_to(cum_gap, (n_rot, *cum_gap.shape))
-    v, _ = jax.lax.scan(step, v0, rows)
+    # a loop to the traced length m: padding rows are never run (under vmap, masked)
+    v = jax.lax.fori_loop(0, m, row, jnp.broadcast_to(cum_gap, (n_rot, *cum_gap.shape)))
     index = jnp.broadcast_to(b_len.astype(jnp.int32)[None, None, :], (n_rot, 1, b_len.shape[0]))
     final = jnp.take_along_axis(v, index, axis=1)[:, 0]  # (rotation, R)
+    final = jnp.where((rotation < m)[:, None], final, jnp.inf)
     return final.min(axis=0), jnp.argmin(final, axis=0).astype(jnp.int32)
 
 
@@ -187,12 +191,13 @@ _best_rotation_jit = jax.jit(best_rotation_arrays, static_argnames="n_rotations"
 
 
 def _numba_inputs(observed: EncodedFingerprint, references: EncodedReferences, cost: CostModel):
-    symbols, compact = np.unique(observed.codes, return_inverse=True)
+    m = int(observed.length)
+    symbols, compact = np.unique(observed.codes[:m], return_inverse=True)
     return (
         compact.astype(np.int64),
         symbols.astype(np.int64),
-        np.ascontiguousarray(observed.weight, np.float64),
-        np.ascontiguousarray(observed.gap, np.float64),
+        np.ascontiguousarray(observed.weight[:m], np.float64),
+        np.ascontiguousarray(observed.gap[:m], np.float64),
         np.ascontiguousarray(references.codes, np.int64),
         np.ascontiguousarray(references.weight, np.float64),
         np.ascontiguousarray(references.gap, np.float64),
@@ -219,7 +224,7 @@ def _rotations(observed, references, cost, n_rot, backend):
     a = _as_observed(observed, cost)
     refs = _as_references(references, cost)
     if _backend(backend) == "numba":
-        costs, shifts = _best_rotation_numba(a, refs, cost, n_rot or len(a.codes))
+        costs, shifts = _best_rotation_numba(a, refs, cost, n_rot or int(a.length))
         return costs, shifts.astype(np.int64)
     costs, shifts = _best_rotation_jit(a, refs, cost.matrix(), n_rotations=n_rot)
     return np.asarray(costs, np.float64), np.asarray(shifts, np.int64)
@@ -297,7 +302,7 @@ def _subset(refs: EncodedReferences, index: np.ndarray) -> EncodedReferences:
 def _pruned_top_k(a: EncodedFingerprint, refs: EncodedReferences, k: int, cost: CostModel):
     args = _numba_inputs(a, refs, cost)
     n_ref = refs.codes.shape[0]
-    n_rot = len(a.codes)
+    n_rot = int(a.length)
     bounds = _align_numba.doubled_lower_bound_kernel(*args, _lanes(n_ref))
     order = np.argsort(bounds, kind="stable")
     # the references with the smallest bounds give a first k-th best cost; every reference

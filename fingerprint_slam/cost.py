@@ -32,12 +32,32 @@ class EncodedFingerprint(NamedTuple):
 
     ``codes``: the symbol codes (:data:`SYMBOL_INDEX`), int32, shape (m,); ``weight``: the
     feature weights w that scale substitution costs; ``gap``: the occlusion cost w·g of each
-    feature.  Both float64, shape (m,).
+    feature, both float64 of shape (m,); ``length``: an int32 scalar, the number of features.
+    Positions from ``length`` on are padding (see :meth:`padded`), so that fingerprints of
+    different lengths stack into one batch.
     """
 
     codes: np.ndarray
     weight: np.ndarray
     gap: np.ndarray
+    length: np.ndarray
+
+    def padded(self, size: int) -> EncodedFingerprint:
+        """The same fingerprint padded with zeros to ``size`` positions (no cost changes)."""
+        n = int(self.length)
+        if size < n:
+            raise DomainError(f"fingerprint of {n} features: cannot pad it to {size}")
+        pad = size - self.codes.shape[0]
+        if pad < 0:
+            return EncodedFingerprint(
+                self.codes[:size], self.weight[:size], self.gap[:size], self.length
+            )
+        return EncodedFingerprint(
+            np.pad(self.codes, (0, pad)),
+            np.pad(self.weight, (0, pad)),
+            np.pad(self.gap, (0, pad)),
+            self.length,
+        )
 
 
 def _hue_steps(a: str, b: str) -> int:
@@ -202,4 +222,4 @@ class CostModel:
         codes = np.array([SYMBOL_INDEX[f.symbol] for f in fingerprint.features], np.int32)
         weight = np.array([self.weight(f) for f in fingerprint.features], np.float64)
         gap = weight * self.occlusion_costs()[codes]
-        return EncodedFingerprint(codes, weight, gap)
+        return EncodedFingerprint(codes, weight, gap, np.int32(len(codes)))
