@@ -1,0 +1,502 @@
+"""Dynamic Bayesian Programs: Bayes filters and POMDP belief tracking over time.
+
+The program is ``P(S_0) Π_t P(S_t | S_{t-1} A_t) P(O_t | S_t [A_t])``; its question
+``P(S_t | o_{1:t} a_{1:t})`` is answered recursively, one step per ``(a_t, o_t)``::
+
+    b_t(s') = P(o_t | s', a_t) Σ_s P(s' | s, a_t) b_{t-1}(s) / P(o_t | o_{<t}, a_{≤t})
+
+which is the POMDP state estimator SE' of the thesis (paper 001, section III.B).  A step
+may omit the action (observation only: ``S_t = S_{t-1}``) or the observation (prediction
+only).  The smoother answers ``P(S_t | o_{1:T} a_{1:T})`` by forward-backward.
+
+Representation.  The belief is carried as a normalised probability vector and every
+normaliser is accumulated in log space (the "scaled" forward algorithm): the log evidence
+of 10,000 steps is exact to rounding, a log-likelihood of -10⁴ nats from an observation
+program is shifted by its maximum before exponentiation, and no NaN can appear.  A fully
+log-space carry was measured 8× slower at 100,000 states (XLA's float64 exp/log cost
+~3-4 ns per element on this CPU, and a log-space step needs three of them per state),
+which would lose the sparse update to scipy; the only states it would keep that this
+representation rounds to 0 are those below 1e-308 of the most probable one.
+
+Pure functions (:func:`filter_step`, :func:`filter_scan`, :func:`smoother_scan`) take the
+transition and observation pytrees and are ``jit``-compiled at the boundary by
+:class:`BayesFilter`, which translates names, validates input and raises
+:class:`~bayesprog.errors.ZeroEvidenceError` after a scan, naming the first impossible step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import partial
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from bayesprog.errors import DomainError, ZeroEvidenceError
+from bayesprog.observations import ObservationModel, TableObservation
+from bayesprog.transitions import DenseTransition, SparseTransition, Transition
+
+__all__ = [
+    "BayesFilter",
+    "FilterResult",
+    "SmootherResult",
+    "entropy",
+    "filter_scan",
+    "filter_step",
+    "smoother_scan",
+]
+
+# Step status codes carried through a scan.
+_OK, _ZERO, _NOT_FINITE = 0, 1, 2
+
+
+# --------------------------------------------------------------------------- pure math
+
+
+def entropy(belief: jax.Array) -> jax.Array:
+    """``H(b) = -Σ_s b(s) log b(s)`` in nats (with ``0 log 0 = 0``); over the last axis."""
+    safe = jnp.where(belief > 0, belief, 1)
+    return -jnp.sum(jnp.where(belief > 0, belief * jnp.log(safe), 0), axis=-1)
+
+
+def _condition(prior: jax.Array, lik: jax.Array, log_scale: jax.Array):
+    """``prior · lik`` normalised, ``log Σ prior · lik + log_scale``, and a status code.
+
+    On zero or non-finite evidence the prior is returned unchanged (flagged), so nothing
+    downstream of a failed step becomes NaN.
+    """
+    joint = prior * lik
+    total = jnp.sum(joint)
+    status = jnp.where(jnp.isfinite(total), jnp.where(total > 0, _OK, _ZERO), _NOT_FINITE)
+    good = status == _OK
+    posterior = jnp.where(good, joint / jnp.where(good, total, 1), prior)
+    log_evidence = jnp.where(good, jnp.log(jnp.where(good, total, 1)) + log_scale, -jnp.inf)
+    return posterior, log_evidence, status
+
+
+def filter_step(
+    transition: Transition,
+    observation: ObservationModel,
+    belief: jax.Array,
+    action: jax.Array,
+    encoded: Any,
+    *,
+    predict: bool = True,
+    observe: bool = True,
+):
+    """One filter step: ``b'(s') ∝ P(o | s', a) Σ_s P(s' | s, a) b(s)``.
+
+    Returns ``(b', log P(o | belief, a), status)`` with status 0 (fine), 1 (the observation
+    has probability zero) or 2 (the observation model gave a non-finite likelihood).
+    ``predict=False`` skips the transition, ``observe=False`` the observation.
+    """
+    predicted = transition.predict(belief, action) if predict else belief
+    if not observe:
+        return _condition(predicted, jnp.ones_like(predicted), jnp.zeros((), predicted.dtype))
+    lik, log_scale = observation.likelihood(action, encoded)
+    return _condition(predicted, lik, log_scale)
+
+
+def _masked_step(transition, observation, belief, action, has_action, encoded, has_obs,
+                 observe_any: bool):
+    predicted = jnp.where(has_action, transition.predict(belief, action), belief)
+    if observe_any:
+        lik, log_scale = observation.likelihood(action, encoded)
+        lik = jnp.where(has_obs, lik, jnp.ones_like(lik))
+        log_scale = jnp.where(has_obs, log_scale, jnp.zeros_like(log_scale))
+    else:
+        lik, log_scale = jnp.ones_like(predicted), jnp.zeros((), predicted.dtype)
+    return predicted, lik, log_scale
+
+
+def filter_scan(
+    transition: Transition,
+    observation: ObservationModel,
+    belief: jax.Array,
+    actions: jax.Array,
+    has_action: jax.Array,
+    encoded: Any,
+    has_obs: jax.Array,
+    *,
+    observe_any: bool = True,
+    keep_beliefs: bool = True,
+):
+    """The filter over a sequence with ``lax.scan``.
+
+    ``actions[t]`` / ``encoded[t]`` are the action and encoded observation of step ``t``;
+    where ``has_action[t]`` (``has_obs[t]``) is false the step has no transition (no
+    observation).  Returns ``(beliefs, log_evidence, entropies, final, first_bad,
+    bad_status)``: ``beliefs[t] = P(S_t | o_{≤t}, a_{≤t})`` after step ``t`` (``None``
+    unless ``keep_beliefs``), ``log_evidence[t] = log P(o_t | o_{<t}, a_{≤t})``, the
+    entropy of each belief in nats, the last belief, and the index and status of the
+    first step whose evidence was zero or non-finite (-1 and 0 when none).
+    """
+
+    def body(carry, x):
+        b, first_bad, bad_status, t = carry
+        a, ha, o, ho = x
+        predicted, lik, log_scale = _masked_step(transition, observation, b, a, ha, o, ho,
+                                                 observe_any)
+        posterior, log_ev, status = _condition(predicted, lik, log_scale)
+        new_bad = (first_bad < 0) & (status != _OK)
+        first_bad = jnp.where(new_bad, t, first_bad)
+        bad_status = jnp.where(new_bad, status, bad_status)
+        out = (posterior if keep_beliefs else None, log_ev, entropy(posterior))
+        return (posterior, first_bad, bad_status, t + 1), out
+
+    init = (belief, jnp.asarray(-1, jnp.int32), jnp.asarray(_OK, jnp.int32),
+            jnp.asarray(0, jnp.int32))
+    (final, first_bad, bad_status, _), (beliefs, log_ev, ent) = jax.lax.scan(
+        body, init, (actions, has_action, encoded, has_obs))
+    return beliefs, log_ev, ent, final, first_bad, bad_status
+
+
+def smoother_scan(
+    transition: Transition,
+    observation: ObservationModel,
+    belief: jax.Array,
+    actions: jax.Array,
+    has_action: jax.Array,
+    encoded: Any,
+    has_obs: jax.Array,
+    *,
+    observe_any: bool = True,
+):
+    """Forward-backward: ``P(S_t | o_{1:T}, a_{1:T})`` for ``t = 0..T``.
+
+    Returns ``(smoothed[1..T], smoothed_0, log_evidence, first_bad, bad_status)``, with
+    the same step conventions as :func:`filter_scan`.  The backward message
+    ``β_{t-1}(s) = Σ_{s'} P(s' | s, a_t) P(o_t | s') β_t(s')`` is renormalised at every
+    step (its scale cancels), so it neither underflows nor overflows.
+    """
+    filtered, log_ev, _, _, first_bad, bad_status = filter_scan(
+        transition, observation, belief, actions, has_action, encoded, has_obs,
+        observe_any=observe_any, keep_beliefs=True)
+
+    def body(beta, x):
+        alpha, a, ha, o, ho = x
+        smoothed = _normalise(alpha * beta)
+        _, lik, _ = _masked_step(transition, observation, alpha, a, ha, o, ho, observe_any)
+        message = lik * beta
+        previous = jnp.where(ha, transition.pullback(message, a), message)
+        return _normalise(previous), smoothed
+
+    beta0, smoothed = jax.lax.scan(
+        body, jnp.ones_like(belief), (filtered, actions, has_action, encoded, has_obs),
+        reverse=True)
+    return smoothed, _normalise(belief * beta0), log_ev, first_bad, bad_status
+
+
+def _normalise(v: jax.Array) -> jax.Array:
+    total = jnp.sum(v)
+    return v / jnp.where(total > 0, total, 1)
+
+
+_step = jax.jit(filter_step, static_argnames=("predict", "observe"))
+_scan = jax.jit(filter_scan, static_argnames=("observe_any", "keep_beliefs"))
+
+
+@partial(jax.jit, static_argnames=("observe_any", "keep_beliefs"))
+def _scan_batch(transition, observation, beliefs, actions, has_action, encoded, has_obs, *,
+                observe_any: bool, keep_beliefs: bool):
+    scan = partial(filter_scan, observe_any=observe_any, keep_beliefs=keep_beliefs)
+    return jax.vmap(scan, in_axes=(None, None, 0, 0, 0, 0, 0))(
+        transition, observation, beliefs, actions, has_action, encoded, has_obs)
+
+
+_smooth = jax.jit(smoother_scan, static_argnames=("observe_any",))
+
+
+# --------------------------------------------------------------------------- results
+
+
+class FilterResult(NamedTuple):
+    """The filter over a sequence of ``T`` steps (numpy arrays).
+
+    ``beliefs[t]`` is ``P(S_t | o_{≤t}, a_{≤t})`` after step ``t`` (``T`` rows; the prior
+    is not repeated; ``None`` when ``keep_beliefs=False``), ``log_evidence[t]`` is
+    ``log P(o_t | o_{<t}, a_{≤t})`` (≈ 0 for a step without observation), ``entropy[t]``
+    the entropy of ``beliefs[t]`` in nats, ``final`` the last belief.
+    """
+
+    beliefs: np.ndarray | None
+    log_evidence: np.ndarray
+    entropy: np.ndarray
+    final: np.ndarray
+
+    @property
+    def log_likelihood(self) -> float:
+        """``log P(o_{1:T} | a_{1:T})``, the sum of the per-step log evidence."""
+        return float(np.sum(self.log_evidence, axis=-1))
+
+
+class SmootherResult(NamedTuple):
+    """``beliefs[t] = P(S_t | o_{1:T}, a_{1:T})`` after step ``t`` (``T`` rows, aligned
+    with :class:`FilterResult`), ``initial = P(S_0 | o_{1:T}, a_{1:T})`` and the total
+    ``log_likelihood = log P(o_{1:T} | a_{1:T})``."""
+
+    beliefs: np.ndarray
+    initial: np.ndarray
+    log_likelihood: float
+
+
+# --------------------------------------------------------------------------- the filter
+
+
+@dataclass(frozen=True, eq=False)
+class BayesFilter:
+    """A compiled dynamic Bayesian Program over a finite state variable.
+
+    ``transition`` is a :class:`~bayesprog.transitions.DenseTransition` or
+    :class:`~bayesprog.transitions.SparseTransition`, ``observation`` an observation model
+    (:mod:`bayesprog.observations`), ``prior`` the belief over states at time 0 (uniform
+    when ``None``), ``states`` / ``actions`` the names used in messages and accepted in
+    place of indices.  Beliefs go in and come out as numpy probability vectors.
+    """
+
+    transition: Transition
+    observation: ObservationModel
+    prior: np.ndarray | None = None
+    states: tuple | None = None
+    actions: tuple | None = None
+
+    def __post_init__(self) -> None:
+        n = self.transition.num_states
+        if self.observation.num_states != n:
+            raise DomainError(f"the observation model has {self.observation.num_states} states, "
+                              f"the transition {n}")
+        table = getattr(self.observation, "table", None)
+        if table is not None and table.shape[0] not in (1, self.transition.num_actions):
+            raise DomainError(f"the observation table has {table.shape[0]} actions, the "
+                              f"transition {self.transition.num_actions}")
+        prior = np.full(n, 1.0 / n) if self.prior is None else self._check_belief(self.prior,
+                                                                                  "prior", n)
+        prior.setflags(write=False)
+        object.__setattr__(self, "prior", prior)
+        states = tuple(range(n)) if self.states is None else tuple(self.states)
+        actions = (tuple(range(self.transition.num_actions)) if self.actions is None
+                   else tuple(self.actions))
+        if len(states) != n:
+            raise DomainError(f"{len(states)} state names for {n} states")
+        if len(actions) != self.transition.num_actions:
+            raise DomainError(f"{len(actions)} action names for "
+                              f"{self.transition.num_actions} actions")
+        object.__setattr__(self, "states", states)
+        object.__setattr__(self, "actions", actions)
+        object.__setattr__(self, "_action_index", {a: i for i, a in enumerate(actions)})
+
+    # ----------------------------------------------------------------- builders
+
+    @classmethod
+    def from_pomdp(cls, pomdp, *, sparse: bool = False, tolerance: float = 1e-5) -> BayesFilter:
+        """The belief tracker of a :class:`~bayesprog.pomdp_format.Pomdp` (``read_pomdp``).
+
+        ``T[a, s, s']`` becomes a dense transition (``sparse=True``: its non-zero entries
+        as a sparse one), ``O[a, s', o]`` a :class:`TableObservation` (shared by all
+        actions when the file gives every action the same table, which allows
+        observation-only steps), ``start`` the prior.
+        """
+        T = np.asarray(pomdp.T)
+        transition = (SparseTransition.from_dense(T, tolerance=tolerance) if sparse
+                      else DenseTransition.from_array(T, tolerance=tolerance))
+        O = np.asarray(pomdp.O)
+        if np.all(O == O[:1]):
+            O = O[:1]
+        observation = TableObservation.from_array(O, names=pomdp.observations)
+        return cls(transition, observation, prior=pomdp.start, states=pomdp.states,
+                   actions=pomdp.actions)
+
+    # ----------------------------------------------------------------- one step
+
+    @property
+    def num_states(self) -> int:
+        return self.transition.num_states
+
+    def step(self, belief, action=None, observation=None) -> np.ndarray:
+        """``P(S' | o, a, b) ∝ P(o | S', a) Σ_s P(S' | s, a) b(s)`` as a numpy vector.
+
+        ``action`` / ``observation`` are indices or names; ``action=None`` is an
+        observation-only step (no move), ``observation=None`` a prediction-only step.
+        Raises :class:`ZeroEvidenceError` when the observation is impossible.
+        """
+        b = self._check_belief(belief, "belief", self.num_states)
+        a = self._action(action) if action is not None else 0
+        if action is None and observation is not None:
+            self._require_action_free_observation()
+        encoded = self.observation.encode(observation) if observation is not None else None
+        posterior, _, status = _step(self.transition, self.observation, b, np.int32(a),
+                                     encoded, predict=action is not None,
+                                     observe=observation is not None)
+        if int(status) != _OK:
+            self._raise_bad_step(int(status), None, 0, action, observation)
+        return np.asarray(posterior)
+
+    def predict(self, belief, action) -> np.ndarray:
+        """``Σ_s P(S' | s, a) b(s)``: a step without observation."""
+        return self.step(belief, action=action)
+
+    def observe(self, belief, observation) -> np.ndarray:
+        """``P(S | o) ∝ P(o | S) b(S)``: a step without move."""
+        return self.step(belief, observation=observation)
+
+    # ----------------------------------------------------------------- sequences
+
+    def run(self, actions, observations=None, *, belief=None,
+            keep_beliefs: bool = True) -> FilterResult:
+        """The filter over ``T`` steps (``actions[t]`` then ``observations[t]``).
+
+        ``None`` entries (or ``observations=None``) mark steps without action or
+        observation.  Raises :class:`ZeroEvidenceError` naming the first impossible step.
+        """
+        b = self.prior if belief is None else self._check_belief(belief, "belief",
+                                                                  self.num_states)
+        seq = self._encode_sequence(actions, observations)
+        beliefs, log_ev, ent, final, first_bad, status = _scan(
+            self.transition, self.observation, b, *seq.arrays,
+            observe_any=seq.observe_any, keep_beliefs=keep_beliefs)
+        if int(first_bad) >= 0:
+            t = int(first_bad)
+            self._raise_bad_step(int(status), None, t, seq.actions[t], seq.observations[t])
+        return FilterResult(None if beliefs is None else np.asarray(beliefs),
+                            np.asarray(log_ev), np.asarray(ent), np.asarray(final))
+
+    def run_batch(self, actions, observations=None, *, beliefs=None,
+                  keep_beliefs: bool = True) -> FilterResult:
+        """:meth:`run` over ``B`` sequences of equal length at once (``vmap``).
+
+        ``actions[i]``, ``observations[i]`` are the ``i``-th sequence; ``beliefs`` a
+        ``(B, S)`` array of initial beliefs (default: the prior for each).  The result's
+        arrays get a leading axis of length ``B``.
+        """
+        if len(actions) == 0:
+            raise DomainError("run_batch needs at least one sequence")
+        if observations is None:
+            observations = [None] * len(actions)
+        if len(observations) != len(actions):
+            raise DomainError(f"{len(actions)} action sequences but {len(observations)} "
+                              "observation sequences")
+        seqs = [self._encode_sequence(a, o) for a, o in zip(actions, observations, strict=True)]
+        lengths = {len(s.actions) for s in seqs}
+        if len(lengths) != 1:
+            raise DomainError(f"run_batch needs sequences of one length, got {sorted(lengths)}")
+        observe_any = any(s.observe_any for s in seqs)
+        if observe_any:
+            # Sequences without any observation borrow a filler from one that has some.
+            filler = next(s for s in seqs if s.observe_any).arrays[2]
+            seqs = [s if s.observe_any else s._replace(arrays=s.arrays[:2] + (filler,)
+                                                       + s.arrays[3:]) for s in seqs]
+        stacked = [jax.tree_util.tree_map(lambda *x: np.stack(x), *[s.arrays[i] for s in seqs])
+                   for i in range(4)]
+        n = self.num_states
+        if beliefs is None:
+            b = np.broadcast_to(self.prior, (len(seqs), n))
+        else:
+            b = np.stack([self._check_belief(x, f"beliefs[{i}]", n) for i, x in enumerate(beliefs)])
+            if len(b) != len(seqs):
+                raise DomainError(f"{len(b)} initial beliefs for {len(seqs)} sequences")
+        out_beliefs, log_ev, ent, final, first_bad, status = _scan_batch(
+            self.transition, self.observation, b, *stacked,
+            observe_any=observe_any, keep_beliefs=keep_beliefs)
+        first_bad, status = np.asarray(first_bad), np.asarray(status)
+        failed = np.flatnonzero(first_bad >= 0)
+        if failed.size:
+            i = int(failed[0])
+            t = int(first_bad[i])
+            self._raise_bad_step(int(status[i]), i, t, seqs[i].actions[t],
+                                 seqs[i].observations[t])
+        return FilterResult(None if out_beliefs is None else np.asarray(out_beliefs),
+                            np.asarray(log_ev), np.asarray(ent), np.asarray(final))
+
+    def smooth(self, actions, observations=None, *, belief=None) -> SmootherResult:
+        """Forward-backward smoothing of a recorded sequence (same conventions as :meth:`run`)."""
+        b = self.prior if belief is None else self._check_belief(belief, "belief",
+                                                                  self.num_states)
+        seq = self._encode_sequence(actions, observations)
+        smoothed, initial, log_ev, first_bad, status = _smooth(
+            self.transition, self.observation, b, *seq.arrays, observe_any=seq.observe_any)
+        if int(first_bad) >= 0:
+            t = int(first_bad)
+            self._raise_bad_step(int(status), None, t, seq.actions[t], seq.observations[t])
+        return SmootherResult(np.asarray(smoothed), np.asarray(initial),
+                              float(np.sum(np.asarray(log_ev))))
+
+    # ----------------------------------------------------------------- helpers
+
+    def _action(self, action) -> int:
+        if isinstance(action, (int, np.integer)) and not isinstance(action, bool):
+            if not 0 <= action < self.transition.num_actions:
+                raise DomainError(f"action index {action} is out of range (there are "
+                                  f"{self.transition.num_actions})")
+            return int(action)
+        index = self._action_index.get(action)  # type: ignore[attr-defined]
+        if index is None:
+            shown = ", ".join(map(repr, self.actions[:8]))
+            raise DomainError(f"unknown action {action!r} (known: {shown})")
+        return index
+
+    def _require_action_free_observation(self) -> None:
+        table = getattr(self.observation, "table", None)
+        if table is not None and table.shape[0] > 1:
+            raise DomainError("this filter's observation table P(o | s', a) depends on the "
+                              "action, so a step with an observation needs its action")
+
+    @staticmethod
+    def _check_belief(belief, name: str, n: int) -> np.ndarray:
+        b = np.asarray(belief, dtype=float)
+        if b.shape != (n,):
+            raise DomainError(f"{name} must be a vector of {n} probabilities, got shape "
+                              f"{b.shape}")
+        if not np.all(np.isfinite(b)) or np.any(b < 0):
+            raise DomainError(f"{name} must be finite and non-negative")
+        total = b.sum()
+        if abs(total - 1.0) > 1e-6:
+            raise DomainError(f"{name} sums to {total:.9g}, expected 1 (tolerance 1e-6)")
+        return b
+
+    def _encode_sequence(self, actions, observations) -> _Sequence:
+        actions = list(actions)
+        steps = len(actions)
+        observations = [None] * steps if observations is None else list(observations)
+        if len(observations) != steps:
+            raise DomainError(f"{steps} actions but {len(observations)} observations; give "
+                              "one of each per step (None where there is none)")
+        if steps == 0:
+            raise DomainError("a sequence needs at least one step")
+        index = np.array([0 if a is None else self._action(a) for a in actions], np.int32)
+        has_action = np.array([a is not None for a in actions])
+        has_obs = np.array([o is not None for o in observations])
+        if np.any(has_obs & ~has_action):
+            self._require_action_free_observation()
+        encoded = [self.observation.encode(o) if o is not None else None for o in observations]
+        observe_any = bool(has_obs.any())
+        if observe_any:
+            filler = encoded[int(np.argmax(has_obs))]
+            encoded = [filler if e is None else e for e in encoded]
+            stacked = jax.tree_util.tree_map(lambda *x: np.stack(x), *encoded)
+        else:
+            stacked = np.zeros(steps, np.int32)
+        return _Sequence((index, has_action, stacked, has_obs), observe_any, actions,
+                         observations)
+
+    def _raise_bad_step(self, status: int, sequence: int | None, t: int, action, observation):
+        where = f"step {t}" if sequence is None else f"sequence {sequence}, step {t}"
+        a = "none" if action is None else repr(self.actions[self._action(action)])
+        o = ("none" if observation is None
+             else self.observation.describe(self.observation.encode(observation)))
+        if status == _NOT_FINITE:
+            raise DomainError(f"{where} (action {a}, observation {o}): the observation model "
+                              "gave a non-finite likelihood")
+        raise ZeroEvidenceError(
+            f"{where} (action {a}, observation {o}): the observation has probability zero "
+            "given the belief and the action, P(o | a, belief) = 0",
+            terms=(where, f"action {a}", f"observation {o}"))
+
+
+class _Sequence(NamedTuple):
+    arrays: tuple  # (action indices, has_action, encoded observations, has_obs)
+    observe_any: bool
+    actions: list
+    observations: list
+

@@ -1,0 +1,178 @@
+"""The POMDP belief update checked against pomdp_py's histogram belief update.
+
+For tiger.95, hallway and hallway2: 200 sequences of 50 steps with random actions and
+observations sampled from the model (a simulated true state), so that every observation
+is possible; every one of the 10,000 updates per problem is compared with
+``pomdp_py.update_histogram_belief`` to 1e-9.  Separately, sequences that end in an
+observation of probability zero must raise ZeroEvidenceError (pomdp_py returns an all-zero
+histogram there).
+
+pomdp_py loops over states in Python (≈2.5 ms per hallway2 update), so the oracle runs in
+two spawned worker processes, one problem slice each; the models given to it are exactly
+the parsed arrays, with its conventions: ``TransitionModel.probability(s', s, a)`` is
+``T[a, s, s']`` and ``ObservationModel.probability(o, s', a)`` is ``O[a, s', o]``.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+import pomdp_py
+import pytest
+
+import bayesprog.dynamic as dynamic
+from bayesprog.dynamic import BayesFilter
+from bayesprog.errors import ZeroEvidenceError
+from bayesprog.pomdp_format import read_pomdp
+from tests.conftest import shared_path
+
+SEQUENCES, STEPS = 200, 50
+
+
+class ArrayTransitionModel(pomdp_py.TransitionModel):
+    """pomdp_py's T(s' | s, a) read from ``T[a, s, s']`` (states and actions as indices)."""
+
+    def __init__(self, T: np.ndarray) -> None:
+        self.T = T.tolist()
+
+    def probability(self, next_state, state, action):
+        return self.T[action][state][next_state]
+
+
+class ArrayObservationModel(pomdp_py.ObservationModel):
+    """pomdp_py's O(o | s', a) read from ``O[a, s', o]``."""
+
+    def __init__(self, O: np.ndarray) -> None:
+        self.O = O.tolist()
+
+    def probability(self, observation, next_state, action):
+        return self.O[action][next_state][observation]
+
+
+def pomdp_py_beliefs(T, O, start, actions, observations) -> np.ndarray:
+    """Beliefs ``(B, steps, S)`` from ``pomdp_py.update_histogram_belief``, step by step."""
+    tm, om = ArrayTransitionModel(T), ArrayObservationModel(O)
+    states = range(len(start))
+    out = np.empty((len(actions), len(actions[0]), len(start)))
+    for i, (acts, obs) in enumerate(zip(actions, observations, strict=True)):
+        belief = pomdp_py.Histogram({s: float(start[s]) for s in states})
+        for t, (a, o) in enumerate(zip(acts, obs, strict=True)):
+            belief = pomdp_py.update_histogram_belief(belief, int(a), int(o), om, tm)
+            out[i, t] = [belief[s] for s in states]
+    return out
+
+
+def simulate(pomdp, rng, sequences: int, steps: int):
+    """Random actions; states and observations sampled from T and O."""
+    S, A, Z = pomdp.num_states, pomdp.num_actions, pomdp.num_observations
+    cum_T, cum_O = np.cumsum(pomdp.T, axis=2), np.cumsum(pomdp.O, axis=2)
+    actions = rng.integers(0, A, size=(sequences, steps))
+    observations = np.empty((sequences, steps), dtype=np.int64)
+    state = np.minimum(np.searchsorted(np.cumsum(pomdp.start), rng.random(sequences)), S - 1)
+    rows = np.arange(sequences)
+    for t in range(steps):
+        a = actions[:, t]
+        # Comparing against the row's total keeps the file's 1e-6 rounding out of the draw.
+        u = rng.random(sequences) * cum_T[a, state, -1]
+        state = np.minimum((cum_T[a, state] < u[:, None]).sum(axis=1), S - 1)
+        u = rng.random(sequences) * cum_O[a, state, -1]
+        observations[:, t] = np.minimum((cum_O[a, state] < u[:, None]).sum(axis=1), Z - 1)
+    assert np.all(pomdp.O[actions, np.repeat(state[:, None], 1, 1), observations][:, -1] > 0)
+    del rows
+    return actions, observations
+
+
+@pytest.fixture(scope="module")
+def oracle_pool():
+    # spawn, not fork: the parent runs JAX's threads, which do not survive a fork.
+    with ProcessPoolExecutor(max_workers=2, mp_context=multiprocessing.get_context("spawn")) as pool:
+        yield pool
+
+
+@pytest.mark.parametrize("name", ["tiger.95", "hallway", "hallway2"])
+def test_belief_updates_equal_pomdp_py(name, oracle_pool):
+    pomdp = read_pomdp(shared_path(f"pomdp/{name}.pomdp"))
+    rng = np.random.default_rng(20240611)
+    actions, observations = simulate(pomdp, rng, SEQUENCES, STEPS)
+    halves = np.array_split(np.arange(SEQUENCES), 2)
+    futures = [oracle_pool.submit(pomdp_py_beliefs, pomdp.T, pomdp.O, pomdp.start,
+                                  actions[h], observations[h]) for h in halves]
+
+    f = BayesFilter.from_pomdp(pomdp)
+    ours = f.run_batch(actions.tolist(), observations.tolist())
+    expected = np.concatenate([fut.result() for fut in futures])
+
+    assert ours.beliefs.shape == (SEQUENCES, STEPS, pomdp.num_states)
+    assert np.all(np.isfinite(ours.beliefs))
+    np.testing.assert_allclose(ours.beliefs.sum(axis=2), 1.0, atol=1e-12)
+    assert np.max(np.abs(ours.beliefs - expected)) <= 1e-9
+    # pomdp_py's own normaliser is P(o | a, b): check our log evidence on the first step.
+    pred = pomdp.start @ pomdp.T[actions[:, 0]]
+    p_obs = np.einsum("bs,bs->b", pred, pomdp.O[actions[:, 0], :, observations[:, 0]])
+    np.testing.assert_allclose(ours.log_evidence[:, 0], np.log(p_obs), rtol=0, atol=1e-12)
+
+
+def impossible_observation(pomdp, belief, action):
+    """An observation o with P(o | a, belief) = 0 exactly, or None."""
+    p_obs = (belief @ pomdp.T[action]) @ pomdp.O[action]
+    zero = np.flatnonzero(p_obs == 0)
+    return int(zero[0]) if zero.size else None
+
+
+@pytest.mark.parametrize("name", ["hallway", "hallway2"])
+def test_impossible_observation_raises_zero_evidence(name):
+    pomdp = read_pomdp(shared_path(f"pomdp/{name}.pomdp"))
+    f = BayesFilter.from_pomdp(pomdp)
+    rng = np.random.default_rng(7)
+    actions, observations = simulate(pomdp, rng, 20, 12)
+    checked = 0
+    for acts, obs in zip(actions, observations, strict=True):
+        prefix = f.run(acts[:-1].tolist(), obs[:-1].tolist())
+        bad = impossible_observation(pomdp, prefix.final, int(acts[-1]))
+        if bad is None:
+            continue
+        obs = obs.copy()
+        obs[-1] = bad
+        last = len(acts) - 1
+        with pytest.raises(ZeroEvidenceError, match=rf"step {last} \(action") as info:
+            f.run(acts.tolist(), obs.tolist())
+        assert repr(pomdp.observations[bad]) in str(info.value)
+        assert info.value.terms[0] == f"step {last}"
+        with pytest.raises(ZeroEvidenceError, match="step 0"):
+            f.step(prefix.final, action=int(acts[-1]), observation=bad)
+        # pomdp_py agrees that the evidence is zero: its unnormalised histogram is all 0.
+        assert np.all(pomdp_py_beliefs(pomdp.T, pomdp.O, prefix.final, [acts[-1:]],
+                                       [obs[-1:]]) == 0)
+        checked += 1
+    assert checked >= 5
+
+
+def test_batch_names_the_failing_sequence():
+    pomdp = read_pomdp(shared_path("pomdp/hallway.pomdp"))
+    f = BayesFilter.from_pomdp(pomdp)
+    rng = np.random.default_rng(3)
+    actions, observations = simulate(pomdp, rng, 4, 6)
+    for i in range(4):
+        prefix = f.run(actions[i, :-1].tolist(), observations[i, :-1].tolist())
+        bad = impossible_observation(pomdp, prefix.final, int(actions[i, -1]))
+        if bad is not None:
+            break
+    assert bad is not None
+    observations[i, -1] = bad
+    with pytest.raises(ZeroEvidenceError, match=rf"sequence {i}, step 5"):
+        f.run_batch(actions.tolist(), observations.tolist())
+
+
+def test_step_equals_run_on_hallway2():
+    pomdp = read_pomdp(shared_path("pomdp/hallway2.pomdp"))
+    f = BayesFilter.from_pomdp(pomdp)
+    actions, observations = simulate(pomdp, np.random.default_rng(11), 1, 30)
+    result = f.run(actions[0].tolist(), observations[0].tolist())
+    belief = pomdp.start
+    for t, (a, o) in enumerate(zip(actions[0], observations[0], strict=True)):
+        # Names and indices are interchangeable.
+        belief = f.step(belief, action=pomdp.actions[a], observation=pomdp.observations[o])
+        np.testing.assert_allclose(belief, result.beliefs[t], rtol=0, atol=1e-13)
+    assert dynamic.entropy(belief) == pytest.approx(result.entropy[-1], abs=1e-12)
