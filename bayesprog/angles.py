@@ -13,6 +13,7 @@ All angles are in radians; densities are per radian.
 from __future__ import annotations
 
 import math
+from functools import partial
 from typing import NamedTuple
 
 import jax
@@ -168,6 +169,19 @@ def _em_group(x, mask, means0, max_iter: int, tol: float, min_sigma: float, max_
     return params, ll, history, iters
 
 
+@partial(jax.jit, static_argnames=("max_iter", "tol", "min_sigma", "max_sigma"))
+def _em_batch(x, mask, means0, max_iter: int, tol: float, min_sigma: float, max_sigma: float):
+    """:func:`_em_group` over the leading (group) axis, compiled once per shape and setting."""
+    return jax.vmap(lambda a, b, c: _em_group(a, b, c, max_iter, tol, min_sigma, max_sigma))(
+        x, mask, means0
+    )
+
+
+def _padded_length(n: int) -> int:
+    """Data length padded to a power of two (at least 8) so nearby sizes share a compile."""
+    return max(8, 1 << max(0, n - 1).bit_length())
+
+
 def _keep_better(candidate, incumbent):
     """Per group, the EM result with the higher final log-likelihood."""
     better = candidate[1] > incumbent[1]
@@ -213,18 +227,23 @@ def fit_mixture(
     flat_x = x.reshape(-1, x.shape[-1])
     flat_m = m.reshape(-1, x.shape[-1])
     dtype = jnp.asarray(0.0).dtype
-    xj = jnp.asarray(np.where(flat_m, flat_x, 0.0), dtype)
-    mj = jnp.asarray(flat_m, dtype)
-    run = jax.jit(
-        jax.vmap(lambda xs, ms, mu0: _em_group(xs, ms, mu0, max_iter, tol, min_sigma, max_sigma))
-    )
+    width = _padded_length(flat_x.shape[-1])
+    pad = ((0, 0), (0, width - flat_x.shape[-1]))
+    xj = jnp.asarray(np.pad(np.where(flat_m, flat_x, 0.0), pad), dtype)
+    mj = jnp.asarray(np.pad(flat_m, pad), dtype)
+    settings = {
+        "max_iter": int(max_iter),
+        "tol": float(tol),
+        "min_sigma": float(min_sigma),
+        "max_sigma": float(max_sigma),
+    }
     rng = np.random.default_rng(seed)
     best = None
     for attempt in range(max(1, n_init)):
         gen = None if attempt == 0 else rng
         starts = [_initial_means(g[gm], k, gen) for g, gm in zip(flat_x, flat_m, strict=True)]
         means0 = np.stack(starts)
-        out = run(xj, mj, jnp.asarray(means0, dtype))
+        out = _em_batch(xj, mj, jnp.asarray(means0, dtype), **settings)
         if best is None:
             best = out
         else:

@@ -1,0 +1,75 @@
+"""Writing an experiment's result table as Markdown, CSV and JSON, atomically.
+
+Each experiment produces a :class:`ResultTable`: a header, rows, the protocol it ran and the
+headline figures.  :func:`write_result` writes ``DIR/NAME.md``, ``DIR/NAME.csv`` and
+``DIR/NAME.json``; every file goes to a temporary name first and is renamed into place, so
+an interrupted run never leaves a half-written table over a good one.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from fingerprint_slam.io.atomic import atomic_write_text
+
+__all__ = ["ResultTable", "markdown_table", "write_result"]
+
+
+@dataclass(frozen=True)
+class ResultTable:
+    """One reproduced table: ``rows`` under ``header``, with the ``protocol`` that made it and
+    the machine-readable ``headline`` figures (what the JSON file holds besides them)."""
+
+    name: str
+    title: str
+    header: tuple[str, ...]
+    rows: tuple[tuple[Any, ...], ...]
+    protocol: str
+    headline: dict[str, Any] = field(default_factory=dict)
+    notes: str = ""
+
+
+def _cell(value: Any) -> str:
+    if isinstance(value, float):
+        if math.isnan(value):
+            return "–"
+        return f"{value:.3g}" if abs(value) >= 100 or value == int(value) else f"{value:.3f}"
+    return str(value)
+
+
+def markdown_table(header: tuple[str, ...], rows: tuple[tuple[Any, ...], ...]) -> str:
+    """A GitHub-flavoured Markdown table of ``rows`` under ``header``."""
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(_cell(v) for v in row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def write_result(table: ResultTable, out: str | Path) -> dict[str, Path]:
+    """Write ``NAME.md``, ``NAME.csv`` and ``NAME.json`` under ``out``; returns their paths."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    md = [f"# {table.title}", "", markdown_table(table.header, table.rows), ""]
+    md += ["## Protocol", "", table.protocol, ""]
+    if table.notes:
+        md += ["## Notes", "", table.notes, ""]
+    buf = io.StringIO()
+    writer = csv.writer(buf)
+    writer.writerow(table.header)
+    writer.writerows(table.rows)
+    payload = {"name": table.name, "title": table.title, "protocol": table.protocol}
+    payload.update(table.headline)
+    paths = {
+        "md": out / f"{table.name}.md",
+        "csv": out / f"{table.name}.csv",
+        "json": out / f"{table.name}.json",
+    }
+    atomic_write_text(paths["md"], "\n".join(md))
+    atomic_write_text(paths["csv"], buf.getvalue())
+    atomic_write_text(paths["json"], json.dumps(payload, indent=2, sort_keys=False) + "\n")
+    return paths
