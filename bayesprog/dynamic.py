@@ -385,8 +385,9 @@ class BayesFilter:
         if observe_any:
             # Sequences without any observation borrow a filler from one that has some.
             filler = next(s for s in seqs if s.observe_any).arrays[2]
-            seqs = [s if s.observe_any else s._replace(arrays=s.arrays[:2] + (filler,)
-                                                       + s.arrays[3:]) for s in seqs]
+            seqs = [s if s.observe_any
+                    else s._replace(arrays=(*s.arrays[:2], filler, *s.arrays[3:]))
+                    for s in seqs]
         stacked = [jax.tree_util.tree_map(lambda *x: np.stack(x), *[s.arrays[i] for s in seqs])
                    for i in range(4)]
         n = self.num_states

@@ -121,7 +121,9 @@ def read_pomdp(path: str | os.PathLike, *, tolerance: float = DEFAULT_TOLERANCE)
     return parse_pomdp(text, source=str(path), tolerance=tolerance)
 
 
-def parse_pomdp(text: str, *, source: str = "<string>", tolerance: float = DEFAULT_TOLERANCE) -> Pomdp:
+def parse_pomdp(
+    text: str, *, source: str = "<string>", tolerance: float = DEFAULT_TOLERANCE
+) -> Pomdp:
     """Parse the text of a ``.pomdp`` file; see :func:`read_pomdp`."""
     return _Parser(text, source, tolerance).parse()
 
@@ -144,6 +146,7 @@ class _Parser:
         self.tokens = tokens
         self.lines = lines
         self.pos = 0
+        self.entry_pos = 0
         self.last_line = len(text.splitlines())
 
     # ---------------------------------------------------------------- token helpers
@@ -190,24 +193,24 @@ class _Parser:
         return words
 
     def numbers(self, count: int, what: str, probability: bool) -> np.ndarray:
-        """Exactly ``count`` numbers, then a section keyword or the end of the file."""
-        start = self.pos
+        """Exactly ``count`` numbers, then a section keyword or the end of the file.
+
+        A wrong count is reported at the line where the entry starts.
+        """
         values = np.empty(count)
         for i in range(count):
             token = self.peek()
             if token is None or self.at_section():
-                found = "the end of the file" if token is None else f"{token!r}"
-                raise self.error(
-                    f"wrong number of entries in {what}: expected {count}, found {i} before {found}"
-                )
+                found = ("the end of the file" if token is None
+                         else f"{token!r} on line {self.lines[self.pos]}")
+                raise self.error(f"wrong number of entries in {what}: expected {count}, "
+                                 f"found {i} before {found}", pos=self.entry_pos)
             values[i] = self.number(token, what, probability)
             self.pos += 1
         if self.peek() is not None and not self.at_section():
             extra = len(self.words_until_section())
-            raise self.error(
-                f"wrong number of entries in {what}: expected {count}, found {count + extra}",
-                pos=start,
-            )
+            raise self.error(f"wrong number of entries in {what}: expected {count}, found "
+                             f"{count + extra}", pos=self.entry_pos)
         return values
 
     def number(self, token: str, what: str, probability: bool) -> float:
@@ -313,8 +316,16 @@ class _Parser:
             if count == 0:
                 raise self.error(f"'{key}:' needs at least one element", pos=words[0][1])
             return tuple(str(i) for i in range(count))
+        if [w for w, _ in words] == [str(i) for i in range(len(words))]:
+            # "0 1 2 ...": not mnemonics by the grammar, but what pomdp_py writes for
+            # integer states; the names then coincide with the indices.
+            return tuple(w for w, _ in words)
         seen: set[str] = set()
-        for word, pos in words:
+        for i, (word, pos) in enumerate(words):
+            if word == ":":
+                unknown = words[i - 1][0] if i else key
+                raise self.error(f"unknown section '{unknown}:' (expected 'T:', 'O:', 'R:' "
+                                 f"or 'start:' after the preamble)", pos=pos)
             if word[0].isdigit() or word == "*":
                 raise self.error(f"a name in '{key}:' cannot begin with a digit or be '*', "
                                  f"found {word!r}", pos=pos)
@@ -363,7 +374,7 @@ class _Parser:
         words = self.words_until_section()
         if mode in ("include", "exclude"):
             chosen = np.zeros(nS, dtype=bool)
-            for word, pos in words:
+            for _, pos in words:
                 self.pos = pos
                 index = self.element("state")
                 chosen[index] = True
@@ -396,6 +407,7 @@ class _Parser:
     # ---------------------------------------------------------------- T, O, R
 
     def transition(self) -> None:
+        self.entry_pos = self.pos
         line = self.lines[self.pos]
         self.pos += 1
         self.expect_colon("T")
@@ -421,6 +433,7 @@ class _Parser:
         self.T_line[a, s] = line
 
     def observation(self) -> None:
+        self.entry_pos = self.pos
         line = self.lines[self.pos]
         self.pos += 1
         self.expect_colon("O")
@@ -445,6 +458,7 @@ class _Parser:
         self.O_line[a, s2] = line
 
     def reward(self) -> None:
+        self.entry_pos = self.pos
         self.pos += 1
         self.expect_colon("R")
         nS, nO = len(self.states), len(self.observations)

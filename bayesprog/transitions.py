@@ -163,7 +163,7 @@ class SparseTransition:
         """The non-zero entries of a dense ``T[a, s, s']`` (rows must sum to one)."""
         dense = DenseTransition.from_array(matrix, tolerance=tolerance)
         m = np.asarray(dense.matrix)
-        edges = [np.nonzero(m[a]) + (m[a][np.nonzero(m[a])],) for a in range(m.shape[0])]
+        edges = [(*np.nonzero(m[a]), m[a][np.nonzero(m[a])]) for a in range(m.shape[0])]
         return cls.from_edges(m.shape[1], edges, normalize=False, tolerance=tolerance)
 
     @classmethod

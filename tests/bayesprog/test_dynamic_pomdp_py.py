@@ -87,7 +87,8 @@ def simulate(pomdp, rng, sequences: int, steps: int):
 @pytest.fixture(scope="module")
 def oracle_pool():
     # spawn, not fork: the parent runs JAX's threads, which do not survive a fork.
-    with ProcessPoolExecutor(max_workers=2, mp_context=multiprocessing.get_context("spawn")) as pool:
+    spawn = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=2, mp_context=spawn) as pool:
         yield pool
 
 
