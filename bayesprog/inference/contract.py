@@ -1,0 +1,96 @@
+"""Sum-product contraction of log-space factors along a path chosen once, in plain Python.
+
+A factor is an array of log-probabilities with one axis per labelled variable.  The
+contraction log Σ_{summed} Π_f exp(f) is done as a sequence of pairwise steps: broadcast
+the two factors over the union of their axes, add, and log-sum-exp out the variables no
+later step needs.  Each step is exact in log space (no underflow of products whose terms
+are individually tiny), which matters for continuous evidence whose log-densities reach
+−10³.  The order of the steps comes from ``opt_einsum.contract_path`` on the factor
+shapes, so it is computed once per question.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import jax.numpy as jnp
+import opt_einsum
+
+__all__ = ["contraction_path", "log_contract", "logsumexp"]
+
+
+def logsumexp(x: jnp.ndarray, axes: tuple[int, ...]) -> jnp.ndarray:
+    """log Σ exp(x) over ``axes``; −inf (not NaN) where every summed entry is −inf."""
+    if not axes:
+        return x
+    m = jnp.max(x, axis=axes, keepdims=True)
+    m = jnp.where(jnp.isfinite(m), m, 0.0)
+    return jnp.log(jnp.sum(jnp.exp(x - m), axis=axes)) + jnp.squeeze(m, axis=axes)
+
+
+def contraction_path(
+    labels: Sequence[str], sizes: dict[str, int], out: str
+) -> list[tuple[int, ...]]:
+    """The pairwise contraction order of factors with axis ``labels`` (one string of
+    single-character labels per factor) into the labels ``out``."""
+    if len(labels) <= 1:
+        return [tuple(range(len(labels)))] if labels else []
+    eq = ",".join(labels) + "->" + out
+    shapes = [tuple(sizes[c] for c in lab) for lab in labels]
+    optimize = "dp" if len(labels) <= 40 else "greedy"
+    path, _ = opt_einsum.contract_path(eq, *shapes, shapes=True, optimize=optimize)
+    return [tuple(step) for step in path]
+
+
+def _align(x: jnp.ndarray, labels: str, union: str) -> jnp.ndarray:
+    """``x`` with axes reordered and singleton axes inserted to follow ``union``."""
+    order = sorted(range(len(labels)), key=lambda i: union.index(labels[i]))
+    x = jnp.transpose(x, order) if order != list(range(len(labels))) else x
+    present = set(labels)
+    shape = tuple(x.shape[[labels[i] for i in order].index(c)] if c in present else 1
+                  for c in union)
+    return jnp.reshape(x, shape)
+
+
+def _combine(
+    operands: Sequence[tuple[jnp.ndarray, str]], keep: set[str]
+) -> tuple[jnp.ndarray, str]:
+    union = ""
+    for _, lab in operands:
+        union += "".join(c for c in lab if c not in union)
+    total = None
+    for x, lab in operands:
+        aligned = _align(x, lab, union)
+        total = aligned if total is None else total + aligned
+    summed = tuple(i for i, c in enumerate(union) if c not in keep)
+    kept = "".join(c for c in union if c in keep)
+    return logsumexp(total, summed), kept
+
+
+def log_contract(
+    factors: Sequence[jnp.ndarray],
+    labels: Sequence[str],
+    out: str,
+    path: Sequence[tuple[int, ...]],
+) -> jnp.ndarray:
+    """log Σ_{labels not in out} Π_f exp(factors[f]), with axes in the order of ``out``."""
+    ops = list(zip(factors, labels, strict=True))
+    for step in path:
+        chosen = [ops[i] for i in step]
+        rest = [op for i, op in enumerate(ops) if i not in step]
+        needed = set(out)
+        for _, lab in rest:
+            needed.update(lab)
+        ops = [*rest, _combine(chosen, needed)]
+    if not ops:
+        return jnp.zeros(())
+    if len(ops) > 1:
+        ops = [_combine(ops, set(out))]
+    x, lab = ops[0]
+    extra = tuple(i for i, c in enumerate(lab) if c not in out)
+    if extra:
+        x = logsumexp(x, extra)
+        lab = "".join(c for c in lab if c in out)
+    if lab != out:
+        x = jnp.transpose(x, [lab.index(c) for c in out])
+    return x
