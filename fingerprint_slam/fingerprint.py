@@ -177,7 +177,8 @@ def _empty_spaces(angles: Sequence[float], gap: float, u_min: float, u_max: floa
         width = end - start
         if width <= gap:
             continue
-        pieces = math.ceil(width / gap)
+        # the tolerance keeps an arc of exactly k·gap from gaining one more n by rounding
+        pieces = math.ceil(width / gap - 1e-9)
         uncertainty = min(u_max, u_min * width / gap)
         spaces.extend(
             Feature("n", start + width * p / pieces, uncertainty, "none") for p in range(1, pieces)
