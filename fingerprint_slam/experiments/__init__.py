@@ -13,9 +13,12 @@ from fingerprint_slam.experiments.report import ResultTable, write_result
 
 __all__ = ["EXPERIMENTS", "ResultTable", "run_experiment", "write_result"]
 
-#: experiment name → module under fingerprint_slam.experiments
+#: experiment name → "module:function" under fingerprint_slam.experiments
 EXPERIMENTS = {
-    "table4.1": "table4_1",
+    "table4.1": "table4_1:run",
+    "table5.1": "table5:run_5_1",
+    "table5.2": "table5:run_5_2",
+    "table5.3": "table5:run_5_3",
 }
 
 
@@ -23,7 +26,8 @@ def run_experiment(name: str, seed: int = 0, out: str | Path = "results", quick:
     """Run experiment ``name`` and write its tables under ``out``; returns the file paths."""
     if name not in EXPERIMENTS:
         raise ValueError(f"unknown experiment {name!r}; choose one of: {', '.join(EXPERIMENTS)}")
-    module = importlib.import_module(f"fingerprint_slam.experiments.{EXPERIMENTS[name]}")
-    table: ResultTable = module.run(seed=seed, quick=quick)
+    module_name, function = EXPERIMENTS[name].split(":")
+    module = importlib.import_module(f"fingerprint_slam.experiments.{module_name}")
+    table: ResultTable = getattr(module, function)(seed=seed, quick=quick)
     print(table.protocol)
     return write_result(table, out)
