@@ -9,10 +9,11 @@ the laser's 8 m); the robot's offset from the crossing centre (±0.15 m on both 
 15 cm the thesis's centre-of-free-space behaviour reaches, §5.4) or from the door (±0.15 m
 along the corridor, ±0.05 m across it, where mid-line following keeps it); its heading
 (σ = 2°); and, in a third of the scenes, a person-sized box somewhere in view.  These
-placement spreads were set on a calibration seed (100), not on the reported runs.  Observations are the maximum laser
-range per sector (Fig. 5.8): 8 sectors of 45° centred on ahead, ahead-left, …, for
-structures; for doors, the 90° zone that faces the door, in 8 slices of 11.25° ordered
-from the viewer's left to right.
+placement spreads were set on a calibration seed (100), not on the reported runs.
+
+Observations are the maximum laser range per sector (Fig. 5.8): 8 sectors of 45° centred
+on ahead, ahead-left, …, for structures; for doors, the 90° zone that faces the door, in 8
+slices of 11.25° ordered from the viewer's left to right.
 """
 
 from __future__ import annotations
