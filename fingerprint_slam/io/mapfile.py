@@ -1,0 +1,305 @@
+"""Saving and loading topological maps: one JSON file, versioned, validated, written atomically.
+
+Format (``"format": "fingerprint-slam-map"``, ``"version": 1``), one JSON object::
+
+    {
+      "format": "fingerprint-slam-map", "version": 1,
+      "name": "office", "meta": {...},              # free JSON facts (threshold, source)
+      "nodes": [
+        {"id": 0, "pose": [x, y, theta],            # metres, metres, radians (odometric)
+         "true_pose": [x, y, theta] | null, "label": "office-2" | null,
+         "views": 4, "counts": [4, 3, ...],         # one count per feature of "mean"
+         "mean": FINGERPRINT, "members": [FINGERPRINT, ...]}
+      ],
+      "edges": [
+        {"source": 0, "target": 1, "dx": 1.2, "dy": 0.0, "dtheta": 0.0,
+         "length": 1.25, "traversals": 1}
+      ]
+    }
+
+    FINGERPRINT = {"symbols": "cvnA...", "angles": [radians...],
+                   "uncertainties": [...], "sensors": "lcnc..."}
+
+``sensors`` has one letter per feature: ``l`` laser, ``c`` camera, ``b`` both, ``n`` none.
+Fingerprints are kept as their string plus parallel arrays, so a file is readable by eye and
+by any JSON tool; floats are written with Python's shortest round-trip repr, so a map
+survives save → load exactly.
+
+:func:`load_map` refuses, with a :class:`MapFileError` naming the field (``nodes[3].mean.
+angles``), a truncated or non-JSON file, another format or version, a missing or
+ill-typed field, arrays of mismatched lengths, values out of range, and edges that refer to
+absent nodes.  :func:`save_map` builds the whole text first and then replaces the file
+atomically, so a failure leaves the previous file as it was.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from bayesprog.errors import BayesProgError, DataError
+from fingerprint_slam.fingerprint import Feature, Fingerprint
+from fingerprint_slam.io.atomic import atomic_write_text
+from fingerprint_slam.topomap import MapEdge, MapNode, TopologicalMap
+
+__all__ = [
+    "FORMAT",
+    "VERSION",
+    "MapFileError",
+    "load_map",
+    "map_from_dict",
+    "map_to_dict",
+    "save_map",
+]
+
+FORMAT = "fingerprint-slam-map"
+VERSION = 1
+
+_SENSOR_LETTER = {"laser": "l", "camera": "c", "both": "b", "none": "n"}
+_LETTER_SENSOR = {v: k for k, v in _SENSOR_LETTER.items()}
+
+
+class MapFileError(DataError):
+    """A map file that cannot be loaded; the message names the file and the field at fault."""
+
+
+# --- writing -------------------------------------------------------------------------
+
+
+def _fingerprint_to_dict(fp: Fingerprint) -> dict[str, Any]:
+    return {
+        "symbols": fp.symbols,
+        "angles": [f.angle for f in fp.features],
+        "uncertainties": [f.uncertainty for f in fp.features],
+        "sensors": "".join(_SENSOR_LETTER[f.sensor] for f in fp.features),
+    }
+
+
+def map_to_dict(topomap: TopologicalMap) -> dict[str, Any]:
+    """The JSON object of ``topomap`` (the inverse of :func:`map_from_dict`)."""
+    nodes = [
+        {
+            "id": n.id,
+            "pose": list(n.pose),
+            "true_pose": None if n.true_pose is None else list(n.true_pose),
+            "label": n.label,
+            "views": n.views,
+            "counts": list(n.counts),
+            "mean": _fingerprint_to_dict(n.mean),
+            "members": [_fingerprint_to_dict(m) for m in n.members],
+        }
+        for n in topomap.nodes
+    ]
+    edges = [
+        {
+            "source": e.source,
+            "target": e.target,
+            "dx": e.dx,
+            "dy": e.dy,
+            "dtheta": e.dtheta,
+            "length": e.length,
+            "traversals": e.traversals,
+        }
+        for e in topomap.edges
+    ]
+    return {
+        "format": FORMAT,
+        "version": VERSION,
+        "name": topomap.name,
+        "meta": dict(topomap.meta),
+        "nodes": nodes,
+        "edges": edges,
+    }
+
+
+def save_map(topomap: TopologicalMap, path: str | Path) -> Path:
+    """Write ``topomap`` to ``path`` as JSON, atomically (the folder must exist).
+
+    The text is built and checked to load back before anything is written; on any
+    failure the file at ``path`` is left as it was.  Returns the path.
+    """
+    path = Path(path)
+    try:
+        text = json.dumps(map_to_dict(topomap), indent=1, allow_nan=False) + "\n"
+    except ValueError as error:  # a NaN or inf in meta
+        raise MapFileError(f"{path}: map {topomap.name!r} cannot be written: {error}") from None
+    atomic_write_text(path, text)
+    return path
+
+
+# --- reading -------------------------------------------------------------------------
+
+
+def _fail(where: str, problem: str) -> MapFileError:
+    return MapFileError(f"{where}: {problem}")
+
+
+def _field(obj: dict, key: str, where: str) -> Any:
+    if key not in obj:
+        raise _fail(where, f'missing field "{key}"')
+    return obj[key]
+
+
+def _object(value: Any, where: str) -> dict:
+    if not isinstance(value, dict):
+        raise _fail(where, f"must be a JSON object, got {type(value).__name__}")
+    return value
+
+
+def _list(value: Any, where: str) -> list:
+    if not isinstance(value, list):
+        raise _fail(where, f"must be a JSON list, got {type(value).__name__}")
+    return value
+
+
+def _int(value: Any, where: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise _fail(where, f"must be an integer, got {value!r}")
+    return value
+
+
+def _number(value: Any, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise _fail(where, f"must be a finite number, got {value!r}")
+    return float(value)
+
+
+def _numbers(value: Any, where: str, length: int | None = None) -> list[float]:
+    items = _list(value, where)
+    if length is not None and len(items) != length:
+        raise _fail(where, f"has {len(items)} entries, expected {length}")
+    return [_number(v, f"{where}[{k}]") for k, v in enumerate(items)]
+
+
+def _fingerprint(value: Any, where: str) -> Fingerprint:
+    obj = _object(value, where)
+    symbols = _field(obj, "symbols", where)
+    if not isinstance(symbols, str) or not symbols:
+        raise _fail(f"{where}.symbols", f"must be a non-empty string, got {symbols!r}")
+    n = len(symbols)
+    angles = _numbers(_field(obj, "angles", where), f"{where}.angles", n)
+    uncertainties = _numbers(_field(obj, "uncertainties", where), f"{where}.uncertainties", n)
+    sensors = _field(obj, "sensors", where)
+    if not isinstance(sensors, str) or len(sensors) != n:
+        raise _fail(f"{where}.sensors", f"must be a string of {n} sensor letters, got {sensors!r}")
+    features = []
+    for k in range(n):
+        if sensors[k] not in _LETTER_SENSOR:
+            raise _fail(
+                f"{where}.sensors[{k}]", f"unknown sensor letter {sensors[k]!r} (one of l, c, b, n)"
+            )
+        try:
+            features.append(
+                Feature(symbols[k], angles[k], uncertainties[k], _LETTER_SENSOR[sensors[k]])
+            )
+        except BayesProgError as error:
+            raise _fail(f"{where} feature {k}", str(error)) from None
+    return Fingerprint(tuple(features))
+
+
+def _node(value: Any, where: str) -> MapNode:
+    obj = _object(value, where)
+    mean = _fingerprint(_field(obj, "mean", where), f"{where}.mean")
+    members = [
+        _fingerprint(m, f"{where}.members[{k}]")
+        for k, m in enumerate(_list(_field(obj, "members", where), f"{where}.members"))
+    ]
+    views = _int(_field(obj, "views", where), f"{where}.views")
+    counts = [
+        _int(c, f"{where}.counts[{k}]")
+        for k, c in enumerate(_list(_field(obj, "counts", where), f"{where}.counts"))
+    ]
+    true_pose = _field(obj, "true_pose", where)
+    label = _field(obj, "label", where)
+    if label is not None and not isinstance(label, str):
+        raise _fail(f"{where}.label", f"must be a string or null, got {label!r}")
+    try:
+        return MapNode(
+            id=_int(_field(obj, "id", where), f"{where}.id"),
+            mean=mean,
+            members=tuple(members),
+            counts=tuple(counts),
+            views=views,
+            pose=tuple(_numbers(_field(obj, "pose", where), f"{where}.pose", 3)),
+            true_pose=None
+            if true_pose is None
+            else tuple(_numbers(true_pose, f"{where}.true_pose", 3)),
+            label=label,
+        )
+    except DataError as error:
+        raise _fail(where, str(error)) from None
+
+
+def _edge(value: Any, where: str) -> MapEdge:
+    obj = _object(value, where)
+    try:
+        return MapEdge(
+            source=_int(_field(obj, "source", where), f"{where}.source"),
+            target=_int(_field(obj, "target", where), f"{where}.target"),
+            dx=_number(_field(obj, "dx", where), f"{where}.dx"),
+            dy=_number(_field(obj, "dy", where), f"{where}.dy"),
+            dtheta=_number(_field(obj, "dtheta", where), f"{where}.dtheta"),
+            length=_number(_field(obj, "length", where), f"{where}.length"),
+            traversals=_int(_field(obj, "traversals", where), f"{where}.traversals"),
+        )
+    except MapFileError:
+        raise
+    except DataError as error:
+        raise _fail(where, str(error)) from None
+
+
+def map_from_dict(raw: Any, origin: str = "map") -> TopologicalMap:
+    """A :class:`TopologicalMap` from its decoded JSON object; raises MapFileError."""
+    obj = _object(raw, origin)
+    fmt = _field(obj, "format", origin)
+    if fmt != FORMAT:
+        raise _fail(f"{origin}.format", f'must be "{FORMAT}", got {fmt!r}')
+    version = _field(obj, "version", origin)
+    if version != VERSION:
+        raise _fail(
+            f"{origin}.version",
+            f"this reader knows version {VERSION}, the file has version {version!r}",
+        )
+    name = _field(obj, "name", origin)
+    if not isinstance(name, str):
+        raise _fail(f"{origin}.name", f"must be a string, got {name!r}")
+    meta = _object(_field(obj, "meta", origin), f"{origin}.meta")
+    nodes = [
+        _node(n, f"nodes[{k}]") for k, n in enumerate(_list(_field(obj, "nodes", origin), "nodes"))
+    ]
+    edges = [
+        _edge(e, f"edges[{k}]") for k, e in enumerate(_list(_field(obj, "edges", origin), "edges"))
+    ]
+    try:
+        return TopologicalMap(tuple(nodes), tuple(edges), name, meta)
+    except DataError as error:
+        raise _fail(origin, str(error)) from None
+
+
+def load_map(path: str | Path) -> TopologicalMap:
+    """The map saved in ``path`` by :func:`save_map`.
+
+    Raises :class:`MapFileError` (naming the file and the field) for a damaged file and
+    FileNotFoundError for a missing one.  Nothing is written.
+    """
+    path = Path(path)
+    text = path.read_bytes()
+    try:
+        raw = json.loads(text.decode("utf-8"))
+    except UnicodeDecodeError as error:
+        raise MapFileError(
+            f"{path}: not UTF-8 text ({error.reason} at byte {error.start})"
+        ) from None
+    except json.JSONDecodeError as error:
+        hint = " (the file looks truncated)" if error.pos >= len(text.rstrip()) else ""
+        raise MapFileError(
+            f"{path}: invalid JSON at line {error.lineno}, column {error.colno}: {error.msg}{hint}"
+        ) from None
+    try:
+        return map_from_dict(raw, origin=str(path))
+    except MapFileError as error:
+        message = str(error)
+        prefix = "" if message.startswith(str(path)) else f"{path}: "
+        raise MapFileError(prefix + message) from None

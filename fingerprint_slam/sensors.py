@@ -1,0 +1,305 @@
+"""Raw sensor records and the odometry model of the thesis (chapter 2).
+
+Three records, one per sensor of the BIBA robot, each usable with simulated or real data:
+
+* :class:`LaserScan` -- bearings (radians, robot frame, counter-clockwise, 0 = ahead) and
+  ranges (metres) of one 2-D scan; a range that is not finite, ``<= min_range`` or
+  ``>= max_range`` means "no return".
+* :class:`PanoramicImage` -- an unwarped 360° image, H×W×3 RGB floats in [0, 1]; column j
+  looks along ``azimuths[j]`` (radians, robot frame, increasing with j), row i along
+  ``elevations[i]`` (radians above the horizon, decreasing with i: row 0 is the top).
+* :class:`Odometry` -- the differential-drive model: wheel displacements, the pose update of
+  eq. 2.3 and the Chong–Kleeman covariance of eq. 2.2/2.4.
+
+The odometry maths is in pure, vectorised functions (:func:`odometry_step`,
+:func:`odometry_jacobians`, :func:`propagate_covariance`, :func:`integrate_odometry`,
+:func:`wheel_displacements`, :func:`sample_wheel_slip`); :class:`Odometry` only holds the
+robot's constants and forwards to them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "LaserScan",
+    "Odometry",
+    "PanoramicImage",
+    "integrate_odometry",
+    "odometry_jacobians",
+    "odometry_step",
+    "propagate_covariance",
+    "sample_wheel_slip",
+    "wheel_displacements",
+]
+
+
+def _frozen_array(value, name: str, ndim: int, dtype=np.float64) -> np.ndarray:
+    array = np.array(value, dtype=dtype)
+    if array.ndim != ndim:
+        raise ValueError(f"{name} must have {ndim} dimension(s), got shape {array.shape}")
+    array.setflags(write=False)
+    return array
+
+
+@dataclass(frozen=True, eq=False)
+class LaserScan:
+    """One 2-D laser scan.
+
+    angles: (n,) beam bearings in radians in the robot frame, strictly increasing;
+    ranges: (n,) measured distances in metres (no return: not finite, ``<= min_range`` or
+    ``>= max_range``); max_range, min_range: metres; pose: the sensor's (x, y, θ) in the
+    world (metres, metres, radians) when known (ground truth or a logged pose);
+    timestamp: seconds.
+    """
+
+    angles: np.ndarray
+    ranges: np.ndarray
+    max_range: float = 8.0
+    min_range: float = 0.0
+    pose: np.ndarray | None = None
+    timestamp: float | None = None
+
+    def __post_init__(self) -> None:
+        angles = _frozen_array(self.angles, "LaserScan.angles", 1)
+        ranges = _frozen_array(self.ranges, "LaserScan.ranges", 1)
+        if angles.shape != ranges.shape:
+            raise ValueError(
+                f"LaserScan.angles has {angles.size} beams but LaserScan.ranges has {ranges.size}"
+            )
+        if not np.all(np.isfinite(angles)):
+            raise ValueError("LaserScan.angles contains a non-finite bearing")
+        if angles.size > 1 and not np.all(np.diff(angles) > 0):
+            raise ValueError("LaserScan.angles must be strictly increasing")
+        if not self.max_range > self.min_range >= 0:
+            raise ValueError(
+                f"LaserScan range limits must satisfy max_range > min_range >= 0, "
+                f"got min_range={self.min_range}, max_range={self.max_range}"
+            )
+        object.__setattr__(self, "angles", angles)
+        object.__setattr__(self, "ranges", ranges)
+        if self.pose is not None:
+            pose = _frozen_array(self.pose, "LaserScan.pose", 1)
+            if pose.shape != (3,):
+                raise ValueError(f"LaserScan.pose must be (x, y, theta), got shape {pose.shape}")
+            object.__setattr__(self, "pose", pose)
+
+    @property
+    def valid(self) -> np.ndarray:
+        """(n,) bool: the beams that returned a range."""
+        with np.errstate(invalid="ignore"):
+            return (
+                np.isfinite(self.ranges)
+                & (self.ranges > self.min_range)
+                & (self.ranges < self.max_range)
+            )
+
+    def points(self) -> np.ndarray:
+        """(m, 2) robot-frame x, y (metres) of the beams that returned, in beam order."""
+        keep = self.valid
+        r, a = self.ranges[keep], self.angles[keep]
+        return np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
+
+    def __len__(self) -> int:
+        return int(self.angles.size)
+
+
+@dataclass(frozen=True, eq=False)
+class PanoramicImage:
+    """An unwarped panoramic image.
+
+    pixels: (H, W, 3) RGB in [0, 1]; azimuths: (W,) radians, robot frame, column j looks
+    along azimuths[j] (strictly increasing, spanning at most 2π); elevations: (H,) radians
+    above the horizon (row 0 is the top), or None when unknown.
+    """
+
+    pixels: np.ndarray
+    azimuths: np.ndarray
+    elevations: np.ndarray | None = None
+    timestamp: float | None = None
+
+    def __post_init__(self) -> None:
+        pixels = _frozen_array(self.pixels, "PanoramicImage.pixels", 3, dtype=np.float32)
+        if pixels.shape[2] != 3:
+            raise ValueError(f"PanoramicImage.pixels must be H×W×3, got shape {pixels.shape}")
+        if not np.all(np.isfinite(pixels)):
+            raise ValueError("PanoramicImage.pixels contains NaN or inf")
+        azimuths = _frozen_array(self.azimuths, "PanoramicImage.azimuths", 1)
+        if azimuths.size != pixels.shape[1]:
+            raise ValueError(
+                f"PanoramicImage has {pixels.shape[1]} columns but {azimuths.size} azimuths"
+            )
+        if azimuths.size > 1 and not np.all(np.diff(azimuths) > 0):
+            raise ValueError("PanoramicImage.azimuths must be strictly increasing")
+        object.__setattr__(self, "pixels", pixels)
+        object.__setattr__(self, "azimuths", azimuths)
+        if self.elevations is not None:
+            elevations = _frozen_array(self.elevations, "PanoramicImage.elevations", 1)
+            if elevations.size != pixels.shape[0]:
+                raise ValueError(
+                    f"PanoramicImage has {pixels.shape[0]} rows but {elevations.size} elevations"
+                )
+            object.__setattr__(self, "elevations", elevations)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(rows, columns)."""
+        return self.pixels.shape[0], self.pixels.shape[1]
+
+
+# --------------------------------------------------------------------------- odometry
+
+
+def wheel_displacements(
+    v: np.ndarray | float, omega: np.ndarray | float, dt: float, wheelbase: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Right and left wheel displacements (metres) of a differential drive that moves at
+    linear speed ``v`` (m/s) and turn rate ``omega`` (rad/s) for ``dt`` seconds
+    (the inverse of eq. 2.3: δρ = (δρ_R + δρ_L)/2, δθ = (δρ_R − δρ_L)/d)."""
+    d_rho = np.asarray(v, dtype=float) * dt
+    d_theta = np.asarray(omega, dtype=float) * dt
+    return d_rho + 0.5 * wheelbase * d_theta, d_rho - 0.5 * wheelbase * d_theta
+
+
+def odometry_step(
+    pose: np.ndarray, d_right: np.ndarray | float, d_left: np.ndarray | float, wheelbase: float
+) -> np.ndarray:
+    """The pose after the wheels moved by ``d_right``, ``d_left`` metres (thesis eq. 2.3).
+
+    pose: (..., 3) x, y in metres and θ in radians; returns (..., 3) with θ wrapped to
+    [-π, π).  x' = x + δρ cos(θ + δθ/2), y' = y + δρ sin(θ + δθ/2), θ' = θ + δθ.
+    """
+    pose = np.asarray(pose, dtype=float)
+    d_right = np.asarray(d_right, dtype=float)
+    d_left = np.asarray(d_left, dtype=float)
+    d_rho = 0.5 * (d_right + d_left)
+    d_theta = (d_right - d_left) / wheelbase
+    heading = pose[..., 2] + 0.5 * d_theta
+    out = np.empty(np.broadcast_shapes(pose.shape, (*d_rho.shape, 3)))
+    out[..., 0] = pose[..., 0] + d_rho * np.cos(heading)
+    out[..., 1] = pose[..., 1] + d_rho * np.sin(heading)
+    out[..., 2] = _wrap(pose[..., 2] + d_theta)
+    return out
+
+
+def odometry_jacobians(
+    pose: np.ndarray, d_right: float, d_left: float, wheelbase: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Jacobians ∇f_x (3×3) and ∇f_u (3×2) of eq. 2.3 with respect to the pose and to the
+    wheel displacements u = [δρ_R, δρ_L] (used by eq. 2.4)."""
+    d_rho = 0.5 * (d_right + d_left)
+    d_theta = (d_right - d_left) / wheelbase
+    a = float(pose[2]) + 0.5 * d_theta
+    c, s = math.cos(a), math.sin(a)
+    fx = np.array([[1.0, 0.0, -d_rho * s], [0.0, 1.0, d_rho * c], [0.0, 0.0, 1.0]])
+    b = d_rho / (2.0 * wheelbase)
+    fu = np.array(
+        [
+            [0.5 * c - b * s, 0.5 * c + b * s],
+            [0.5 * s + b * c, 0.5 * s - b * c],
+            [1.0 / wheelbase, -1.0 / wheelbase],
+        ]
+    )
+    return fx, fu
+
+
+def propagate_covariance(
+    pose: np.ndarray,
+    covariance: np.ndarray,
+    d_right: float,
+    d_left: float,
+    wheelbase: float,
+    k_right: float,
+    k_left: float,
+) -> np.ndarray:
+    """Pose covariance after one odometry step (thesis eq. 2.4):
+    P' = ∇f_x P ∇f_xᵀ + ∇f_u U ∇f_uᵀ with U = diag(k_R |δρ_R|, k_L |δρ_L|) (eq. 2.2),
+    in m², m·rad and rad²."""
+    fx, fu = odometry_jacobians(pose, d_right, d_left, wheelbase)
+    u = np.diag([k_right * abs(d_right), k_left * abs(d_left)])
+    return fx @ np.asarray(covariance, dtype=float) @ fx.T + fu @ u @ fu.T
+
+
+def integrate_odometry(
+    pose0: np.ndarray, d_right: np.ndarray, d_left: np.ndarray, wheelbase: float
+) -> np.ndarray:
+    """Dead-reckoned poses (T+1, 3) from a start pose and T wheel displacement pairs
+    (metres), by eq. 2.3 applied step after step (vectorised with cumulative sums)."""
+    d_right = np.asarray(d_right, dtype=float)
+    d_left = np.asarray(d_left, dtype=float)
+    d_rho = 0.5 * (d_right + d_left)
+    d_theta = (d_right - d_left) / wheelbase
+    theta = float(pose0[2]) + np.concatenate([[0.0], np.cumsum(d_theta)])
+    heading = theta[:-1] + 0.5 * d_theta
+    out = np.empty((d_rho.size + 1, 3))
+    out[:, 0] = float(pose0[0]) + np.concatenate([[0.0], np.cumsum(d_rho * np.cos(heading))])
+    out[:, 1] = float(pose0[1]) + np.concatenate([[0.0], np.cumsum(d_rho * np.sin(heading))])
+    out[:, 2] = _wrap(theta)
+    return out
+
+
+def sample_wheel_slip(
+    rng: np.random.Generator,
+    d_right: np.ndarray | float,
+    d_left: np.ndarray | float,
+    k_right: float,
+    k_left: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Wheel displacements as measured by the encoders: the true ones plus independent
+    Gaussian errors of variance k_R |δρ_R| and k_L |δρ_L| (eq. 2.2, k in metres)."""
+    d_right = np.asarray(d_right, dtype=float)
+    d_left = np.asarray(d_left, dtype=float)
+    noisy_r = d_right + rng.standard_normal(d_right.shape) * np.sqrt(k_right * np.abs(d_right))
+    noisy_l = d_left + rng.standard_normal(d_left.shape) * np.sqrt(k_left * np.abs(d_left))
+    return noisy_r, noisy_l
+
+
+def _wrap(angle):
+    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@dataclass(frozen=True)
+class Odometry:
+    """A differential-drive robot's odometry constants (thesis §2.2).
+
+    wheelbase: distance d between the wheels in metres; k_right, k_left: the
+    non-systematic error constants k_R, k_L of eq. 2.2 in metres (variance of a wheel's
+    displacement error = k |δρ|).
+    """
+
+    wheelbase: float = 0.5
+    k_right: float = 1e-3
+    k_left: float = 1e-3
+
+    def __post_init__(self) -> None:
+        if not self.wheelbase > 0:
+            raise ValueError(f"Odometry.wheelbase must be > 0 metres, got {self.wheelbase}")
+        if self.k_right < 0 or self.k_left < 0:
+            raise ValueError(
+                f"Odometry.k_right and k_left must be >= 0, got {self.k_right}, {self.k_left}"
+            )
+
+    def step(self, pose: np.ndarray, d_right, d_left) -> np.ndarray:
+        """:func:`odometry_step` with this robot's wheelbase."""
+        return odometry_step(pose, d_right, d_left, self.wheelbase)
+
+    def covariance(self, pose: np.ndarray, covariance: np.ndarray, d_right, d_left) -> np.ndarray:
+        """:func:`propagate_covariance` with this robot's constants."""
+        return propagate_covariance(
+            pose, covariance, d_right, d_left, self.wheelbase, self.k_right, self.k_left
+        )
+
+    def wheels(self, v, omega, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`wheel_displacements` with this robot's wheelbase."""
+        return wheel_displacements(v, omega, dt, self.wheelbase)
+
+    def measure(self, rng: np.random.Generator, d_right, d_left) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`sample_wheel_slip` with this robot's constants."""
+        return sample_wheel_slip(rng, d_right, d_left, self.k_right, self.k_left)
+
+    def integrate(self, pose0: np.ndarray, d_right, d_left) -> np.ndarray:
+        """:func:`integrate_odometry` with this robot's wheelbase."""
+        return integrate_odometry(pose0, d_right, d_left, self.wheelbase)

@@ -1,0 +1,627 @@
+"""2-D worlds for the simulator, and their JSON file format.
+
+A world is a floor plan seen from above: walls, doors, coloured surfaces on walls,
+furniture boxes and labelled regions (rooms, corridors, ...).  Lengths are metres,
+angles degrees in the file (radians everywhere in the code), colours RGB in [0, 1].
+Heights matter only to the panoramic camera (and to the laser, which sees what crosses
+its scanning plane).
+
+File format (``"format": "fingerprint-slam-world/1"``), one JSON object::
+
+    {
+      "format": "fingerprint-slam-world/1",
+      "name": "office",                     # required
+      "description": "free text",
+      "wall_height": 2.5,                   # metres, default of every wall
+      "wall_rgb": [0.85, 0.85, 0.82],       # default wall colour
+      "floor_rgb": [0.45, 0.42, 0.40],
+      "ceiling_rgb": [0.95, 0.95, 0.95],    # null: no ceiling (outdoors), the sky is seen
+      "sky_rgb": [0.70, 0.80, 0.95],
+      "light_azimuth_deg": 30.0,            # direction the light comes from (world frame)
+      "walls": [
+        {"id": "outer", "polygon": [[0,0], [50,0], [50,25], [0,25], [0,0]]},
+        {"id": "w1", "polyline": [[2,11], [19,11]], "rgb": [..], "height": 2.5}
+      ],
+      "doors": [
+        {"id": "office-2", "from": [4,11], "to": [5,11], "state": "closed",
+         "rgb": [..], "height": 2.0, "swing": "left", "hinge": "from", "opening_deg": 45}
+      ],
+      "surfaces": [
+        {"id": "poster-1", "from": [8,11], "to": [9,11], "side": "left", "rgb": [..],
+         "bottom": 0.6, "top": 1.8}
+      ],
+      "furniture": [
+        {"id": "desk-1", "center": [3,15], "size": [1.6,0.8], "angle_deg": 0,
+         "height": 0.75, "rgb": [..]}
+      ],
+      "regions": [
+        {"id": "office-2", "kind": "room", "polygon": [[2,5], [10,5], [10,11], [2,11], [2,5]]}
+      ]
+    }
+
+Rules (each broken rule raises :class:`WorldFormatError` naming the element, e.g.
+``walls[3] ("w3")`` or ``doors["office-2"]``):
+
+* every object accepts only the keys above (an unknown key is refused, with the known ones);
+* a wall is a ``polyline`` (open, at least 2 points) or a ``polygon`` (closed: the last
+  point repeats the first, at least 3 distinct corners); region polygons are closed too;
+* a door (and a surface) lies on a wall: both of its end points on one straight edge of one
+  wall, within 1 cm; doors on one edge do not overlap; a door is at least 0.3 m wide;
+* door states: ``closed`` (the leaf fills the opening), ``open`` (the leaf stands at 90°
+  on the ``swing`` side, hinged at ``hinge``), ``partly-open-left`` / ``partly-open-right``
+  (the leaf stands at ``opening_deg``, default 45°, on the ``swing`` side; "left"/"right"
+  is the hinge side for a viewer on the other side facing the door), ``none`` (an empty
+  doorway).  ``swing`` is the side of the ``from`` → ``to`` line the door opens into:
+  ``left`` (counter-clockwise normal) or ``right``;
+* a surface is a flat coloured panel (poster, board) on the ``side`` face of its wall,
+  from ``bottom`` to ``top`` metres above the floor;
+* a furniture box is a rectangle of ``size`` (width along its own x, depth) rotated by
+  ``angle_deg`` about ``center``, ``height`` metres tall;
+* region kinds: room, corridor, hallway, crossing, outdoor; ids are unique within a kind of
+  element.
+
+The parsed world is a tree of frozen dataclasses (:class:`World`, :class:`Wall`,
+:class:`Door`, :class:`Surface`, :class:`Furniture`, :class:`Region`) holding tuples, no
+arrays; :func:`fingerprint_slam.sim.geometry.compile_world` turns it into arrays.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+__all__ = [
+    "BUILTIN_WORLDS",
+    "DOOR_STATES",
+    "FORMAT",
+    "REGION_KINDS",
+    "Door",
+    "Furniture",
+    "Region",
+    "Surface",
+    "Wall",
+    "World",
+    "WorldFormatError",
+    "load_world",
+    "parse_world",
+    "save_world",
+    "wall_edge_of",
+    "world_to_dict",
+]
+
+FORMAT = "fingerprint-slam-world/1"
+DOOR_STATES = ("closed", "open", "partly-open-left", "partly-open-right", "none")
+REGION_KINDS = ("room", "corridor", "hallway", "crossing", "outdoor")
+#: names of the worlds shipped in ``fingerprint_slam/sim/worlds/``
+BUILTIN_WORLDS = ("office", "symmetric", "campus")
+
+#: how far (metres) a door or surface end point may lie from its wall
+ON_WALL_TOLERANCE = 0.01
+MIN_DOOR_WIDTH = 0.3
+
+Point = tuple[float, float]
+RGB = tuple[float, float, float]
+
+
+class WorldFormatError(ValueError):
+    """A world file that breaks the format; the message names the element and the rule."""
+
+
+@dataclass(frozen=True)
+class Wall:
+    """A wall: a polyline of points (metres); ``closed`` when it is a polygon (the last
+    point then repeats the first).  rgb None means the world's wall colour; height None
+    the world's wall height."""
+
+    id: str
+    points: tuple[Point, ...]
+    closed: bool = False
+    rgb: RGB | None = None
+    height: float | None = None
+
+    def edges(self) -> tuple[tuple[Point, Point], ...]:
+        """The straight edges of the wall, in order."""
+        return tuple(zip(self.points[:-1], self.points[1:], strict=True))
+
+
+@dataclass(frozen=True)
+class Door:
+    """A door in a wall from ``start`` to ``end`` (metres): see the module doc for states."""
+
+    id: str
+    start: Point
+    end: Point
+    state: str = "closed"
+    rgb: RGB = (0.55, 0.35, 0.2)
+    height: float = 2.0
+    swing: str = "left"
+    hinge: str = "from"
+    opening_deg: float = 45.0
+
+    @property
+    def width(self) -> float:
+        """Width of the opening, metres."""
+        return math.dist(self.start, self.end)
+
+
+@dataclass(frozen=True)
+class Surface:
+    """A coloured panel on the ``side`` face of a wall, ``start``→``end`` (metres),
+    from ``bottom`` to ``top`` metres above the floor."""
+
+    id: str
+    start: Point
+    end: Point
+    rgb: RGB
+    side: str = "left"
+    bottom: float = 0.6
+    top: float = 1.8
+
+
+@dataclass(frozen=True)
+class Furniture:
+    """A box: rectangle of ``size`` (metres) centred at ``center``, turned by ``angle_deg``."""
+
+    id: str
+    center: Point
+    size: tuple[float, float]
+    rgb: RGB
+    angle_deg: float = 0.0
+    height: float = 0.75
+
+    def corners(self) -> tuple[Point, ...]:
+        """The four corners, counter-clockwise, metres."""
+        a = math.radians(self.angle_deg)
+        c, s = math.cos(a), math.sin(a)
+        hx, hy = 0.5 * self.size[0], 0.5 * self.size[1]
+        out = []
+        for u, v in ((-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy)):
+            out.append((self.center[0] + c * u - s * v, self.center[1] + s * u + c * v))
+        return tuple(out)
+
+
+@dataclass(frozen=True)
+class Region:
+    """A labelled area: ``id`` is the label (e.g. "office-3"), ``kind`` one of REGION_KINDS,
+    ``polygon`` closed (last point = first), metres."""
+
+    id: str
+    kind: str
+    polygon: tuple[Point, ...]
+
+
+@dataclass(frozen=True)
+class World:
+    """A parsed world (see the module doc for the meaning of each field)."""
+
+    name: str
+    walls: tuple[Wall, ...]
+    doors: tuple[Door, ...] = ()
+    surfaces: tuple[Surface, ...] = ()
+    furniture: tuple[Furniture, ...] = ()
+    regions: tuple[Region, ...] = ()
+    description: str = ""
+    wall_height: float = 2.5
+    wall_rgb: RGB = (0.85, 0.85, 0.82)
+    floor_rgb: RGB = (0.45, 0.42, 0.40)
+    ceiling_rgb: RGB | None = (0.95, 0.95, 0.95)
+    sky_rgb: RGB = (0.70, 0.80, 0.95)
+    light_azimuth_deg: float = 30.0
+
+    def region(self, label: str) -> Region:
+        """The region with this id."""
+        for region in self.regions:
+            if region.id == label:
+                return region
+        raise KeyError(f"world {self.name!r} has no region {label!r}")
+
+
+# ------------------------------------------------------------------------ parsing
+
+_TOP_KEYS = {
+    "format",
+    "name",
+    "description",
+    "wall_height",
+    "wall_rgb",
+    "floor_rgb",
+    "ceiling_rgb",
+    "sky_rgb",
+    "light_azimuth_deg",
+    "walls",
+    "doors",
+    "surfaces",
+    "furniture",
+    "regions",
+}
+_KEYS = {
+    "walls": {"id", "polyline", "polygon", "rgb", "height"},
+    "doors": {"id", "from", "to", "state", "rgb", "height", "swing", "hinge", "opening_deg"},
+    "surfaces": {"id", "from", "to", "side", "rgb", "bottom", "top"},
+    "furniture": {"id", "center", "size", "angle_deg", "height", "rgb"},
+    "regions": {"id", "kind", "polygon"},
+}
+
+
+def _name(kind: str, index: int, raw: Any) -> str:
+    if isinstance(raw, dict) and isinstance(raw.get("id"), str):
+        return f'{kind}["{raw["id"]}"]'
+    return f"{kind}[{index}]"
+
+
+def _fail(where: str, problem: str) -> WorldFormatError:
+    return WorldFormatError(f"{where}: {problem}")
+
+
+def _check_keys(where: str, raw: Any, known: set[str], required: tuple[str, ...]) -> None:
+    if not isinstance(raw, dict):
+        raise _fail(where, f"must be a JSON object, got {type(raw).__name__}")
+    for key in raw:
+        if key not in known:
+            raise _fail(where, f'unknown key "{key}" (known keys: {", ".join(sorted(known))})')
+    for key in required:
+        if key not in raw:
+            raise _fail(where, f'missing key "{key}"')
+
+
+def _number(where: str, key: str, value: Any, *, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise _fail(where, f'"{key}" must be a finite number, got {value!r}')
+    if positive and value <= 0:
+        raise _fail(where, f'"{key}" must be > 0, got {value!r}')
+    return float(value)
+
+
+def _point(where: str, key: str, value: Any) -> Point:
+    if not isinstance(value, list | tuple) or len(value) != 2:
+        raise _fail(where, f'"{key}" must be a point [x, y] in metres, got {value!r}')
+    return (_number(where, key, value[0]), _number(where, key, value[1]))
+
+
+def _points(where: str, key: str, value: Any) -> tuple[Point, ...]:
+    if not isinstance(value, list | tuple):
+        raise _fail(where, f'"{key}" must be a list of points, got {value!r}')
+    points = tuple(_point(where, f"{key}[{i}]", p) for i, p in enumerate(value))
+    for i in range(len(points) - 1):
+        if math.dist(points[i], points[i + 1]) < 1e-6:
+            raise _fail(where, f'"{key}" has a zero-length edge between points {i} and {i + 1}')
+    return points
+
+
+def _polygon(where: str, key: str, value: Any) -> tuple[Point, ...]:
+    points = _points(where, key, value)
+    if len(points) < 2 or math.dist(points[0], points[-1]) > 1e-9:
+        first = points[0] if points else None
+        last = points[-1] if points else None
+        raise _fail(
+            where,
+            f'unclosed polygon: "{key}" must end with its first point {first}, ends with {last}',
+        )
+    if len(set(points[:-1])) < 3:
+        raise _fail(where, f'"{key}" needs at least 3 distinct corners')
+    return points
+
+
+def _rgb(where: str, key: str, value: Any) -> RGB:
+    if not isinstance(value, list | tuple) or len(value) != 3:
+        raise _fail(where, f'"{key}" must be [r, g, b] in [0, 1], got {value!r}')
+    rgb = tuple(_number(where, key, c) for c in value)
+    if any(c < 0 or c > 1 for c in rgb):
+        raise _fail(where, f'"{key}" components must lie in [0, 1], got {value!r}')
+    return rgb  # type: ignore[return-value]
+
+
+def _choice(where: str, key: str, value: Any, allowed: tuple[str, ...]) -> str:
+    if value not in allowed:
+        raise _fail(where, f'"{key}" must be one of {", ".join(allowed)}, got {value!r}')
+    return value
+
+
+def _id(where: str, raw: dict, seen: set[str]) -> str:
+    value = raw.get("id")
+    if not isinstance(value, str) or not value:
+        raise _fail(where, f'"id" must be a non-empty string, got {value!r}')
+    if value in seen:
+        raise _fail(where, f'duplicate id "{value}"')
+    seen.add(value)
+    return value
+
+
+def wall_edge_of(
+    walls: tuple[Wall, ...], start: Point, end: Point
+) -> tuple[int, int, float, float] | None:
+    """(wall index, edge index, t0, t1) of the first wall edge that holds the line
+    start→end within ON_WALL_TOLERANCE metres (t0 <= t1 are positions along the edge in
+    [0, 1]), or None."""
+    for wi, wall in enumerate(walls):
+        for ei, (a, b) in enumerate(wall.edges()):
+            t0, d0 = _project(a, b, start)
+            t1, d1 = _project(a, b, end)
+            tol = ON_WALL_TOLERANCE / math.dist(a, b)
+            if max(d0, d1) <= ON_WALL_TOLERANCE and -tol <= min(t0, t1) <= max(t0, t1) <= 1 + tol:
+                return wi, ei, max(0.0, min(t0, t1)), min(1.0, max(t0, t1))
+    return None
+
+
+def _host_edge(where: str, walls: tuple[Wall, ...], start: Point, end: Point, what: str):
+    found = wall_edge_of(walls, start, end)
+    if found is None:
+        raise _fail(
+            where,
+            f"{what} not on a wall: no wall edge holds both {start} and {end} "
+            f"(within {ON_WALL_TOLERANCE} m)",
+        )
+    return found
+
+
+def _project(a: Point, b: Point, p: Point) -> tuple[float, float]:
+    ex, ey = b[0] - a[0], b[1] - a[1]
+    length2 = ex * ex + ey * ey
+    t = ((p[0] - a[0]) * ex + (p[1] - a[1]) * ey) / length2
+    qx, qy = a[0] + t * ex, a[1] + t * ey
+    return t, math.hypot(p[0] - qx, p[1] - qy)
+
+
+def parse_world(raw: Any) -> World:
+    """A :class:`World` from the decoded JSON object ``raw``; raises WorldFormatError."""
+    _check_keys("world", raw, _TOP_KEYS, ("name", "walls"))
+    if "format" in raw and raw["format"] != FORMAT:
+        raise _fail("world", f'"format" must be "{FORMAT}", got {raw["format"]!r}')
+    if not isinstance(raw["name"], str) or not raw["name"]:
+        raise _fail("world", f'"name" must be a non-empty string, got {raw["name"]!r}')
+    for kind in _KEYS:
+        if kind in raw and not isinstance(raw[kind], list):
+            raise _fail("world", f'"{kind}" must be a list, got {type(raw[kind]).__name__}')
+    top: dict[str, Any] = {"name": raw["name"]}
+    if "description" in raw:
+        if not isinstance(raw["description"], str):
+            raise _fail("world", '"description" must be a string')
+        top["description"] = raw["description"]
+    if "wall_height" in raw:
+        top["wall_height"] = _number("world", "wall_height", raw["wall_height"], positive=True)
+    for key in ("wall_rgb", "floor_rgb", "sky_rgb"):
+        if key in raw:
+            top[key] = _rgb("world", key, raw[key])
+    if "ceiling_rgb" in raw:
+        value = raw["ceiling_rgb"]
+        top["ceiling_rgb"] = None if value is None else _rgb("world", "ceiling_rgb", value)
+    if "light_azimuth_deg" in raw:
+        top["light_azimuth_deg"] = _number("world", "light_azimuth_deg", raw["light_azimuth_deg"])
+    wall_height = top.get("wall_height", 2.5)
+
+    walls = []
+    seen: set[str] = set()
+    for i, item in enumerate(raw["walls"]):
+        where = _name("walls", i, item)
+        _check_keys(where, item, _KEYS["walls"], ("id",))
+        wid = _id(where, item, seen)
+        if ("polyline" in item) == ("polygon" in item):
+            raise _fail(where, 'needs exactly one of "polyline" or "polygon"')
+        if "polygon" in item:
+            points, closed = _polygon(where, "polygon", item["polygon"]), True
+        else:
+            points, closed = _points(where, "polyline", item["polyline"]), False
+            if len(points) < 2:
+                raise _fail(where, '"polyline" needs at least 2 points')
+        rgb = _rgb(where, "rgb", item["rgb"]) if "rgb" in item else None
+        height = (
+            _number(where, "height", item["height"], positive=True) if "height" in item else None
+        )
+        walls.append(Wall(wid, points, closed, rgb, height))
+    walls_t = tuple(walls)
+
+    doors, used = [], {}
+    seen = set()
+    for i, item in enumerate(raw.get("doors", [])):
+        where = _name("doors", i, item)
+        _check_keys(where, item, _KEYS["doors"], ("id", "from", "to"))
+        did = _id(where, item, seen)
+        start, end = _point(where, "from", item["from"]), _point(where, "to", item["to"])
+        if math.dist(start, end) < MIN_DOOR_WIDTH:
+            raise _fail(
+                where, f"door narrower than {MIN_DOOR_WIDTH} m: {math.dist(start, end):.3f} m"
+            )
+        wi, ei, t0, t1 = _host_edge(where, walls_t, start, end, "door")
+        for other, (owi, oei, ot0, ot1) in used.items():
+            if (owi, oei) == (wi, ei) and t0 < ot1 and ot0 < t1:
+                raise _fail(where, f'overlaps door "{other}" on wall "{walls_t[wi].id}"')
+        used[did] = (wi, ei, t0, t1)
+        kw: dict[str, Any] = {}
+        if "state" in item:
+            kw["state"] = _choice(where, "state", item["state"], DOOR_STATES)
+        if "rgb" in item:
+            kw["rgb"] = _rgb(where, "rgb", item["rgb"])
+        if "height" in item:
+            kw["height"] = _number(where, "height", item["height"], positive=True)
+        if "swing" in item:
+            kw["swing"] = _choice(where, "swing", item["swing"], ("left", "right"))
+        if "hinge" in item:
+            kw["hinge"] = _choice(where, "hinge", item["hinge"], ("from", "to"))
+        if "opening_deg" in item:
+            kw["opening_deg"] = _number(where, "opening_deg", item["opening_deg"])
+            if not 0 < kw["opening_deg"] <= 180:
+                raise _fail(where, f'"opening_deg" must lie in (0, 180], got {kw["opening_deg"]}')
+        host_height = walls_t[wi].height or wall_height
+        if kw.get("height", Door.height) > host_height:
+            raise _fail(where, f"door is taller than its wall ({host_height} m)")
+        doors.append(Door(did, start, end, **kw))
+
+    surfaces = []
+    seen = set()
+    for i, item in enumerate(raw.get("surfaces", [])):
+        where = _name("surfaces", i, item)
+        _check_keys(where, item, _KEYS["surfaces"], ("id", "from", "to", "rgb"))
+        sid = _id(where, item, seen)
+        start, end = _point(where, "from", item["from"]), _point(where, "to", item["to"])
+        if math.dist(start, end) < 0.05:
+            raise _fail(where, "surface shorter than 0.05 m")
+        wi = _host_edge(where, walls_t, start, end, "surface")[0]
+        kw = {}
+        if "side" in item:
+            kw["side"] = _choice(where, "side", item["side"], ("left", "right"))
+        for key in ("bottom", "top"):
+            if key in item:
+                kw[key] = _number(where, key, item[key])
+        bottom, top_z = kw.get("bottom", Surface.bottom), kw.get("top", Surface.top)
+        host_height = walls_t[wi].height or wall_height
+        if not 0 <= bottom < top_z <= host_height:
+            raise _fail(
+                where,
+                f"needs 0 <= bottom < top <= wall height {host_height}, got {bottom}, {top_z}",
+            )
+        surfaces.append(Surface(sid, start, end, _rgb(where, "rgb", item["rgb"]), **kw))
+
+    furniture = []
+    seen = set()
+    for i, item in enumerate(raw.get("furniture", [])):
+        where = _name("furniture", i, item)
+        _check_keys(where, item, _KEYS["furniture"], ("id", "center", "size", "rgb"))
+        fid = _id(where, item, seen)
+        size = item["size"]
+        if not isinstance(size, list | tuple) or len(size) != 2:
+            raise _fail(where, f'"size" must be [width, depth] in metres, got {size!r}')
+        size_t = (
+            _number(where, "size", size[0], positive=True),
+            _number(where, "size", size[1], positive=True),
+        )
+        kw = {}
+        if "angle_deg" in item:
+            kw["angle_deg"] = _number(where, "angle_deg", item["angle_deg"])
+        if "height" in item:
+            kw["height"] = _number(where, "height", item["height"], positive=True)
+        furniture.append(
+            Furniture(
+                fid,
+                _point(where, "center", item["center"]),
+                size_t,
+                _rgb(where, "rgb", item["rgb"]),
+                **kw,
+            )
+        )
+
+    regions = []
+    seen = set()
+    for i, item in enumerate(raw.get("regions", [])):
+        where = _name("regions", i, item)
+        _check_keys(where, item, _KEYS["regions"], ("id", "kind", "polygon"))
+        rid = _id(where, item, seen)
+        kind = _choice(where, "kind", item["kind"], REGION_KINDS)
+        regions.append(Region(rid, kind, _polygon(where, "polygon", item["polygon"])))
+
+    return World(
+        walls=walls_t,
+        doors=tuple(doors),
+        surfaces=tuple(surfaces),
+        furniture=tuple(furniture),
+        regions=tuple(regions),
+        **top,
+    )
+
+
+def _list(point_seq) -> list:
+    return [list(p) for p in point_seq]
+
+
+def world_to_dict(world: World) -> dict:
+    """The JSON object of ``world`` (the inverse of :func:`parse_world`)."""
+    walls = []
+    for wall in world.walls:
+        item: dict[str, Any] = {
+            "id": wall.id,
+            ("polygon" if wall.closed else "polyline"): _list(wall.points),
+        }
+        if wall.rgb is not None:
+            item["rgb"] = list(wall.rgb)
+        if wall.height is not None:
+            item["height"] = wall.height
+        walls.append(item)
+    doors = [
+        {
+            "id": d.id,
+            "from": list(d.start),
+            "to": list(d.end),
+            "state": d.state,
+            "rgb": list(d.rgb),
+            "height": d.height,
+            "swing": d.swing,
+            "hinge": d.hinge,
+            "opening_deg": d.opening_deg,
+        }
+        for d in world.doors
+    ]
+    surfaces = [
+        {
+            "id": s.id,
+            "from": list(s.start),
+            "to": list(s.end),
+            "side": s.side,
+            "rgb": list(s.rgb),
+            "bottom": s.bottom,
+            "top": s.top,
+        }
+        for s in world.surfaces
+    ]
+    furniture = [
+        {
+            "id": f.id,
+            "center": list(f.center),
+            "size": list(f.size),
+            "angle_deg": f.angle_deg,
+            "height": f.height,
+            "rgb": list(f.rgb),
+        }
+        for f in world.furniture
+    ]
+    regions = [{"id": r.id, "kind": r.kind, "polygon": _list(r.polygon)} for r in world.regions]
+    return {
+        "format": FORMAT,
+        "name": world.name,
+        "description": world.description,
+        "wall_height": world.wall_height,
+        "wall_rgb": list(world.wall_rgb),
+        "floor_rgb": list(world.floor_rgb),
+        "ceiling_rgb": None if world.ceiling_rgb is None else list(world.ceiling_rgb),
+        "sky_rgb": list(world.sky_rgb),
+        "light_azimuth_deg": world.light_azimuth_deg,
+        "walls": walls,
+        "doors": doors,
+        "surfaces": surfaces,
+        "furniture": furniture,
+        "regions": regions,
+    }
+
+
+def load_world(source: str | Path) -> World:
+    """A world from a JSON file path, or a built-in world by name (see BUILTIN_WORLDS).
+
+    Errors: WorldFormatError for a malformed world or invalid JSON (with its line),
+    FileNotFoundError for a missing file.
+    """
+    if isinstance(source, str) and source in BUILTIN_WORLDS:
+        text = (
+            resources.files("fingerprint_slam.sim").joinpath("worlds", f"{source}.json").read_text()
+        )
+        origin = f"built-in world {source!r}"
+    else:
+        path = Path(source)
+        text = path.read_text()
+        origin = str(path)
+    try:
+        raw = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise WorldFormatError(f"{origin}: invalid JSON at line {err.lineno}: {err.msg}") from None
+    try:
+        return parse_world(raw)
+    except WorldFormatError as err:
+        raise WorldFormatError(f"{origin}: {err}") from None
+
+
+def save_world(world: World, path: str | Path) -> None:
+    """Write ``world`` as JSON to ``path`` atomically (the old file survives a failure)."""
+    from fingerprint_slam.io.atomic import atomic_write_text
+
+    atomic_write_text(path, json.dumps(world_to_dict(world), indent=1) + "\n")
