@@ -115,4 +115,5 @@ def plot_fused_posterior(
         ax.set_title(f"argmax Dir={best['Dir']:.0f}°, Prox={best['Prox']}")
         ax.set_xlabel("Dir (degrees)")
         ax.set_ylabel("Prox")
+    axes[0].figure.tight_layout()
     return axes[0].figure

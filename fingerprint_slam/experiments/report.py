@@ -12,13 +12,16 @@ import csv
 import io
 import json
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from fingerprint_slam.io.atomic import atomic_write_text
+import numpy as np
 
-__all__ = ["ResultTable", "markdown_table", "write_result"]
+from fingerprint_slam.io.atomic import atomic_write_bytes, atomic_write_text
+
+__all__ = ["ResultTable", "markdown_table", "plot_confusion", "write_result"]
 
 
 @dataclass(frozen=True)
@@ -33,6 +36,8 @@ class ResultTable:
     protocol: str
     headline: dict[str, Any] = field(default_factory=dict)
     notes: str = ""
+    #: draws the table's figure (a matplotlib Figure), written as NAME.png
+    plot: Callable[[], Any] | None = field(default=None, compare=False)
 
 
 def _cell(value: Any) -> str:
@@ -50,8 +55,33 @@ def markdown_table(header: tuple[str, ...], rows: tuple[tuple[Any, ...], ...]) -
     return "\n".join(lines)
 
 
+def plot_confusion(matrix: np.ndarray, labels: Sequence[str], title: str = "", ax=None):
+    """A confusion matrix as a heat map: rows the observed situation, columns the recognised
+    one, each cell its percentage; returns the figure."""
+    import matplotlib.pyplot as plt
+
+    m = np.asarray(matrix, dtype=float)
+    if ax is None:
+        _, ax = plt.subplots(figsize=(1.0 + 0.7 * len(labels), 0.8 + 0.6 * len(labels)))
+    ax.imshow(m, cmap="Blues", vmin=0.0, vmax=1.0)
+    for i in range(m.shape[0]):
+        for j in range(m.shape[1]):
+            if m[i, j] > 0:
+                ax.text(j, i, f"{100 * m[i, j]:.0f}", ha="center", va="center",
+                        color="white" if m[i, j] > 0.6 else "black", fontsize=8)
+    ax.set_xticks(range(len(labels)), labels)
+    ax.set_yticks(range(len(labels)), labels)
+    ax.set_xlabel("recognised")
+    ax.set_ylabel("observed")
+    if title:
+        ax.set_title(title)
+    ax.figure.tight_layout()
+    return ax.figure
+
+
 def write_result(table: ResultTable, out: str | Path) -> dict[str, Path]:
-    """Write ``NAME.md``, ``NAME.csv`` and ``NAME.json`` under ``out``; returns their paths."""
+    """Write ``NAME.md``, ``NAME.csv``, ``NAME.json`` (and ``NAME.png`` when the table has a
+    figure) under ``out``; returns their paths."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     md = [f"# {table.title}", "", markdown_table(table.header, table.rows), ""]
@@ -72,4 +102,16 @@ def write_result(table: ResultTable, out: str | Path) -> dict[str, Path]:
     atomic_write_text(paths["md"], "\n".join(md))
     atomic_write_text(paths["csv"], buf.getvalue())
     atomic_write_text(paths["json"], json.dumps(payload, indent=2, sort_keys=False) + "\n")
+    if table.plot is not None:
+        import matplotlib
+
+        matplotlib.use("Agg", force=False)
+        import matplotlib.pyplot as plt
+
+        figure = table.plot()
+        png = io.BytesIO()
+        figure.savefig(png, format="png", dpi=110)
+        plt.close(figure)
+        paths["png"] = out / f"{table.name}.png"
+        atomic_write_bytes(paths["png"], png.getvalue())
     return paths

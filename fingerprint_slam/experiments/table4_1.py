@@ -107,6 +107,19 @@ def run(seed: int = 0, quick: bool = False, trials: int | None = None) -> Result
         f"classification by P(Loc | VE) of the Fig. 4.4 program; {trials} independent trial(s) "
         f"of {places * views} observations per cell; seed {seed}."
     )
+    def plot():
+        import matplotlib.pyplot as plt
+
+        fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.2))
+        for k in ks:
+            a.plot(ns, [100 * rates[str(k)][str(n)] for n in ns], marker="o", label=f"k = {k}")
+            b.plot(ns, [mean_rank[str(k)][str(n)] for n in ns], marker="o", label=f"k = {k}")
+        a.set(xlabel="N (feature occurrences)", ylabel="right classifications (%)")
+        b.set(xlabel="N (feature occurrences)", ylabel="mean rank")
+        a.legend()
+        fig.tight_layout()
+        return fig
+
     return ResultTable(
         name="table4.1",
         title="Table 4.1 — Bayesian localization with angle mixtures (synthetic places)",
@@ -116,4 +129,5 @@ def run(seed: int = 0, quick: bool = False, trials: int | None = None) -> Result
         protocol=protocol,
         headline={"rates": rates, "mean_rank": mean_rank, "held_out_rates": held_out,
                   "thesis_ranges": {str(k): list(v) for k, v in THESIS_RANGES.items()}},
+        plot=plot,
     )

@@ -18,7 +18,7 @@ from collections.abc import Callable
 import numpy as np
 from tqdm.auto import tqdm
 
-from fingerprint_slam.experiments.report import ResultTable
+from fingerprint_slam.experiments.report import ResultTable, plot_confusion
 from fingerprint_slam.experiments.scenes import door_observation, structure_observation
 from programs.structure import DOORS, STRUCTURES, observation_names, structure
 
@@ -100,6 +100,8 @@ def _confusion_table(name, title, states, observe, seed, train, test, protocol) 
         protocol=protocol.format(train=train, test=test, seed=seed),
         headline={"average": average, "confusion": m.tolist(), "states": list(states),
                   "thesis_average": THESIS[name]},
+        plot=lambda: plot_confusion(m, [SYMBOLS[s] for s in states],
+                                    f"{title.split(' — ')[0]}: {100 * average:.1f}% average"),
     )
 
 
