@@ -49,7 +49,10 @@ def test_confusion_matrix_by_hand() -> None:
 
 def test_run_experiment_writes_markdown_csv_json(tmp_path) -> None:
     paths = run_experiment("table5.2", seed=3, out=tmp_path, quick=True)
-    assert {p.name for p in paths.values()} == {"table5.2.md", "table5.2.csv", "table5.2.json"}
+    assert {p.name for p in paths.values()} == {
+        "table5.2.md", "table5.2.csv", "table5.2.json", "table5.2.png"
+    }
+    assert paths["png"].read_bytes().startswith(b"\x89PNG")
     payload = json.loads(paths["json"].read_text())
     assert set(payload) >= {"average", "confusion", "protocol"}
     assert len(payload["confusion"]) == len(DOORS)
