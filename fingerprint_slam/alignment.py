@@ -36,9 +36,11 @@ __all__ = [
     "Ranking",
     "best_rotation",
     "best_rotation_arrays",
+    "best_rotation_host",
     "encode_references",
     "global_alignment",
     "heading_offset",
+    "resolve_backend",
     "top_k",
 ]
 
@@ -126,7 +128,8 @@ def _as_observed(observed, cost: CostModel) -> EncodedFingerprint:
     return cost.encode(observed)
 
 
-def _backend(backend: str | None) -> str:
+def resolve_backend(backend: str | None) -> str:
+    """The kernel to run: ``backend`` if given, else numba on a CPU and JAX elsewhere."""
     if backend is None:
         return "numba" if jax.default_backend() == "cpu" else "jax"
     if backend not in _BACKENDS:
@@ -190,7 +193,7 @@ _best_rotation_jit = jax.jit(best_rotation_arrays, static_argnames="n_rotations"
 # --- numba -------------------------------------------------------------------------------
 
 
-def _numba_inputs(observed: EncodedFingerprint, references: EncodedReferences, cost: CostModel):
+def _numba_inputs(observed: EncodedFingerprint, references: EncodedReferences, matrix):
     m = int(observed.length)
     symbols, compact = np.unique(observed.codes[:m], return_inverse=True)
     return (
@@ -202,7 +205,7 @@ def _numba_inputs(observed: EncodedFingerprint, references: EncodedReferences, c
         np.ascontiguousarray(references.weight, np.float64),
         np.ascontiguousarray(references.gap, np.float64),
         np.ascontiguousarray(references.length, np.int64),
-        cost.matrix(),
+        np.ascontiguousarray(matrix, np.float64),
     )
 
 
@@ -211,10 +214,39 @@ def _lanes(n_ref: int) -> int:
     return min(_LANES, max(8, -(-n_ref // 8) * 8))
 
 
-def _best_rotation_numba(observed, references, cost, n_rot):
-    args = _numba_inputs(observed, references, cost)
+def _best_rotation_numba(observed, references, matrix, n_rot):
+    args = _numba_inputs(observed, references, matrix)
     n_ref = references.codes.shape[0]
     return _align_numba.best_rotation_kernel(*args, n_rot, _lanes(n_ref))
+
+
+def best_rotation_host(
+    observed: EncodedFingerprint, references: EncodedReferences, matrix: np.ndarray
+) -> jax.Array:
+    """min_r GA(roll(a, r), b) for every b, by the numba kernel called from JAX.
+
+    The same costs as :func:`best_rotation_arrays` (float, shape (R,)), usable inside
+    ``jit`` and ``vmap`` through ``jax.pure_callback``: on a CPU it is the fast path for
+    code that must stay jittable.  ``references`` and ``matrix`` are host constants.
+    """
+    refs = EncodedReferences(*(np.asarray(x) for x in references))
+    matrix = np.asarray(matrix, np.float64)
+    dtype = jnp.result_type(float)
+    n_ref = refs.codes.shape[0]
+
+    def host(codes, weight, gap, length):
+        codes, weight, gap, length = (np.asarray(x) for x in (codes, weight, gap, length))
+        batch = length.shape  # leading axes added by vmap
+        flat = [x.reshape(-1, codes.shape[-1]) for x in (codes, weight, gap)]
+        out = np.empty((int(np.prod(batch, dtype=int)), n_ref), dtype)
+        for row, n in enumerate(length.reshape(-1)):
+            one = EncodedFingerprint(flat[0][row], flat[1][row], flat[2][row], n)
+            out[row] = _best_rotation_numba(one, refs, matrix, int(n))[0]
+        return out.reshape(*batch, n_ref)
+
+    codes, weight, gap, length = (jnp.asarray(x) for x in observed)
+    shape = jax.ShapeDtypeStruct((*length.shape, n_ref), dtype)
+    return jax.pure_callback(host, shape, codes, weight, gap, length, vmap_method="broadcast_all")
 
 
 # --- public API --------------------------------------------------------------------------
@@ -223,8 +255,8 @@ def _best_rotation_numba(observed, references, cost, n_rot):
 def _rotations(observed, references, cost, n_rot, backend):
     a = _as_observed(observed, cost)
     refs = _as_references(references, cost)
-    if _backend(backend) == "numba":
-        costs, shifts = _best_rotation_numba(a, refs, cost, n_rot or int(a.length))
+    if resolve_backend(backend) == "numba":
+        costs, shifts = _best_rotation_numba(a, refs, cost.matrix(), n_rot or int(a.length))
         return costs, shifts.astype(np.int64)
     costs, shifts = _best_rotation_jit(a, refs, cost.matrix(), n_rotations=n_rot)
     return np.asarray(costs, np.float64), np.asarray(shifts, np.int64)
@@ -288,7 +320,7 @@ def top_k(
     if not 1 <= int(k) <= n_ref:
         raise DomainError(f"top_k: k = {k} must be between 1 and the {n_ref} references")
     k = int(k)
-    if _backend(backend) == "jax" or not prune:
+    if resolve_backend(backend) == "jax" or not prune:
         costs, shifts = _rotations(a, refs, cost, None, backend)
         order = np.lexsort((np.arange(n_ref), costs))[:k]
         return Ranking(order, costs[order], shifts[order])
@@ -300,7 +332,8 @@ def _subset(refs: EncodedReferences, index: np.ndarray) -> EncodedReferences:
 
 
 def _pruned_top_k(a: EncodedFingerprint, refs: EncodedReferences, k: int, cost: CostModel):
-    args = _numba_inputs(a, refs, cost)
+    matrix = cost.matrix()
+    args = _numba_inputs(a, refs, matrix)
     n_ref = refs.codes.shape[0]
     n_rot = int(a.length)
     bounds = _align_numba.doubled_lower_bound_kernel(*args, _lanes(n_ref))
@@ -308,14 +341,14 @@ def _pruned_top_k(a: EncodedFingerprint, refs: EncodedReferences, k: int, cost: 
     # the references with the smallest bounds give a first k-th best cost; every reference
     # whose bound exceeds it is out, the rest is evaluated in one more call
     first = order[: max(4 * k, 2 * _LANES)]
-    costs, shifts = _best_rotation_numba(a, _subset(refs, first), cost, n_rot)
+    costs, shifts = _best_rotation_numba(a, _subset(refs, first), matrix, n_rot)
     index = first
     if len(first) < n_ref:
         kth = np.partition(costs, k - 1)[k - 1]
         rest = order[len(first) :]
         rest = rest[bounds[rest] <= kth]
         if len(rest):
-            more_costs, more_shifts = _best_rotation_numba(a, _subset(refs, rest), cost, n_rot)
+            more_costs, more_shifts = _best_rotation_numba(a, _subset(refs, rest), matrix, n_rot)
             index = np.concatenate([first, rest])
             costs = np.concatenate([costs, more_costs])
             shifts = np.concatenate([shifts, more_shifts])

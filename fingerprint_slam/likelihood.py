@@ -23,7 +23,9 @@ from fingerprint_slam.alignment import (
     EncodedReferences,
     best_rotation,
     best_rotation_arrays,
+    best_rotation_host,
     encode_references,
+    resolve_backend,
 )
 from fingerprint_slam.cost import CostModel, EncodedFingerprint
 from fingerprint_slam.fingerprint import Fingerprint
@@ -55,13 +57,18 @@ def fingerprint_encoder(
 
 
 def alignment_log_likelihood(
-    references: Sequence[Fingerprint] | EncodedReferences, cost: CostModel
+    references: Sequence[Fingerprint] | EncodedReferences,
+    cost: CostModel,
+    *,
+    backend: str | None = None,
 ) -> Callable[[EncodedFingerprint, jax.Array], jax.Array]:
     """The JAX function log P(Fp | loc) = −log(1 + min_r GA(roll(Fp, r), fp_loc)).
 
     Called as ``fn(encoded_fingerprint, loc)`` with ``loc`` an integer array of location
     indices (the rows of ``references``) of any shape; returns the log-likelihoods of that
-    shape.  Jittable and vmappable (the JAX alignment kernel).
+    shape.  Jittable and vmappable with either backend: ``"jax"`` runs the JAX kernel (the
+    accelerator path), ``"numba"`` the CPU kernel through ``jax.pure_callback`` (about ten
+    times faster on a CPU); ``None`` picks numba when JAX's default backend is the CPU.
     """
     refs = (
         references
@@ -69,9 +76,13 @@ def alignment_log_likelihood(
         else encode_references(list(references), cost)
     )
     matrix = cost.matrix()
+    use_numba = resolve_backend(backend) == "numba"
 
     def log_likelihood(observed: EncodedFingerprint, loc: jax.Array) -> jax.Array:
-        costs, _ = best_rotation_arrays(observed, refs, matrix)
+        if use_numba:
+            costs = best_rotation_host(observed, refs, matrix)
+        else:
+            costs, _ = best_rotation_arrays(observed, refs, matrix)
         return -jnp.log1p(costs)[jnp.asarray(loc)]
 
     return log_likelihood
@@ -81,16 +92,18 @@ def alignment_likelihood(
     references: Sequence[Fingerprint] | EncodedReferences,
     cost: CostModel,
     *,
+    backend: str | None = None,
     name: str = "1/(GA+1)",
 ):
     """The term P(Fp | Loc) = 1 / (GA(Fp, fp_loc) + 1) of Fig. 4.14 as a ``bp.Functional``.
 
     Location index k of the Discrete variable ``Loc`` is ``references[k]``; the observed
-    fingerprint enters encoded by :func:`fingerprint_encoder` with the same ``cost``.
+    fingerprint enters encoded by :func:`fingerprint_encoder` with the same ``cost``;
+    ``backend`` as in :func:`alignment_log_likelihood`.
     """
     from bayesprog import Functional  # the engine is needed only by this constructor
 
-    return Functional(alignment_log_likelihood(references, cost), name=name)
+    return Functional(alignment_log_likelihood(references, cost, backend=backend), name=name)
 
 
 def matching_probability(

@@ -40,8 +40,12 @@ def direct_log_likelihood(observed: Fingerprint) -> np.ndarray:
     return -np.log1p(costs)
 
 
-def test_log_likelihood_function_equals_the_direct_computation_for_any_loc_shape():
-    fn = jax.jit(alignment_log_likelihood(references(), MODEL))
+BACKENDS = ["numba", "jax"]
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_log_likelihood_function_equals_the_direct_computation_for_any_loc_shape(backend):
+    fn = jax.jit(alignment_log_likelihood(references(), MODEL, backend=backend))
     observed = observation("fnABcv", 0)
     encoded = fingerprint_encoder(MODEL)(observed)
     expected = direct_log_likelihood(observed)
@@ -51,8 +55,9 @@ def test_log_likelihood_function_equals_the_direct_computation_for_any_loc_shape
     np.testing.assert_allclose(fn(encoded, jnp.array([3, 0])), expected[[3, 0]], atol=1e-12)
 
 
-def test_log_likelihood_vmaps_over_padded_observations_of_different_lengths():
-    fn = alignment_log_likelihood(references(), MODEL)
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_log_likelihood_vmaps_over_padded_observations_of_different_lengths(backend):
+    fn = alignment_log_likelihood(references(), MODEL, backend=backend)
     encode = fingerprint_encoder(MODEL, size=12)
     observed = [observation(t, k) for k, t in enumerate(("fnABcv", "c", "vvccABn", "nnnnnnnnnncA"))]
     batch = jax.tree.map(lambda *xs: np.stack(xs), *(encode(o) for o in observed))
@@ -61,20 +66,31 @@ def test_log_likelihood_vmaps_over_padded_observations_of_different_lengths():
     np.testing.assert_allclose(out, expected, rtol=0, atol=1e-12)
 
 
-def fusion_program():
+def test_numba_callback_keeps_the_axes_of_nested_batches():
+    fn = alignment_log_likelihood(references(), MODEL, backend="numba")
+    encode = fingerprint_encoder(MODEL, size=12)
+    observed = [observation(t, k) for k, t in enumerate(("fnABcv", "c", "vvccABn", "nnnnnnnnnncA"))]
+    grid = jax.tree.map(
+        lambda *xs: np.stack(xs).reshape(2, 2, *xs[0].shape), *map(encode, observed)
+    )
+    nested = jax.vmap(jax.vmap(fn, in_axes=(0, None)), in_axes=(0, None))
+    out = nested(grid, jnp.arange(len(REFS)))
+    expected = np.stack([direct_log_likelihood(o) for o in observed]).reshape(2, 2, -1)
+    np.testing.assert_allclose(out, expected, rtol=0, atol=1e-12)
+
+
+def fusion_program(backend):
     loc = bp.Discrete("Loc", [f"place-{k}" for k in range(len(REFS))])
     fp = bp.Observation("Fp", encode=fingerprint_encoder(MODEL, size=30))
+    term = alignment_likelihood(references(), MODEL, backend=backend)
     return bp.Program(
-        [loc, fp],
-        [
-            bp.P(loc, form=bp.Uniform()),
-            bp.P(fp, given=loc, form=alignment_likelihood(references(), MODEL)),
-        ],
+        [loc, fp], [bp.P(loc, form=bp.Uniform()), bp.P(fp, given=loc, form=term)]
     ), loc
 
 
-def test_engine_posterior_over_locations_is_normalised_one_over_ga_plus_one():
-    program, loc = fusion_program()
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_engine_posterior_over_locations_is_normalised_one_over_ga_plus_one(backend):
+    program, loc = fusion_program(backend)
     question = program.ask(searched=loc, known="Fp")
     for seed, text in enumerate(("fnABcv", "ccvv", "BnvBccEcIfvnvcvfnvvncvnncv")):
         observed = observation(text, seed)
