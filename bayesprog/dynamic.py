@@ -26,6 +26,7 @@ transition and observation pytrees and are ``jit``-compiled at the boundary by
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import partial
 from typing import Any, NamedTuple
@@ -35,8 +36,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from bayesprog.errors import DomainError, ZeroEvidenceError
-from bayesprog.observations import ObservationModel, TableObservation
-from bayesprog.transitions import DenseTransition, SparseTransition, Transition
+from bayesprog.observations import LogLikelihoodObservation, ObservationModel, TableObservation
+from bayesprog.transitions import DenseTransition, SparseTransition, Transition, as_transition
 
 __all__ = [
     "BayesFilter",
@@ -308,6 +309,61 @@ class BayesFilter:
         return cls(transition, observation, prior=pomdp.start, states=pomdp.states,
                    actions=pomdp.actions)
 
+    @classmethod
+    def from_program(
+        cls,
+        state,
+        transition,
+        observations,
+        *,
+        prior=None,
+        actions: Sequence | None = None,
+        variables: Sequence = (),
+    ) -> BayesFilter:
+        """The filter of ``P(S_0) Π_t P(S_t | S_{t-1} A_t) Π_k P(O^k_t | S_t ...)``.
+
+        ``state`` is the Discrete state variable; ``transition`` anything
+        :func:`~bayesprog.transitions.as_transition` accepts (a dense ``T[a, s, s']``, a
+        networkx graph or mapping action -> graph, scipy matrices, a transition object);
+        ``observations`` the observation terms ``bp.P(O, given=state, form=...)``, written
+        with any form of the engine (Table, Gaussian, Functional, a sub-program...).  They
+        are compiled once into the question ``P(S | O...)`` of the program
+        ``[P(S, Uniform), *observations]``, whose ``log_joint`` (minus the uniform
+        ``log 1/|S|``) is ``log Π_k P(o^k | s)``; a step's observation is then the dict of
+        Known values ``{"O": value, ...}``.  ``prior`` is a probability vector, a term
+        ``bp.P(state, form=...)`` (answered by the engine) or ``None`` (uniform);
+        ``variables`` lists variables that the terms name by string only.
+        """
+        from bayesprog.description import P, Program
+        from bayesprog.forms import Uniform
+
+        terms = list(observations)
+        if not terms:
+            raise DomainError("a dynamic program needs at least one observation term "
+                              "(use a TableObservation of ones for a pure prediction model)")
+        declared = {state.name: state}
+        for v in (*variables, *(v for t in terms for v in getattr(t, "declared", ()))):
+            declared.setdefault(v.name, v)
+        program = Program(list(declared.values()), [P(state, form=Uniform()), *terms])
+        observed = [n for t in terms for n in t.left]
+        question = program.ask(searched=state, known=observed)
+        n = state.size
+        log_n = float(np.log(n))
+
+        def log_likelihood(thetas, encoded):
+            # P(S) Uniform contributes log 1/|S| to every entry: add it back.
+            return question.log_joint_impl(thetas, encoded) + log_n
+
+        observation = LogLikelihoodObservation(log_likelihood, question.thetas, n,
+                                               question.encode_known)
+        if prior is not None and hasattr(prior, "form") and hasattr(prior, "left"):
+            prior_program = Program([state], [prior])
+            prior = np.asarray(prior_program.ask(searched=state)({}).probs, dtype=float)
+        if actions is None:
+            actions = _graph_action_names(transition)
+        return cls(as_transition(transition), observation, prior=prior,
+                   states=tuple(state.axis_values), actions=actions)
+
     # ----------------------------------------------------------------- one step
 
     @property
@@ -484,8 +540,7 @@ class BayesFilter:
     def _raise_bad_step(self, status: int, sequence: int | None, t: int, action, observation):
         where = f"step {t}" if sequence is None else f"sequence {sequence}, step {t}"
         a = "none" if action is None else repr(self.actions[self._action(action)])
-        o = ("none" if observation is None
-             else self.observation.describe(self.observation.encode(observation)))
+        o = "none" if observation is None else self.observation.describe(observation)
         if status == _NOT_FINITE:
             raise DomainError(f"{where} (action {a}, observation {o}): the observation model "
                               "gave a non-finite likelihood")
@@ -493,6 +548,17 @@ class BayesFilter:
             f"{where} (action {a}, observation {o}): the observation has probability zero "
             "given the belief and the action, P(o | a, belief) = 0",
             terms=(where, f"action {a}", f"observation {o}"))
+
+
+def _graph_action_names(transition) -> tuple | None:
+    """The action names of a transition given as networkx graph(s), as from_networkx names them."""
+    import networkx as nx
+
+    if isinstance(transition, nx.Graph):
+        return ("move",)
+    if isinstance(transition, dict) and all(isinstance(g, nx.Graph) for g in transition.values()):
+        return tuple(transition)
+    return None
 
 
 class _Sequence(NamedTuple):

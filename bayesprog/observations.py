@@ -7,7 +7,7 @@ An observation model is a JAX pytree with
   observation; ``lik`` is a probability-like vector, ``log_scale`` a scalar, so that a
   model working in log space hands over ``lik = exp(ℓ - max ℓ)`` without underflow);
 * ``encode(value)`` (plain Python, outside ``jit``): the user's observation -> a pytree of
-  arrays, and ``describe(encoded)`` a short text for error messages.
+  arrays, and ``describe(value)`` a short text naming it in error messages.
 
 :class:`TableObservation` is the POMDP observation function ``O[a, s', o]``;
 :class:`LogLikelihoodObservation` wraps any jittable log-likelihood, which is how the
@@ -87,8 +87,8 @@ class TableObservation:
             return np.asarray(value, dtype=np.int32)
         raise DomainError(f"an observation must be an index or a name, got {value!r}")
 
-    def describe(self, encoded: Any) -> str:
-        o = int(np.asarray(encoded))
+    def describe(self, value: Any) -> str:
+        o = int(self.encode(value))
         return repr(self.names[o]) if self.names is not None else str(o)
 
 
@@ -122,10 +122,9 @@ class LogLikelihoodObservation:
         encoded = self.encoder(value) if self.encoder is not None else np.asarray(value)
         return jax.tree_util.tree_map(np.asarray, encoded)
 
-    def describe(self, encoded: Any) -> str:
-        leaves = jax.tree_util.tree_leaves(encoded)
-        text = ", ".join(np.array2string(np.asarray(x), threshold=6) for x in leaves)
-        return f"<{text}>"
+    def describe(self, value: Any) -> str:
+        text = repr(value)
+        return text if len(text) <= 80 else text[:77] + "..."
 
 
 ObservationModel = TableObservation | LogLikelihoodObservation

@@ -29,7 +29,7 @@ import numpy as np
 
 from bayesprog.errors import DataError, DomainError
 
-__all__ = ["DenseTransition", "SparseTransition", "Transition"]
+__all__ = ["DenseTransition", "SparseTransition", "Transition", "as_transition"]
 
 # Relative cost of one coordinate-remainder edge (gather + segment_sum) against one ELL
 # slot (a fused 1-D gather), measured at 100,000 nodes.
@@ -315,6 +315,29 @@ class SparseTransition:
 
 
 Transition = DenseTransition | SparseTransition
+
+
+def as_transition(spec, *, tolerance: float = 1e-6) -> Transition:
+    """A transition from any of its accepted descriptions.
+
+    A :class:`DenseTransition` / :class:`SparseTransition` as is; a networkx graph or a
+    mapping action -> graph (:meth:`SparseTransition.from_networkx`, weight ``"weight"``);
+    a scipy.sparse matrix or a list of them (:meth:`SparseTransition.from_scipy`); an
+    array ``T[a, s, s']`` or ``T[s, s']`` (:meth:`DenseTransition.from_array`).
+    """
+    import networkx as nx
+    import scipy.sparse as sp
+
+    if isinstance(spec, (DenseTransition, SparseTransition)):
+        return spec
+    if isinstance(spec, nx.Graph) or (
+            isinstance(spec, Mapping) and spec
+            and all(isinstance(g, nx.Graph) for g in spec.values())):
+        return SparseTransition.from_networkx(spec)
+    if sp.issparse(spec) or (isinstance(spec, (list, tuple)) and spec
+                             and all(sp.issparse(m) for m in spec)):
+        return SparseTransition.from_scipy(spec, tolerance=tolerance)
+    return DenseTransition.from_array(spec, tolerance=tolerance)
 
 
 def _normalised_edges(
