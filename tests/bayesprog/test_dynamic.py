@@ -216,7 +216,8 @@ def robot():
                                  prior=bp.P(place, form=bp.Table(probs=[0.5, 0.3, 0.2])))
 
     def lik(obs):
-        return norm.pdf(obs["Range"], means, stds) * colours[:, ["red", "blue"].index(obs["Colour"])]
+        column = ["red", "blue"].index(obs["Colour"])
+        return norm.pdf(obs["Range"], means, stds) * colours[:, column]
 
     return f, T, lik
 
@@ -341,7 +342,7 @@ def test_sparse_builder_errors():
         SparseTransition.from_edges(3, [([0, 0], [1, 2], [1.0, -1.0])])
     with pytest.raises(DomainError, match=r"dst indices of action 1 must be integers in \[0, 3\)"):
         SparseTransition.from_edges(3, [([0], [1], [1.0]), ([0], [3], [1.0])])
-    with pytest.raises(DataError, match="out-weights of node 0 under action 0 sum to 0.5"):
+    with pytest.raises(DataError, match=r"out-weights of node 0 under action 0 sum to 0\.5"):
         SparseTransition.from_edges(2, [([0, 1], [1, 0], [0.5, 1.0])], normalize=False)
     g = nx.path_graph(3)
     g.edges[0, 1]["weight"] = "heavy"
@@ -361,7 +362,7 @@ def test_filter_input_errors():
     f = BayesFilter.from_pomdp(tiger)
     with pytest.raises(DomainError, match=r"belief must be a vector of 2 probabilities"):
         f.step([1.0], "listen", "tiger-left")
-    with pytest.raises(DomainError, match="belief sums to 0.9"):
+    with pytest.raises(DomainError, match=r"belief sums to 0\.9"):
         f.step([0.5, 0.4], "listen", "tiger-left")
     with pytest.raises(DomainError, match="finite and non-negative"):
         f.step([np.nan, 1.0], "listen", "tiger-left")
@@ -388,9 +389,9 @@ def test_filter_input_errors():
 def test_non_finite_likelihood_is_not_a_zero_evidence():
     model = LogLikelihoodObservation(lambda params, x: jnp.full(2, jnp.nan) * x, None, 2)
     f = BayesFilter(DenseTransition.from_array(np.eye(2)), model)
-    with pytest.raises(DomainError, match="step 0 .* non-finite likelihood"):
+    with pytest.raises(DomainError, match=r"step 0 .* non-finite likelihood"):
         f.step(f.prior, 0, 1.0)
-    with pytest.raises(DomainError, match="step 2 .* non-finite likelihood"):
+    with pytest.raises(DomainError, match=r"step 2 .* non-finite likelihood"):
         f.run([0, 0, 0], [None, None, 1.0])
 
 
