@@ -271,8 +271,8 @@ class Odometry:
     """
 
     wheelbase: float = 0.5
-    k_right: float = 1e-3
-    k_left: float = 1e-3
+    k_right: float = 2e-5
+    k_left: float = 2e-5
 
     def __post_init__(self) -> None:
         if not self.wheelbase > 0:

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fingerprint_slam.features._laser_kernels import fit_pieces, split_merge_pieces
 from fingerprint_slam.features.uncertainty import corner_uncertainty
 from fingerprint_slam.sensors import LaserScan
 
@@ -111,73 +112,23 @@ class Corner:
 
 def fit_line(points: np.ndarray) -> tuple[float, float, np.ndarray]:
     """Total-least-squares line of (m, 2) points: (r, α, covariance) with
-    x cos α + y sin α = r, r >= 0; the covariance of (r, α) assumes isotropic point noise
-    of the fit's own residual variance."""
-    centre = points.mean(axis=0)
-    d = points - centre
-    sxx, syy, sxy = float(d[:, 0] @ d[:, 0]), float(d[:, 1] @ d[:, 1]), float(d[:, 0] @ d[:, 1])
-    # the normal direction minimises the spread: α = ½ atan2(−2 sxy, syy − sxx)
-    alpha = 0.5 * math.atan2(-2.0 * sxy, syy - sxx)
-    r = centre[0] * math.cos(alpha) + centre[1] * math.sin(alpha)
-    if r < 0:
-        r, alpha = -r, alpha + math.pi
-    alpha = (alpha + math.pi) % (2.0 * math.pi) - math.pi
-    n = points.shape[0]
-    normal = np.array([math.cos(alpha), math.sin(alpha)])
-    tangent = np.array([-normal[1], normal[0]])
-    residual = d @ normal
-    spread = float((d @ tangent) @ (d @ tangent))
-    var = float(residual @ residual) / max(n - 2, 1)
-    var_alpha = var / spread if spread > 0 else math.inf
-    lever = float(centre @ tangent)  # dr/dα at the centroid
-    cov = np.array(
-        [[var / n + lever**2 * var_alpha, lever * var_alpha], [lever * var_alpha, var_alpha]]
-    )
-    return float(r), float(alpha), cov
-
-
-def _chord_distances(points: np.ndarray) -> np.ndarray:
-    a, b = points[0], points[-1]
-    e = b - a
-    length = math.hypot(e[0], e[1])
-    d = points - a
-    if length < 1e-12:
-        return np.hypot(d[:, 0], d[:, 1])
-    return np.abs(d[:, 0] * e[1] - d[:, 1] * e[0]) / length
+    x cos α + y sin α = r, r >= 0; the 2×2 covariance of (r, α) (eq. 3.3) assumes
+    isotropic point noise of the fit's own residual variance."""
+    pts = np.ascontiguousarray(points, dtype=np.float64)
+    fit = fit_pieces(pts[:, 0].copy(), pts[:, 1].copy(), np.array([[0, pts.shape[0] - 1]]))[0]
+    return float(fit[0]), float(fit[1]), np.array([[fit[2], fit[3]], [fit[3], fit[4]]])
 
 
 def split_and_merge(points: np.ndarray, epsilon: float) -> list[tuple[int, int]]:
     """Pieces (i, j) (inclusive point indices, consecutive pieces share their split
     point) of an ordered cluster of (m, 2) points: recursive split on the chord's
     farthest point beyond ``epsilon`` metres, then merge of consecutive pieces."""
-    m = points.shape[0]
-    if m < 2:
-        return [(0, m - 1)] if m else []
-    pieces = []
-    stack = [(0, m - 1)]
-    while stack:
-        i, j = stack.pop()
-        if j - i >= 2:
-            dist = _chord_distances(points[i : j + 1])
-            k = int(np.argmax(dist))
-            if dist[k] > epsilon:
-                stack.append((i + k, j))
-                stack.append((i, i + k))
-                continue
-        pieces.append((i, j))
-    merged = True
-    while merged and len(pieces) > 1:
-        merged = False
-        out = [pieces[0]]
-        for i, j in pieces[1:]:
-            pi, pj = out[-1]
-            if pj == i and _chord_distances(points[pi : j + 1]).max() <= epsilon:
-                out[-1] = (pi, j)
-                merged = True
-            else:
-                out.append((i, j))
-        pieces = out
-    return pieces
+    pts = np.ascontiguousarray(points, dtype=np.float64)
+    if pts.shape[0] == 0:
+        return []
+    starts, stops = np.array([0]), np.array([pts.shape[0] - 1])
+    pieces = split_merge_pieces(pts[:, 0].copy(), pts[:, 1].copy(), starts, stops, float(epsilon))
+    return [(int(i), int(j)) for i, j in pieces]
 
 
 def _beam_steps(scan: LaserScan) -> tuple[float, bool]:
@@ -226,30 +177,36 @@ def scan_clusters(scan: LaserScan, config: LineConfig = LineConfig()) -> list[np
 
 def extract_lines(scan: LaserScan, config: LineConfig = LineConfig()) -> list[LineSegment]:
     """The line segments of a scan, cluster by cluster in scan order (steps 0–4)."""
-    lines = []
-    for cluster in scan_clusters(scan, config):
-        lines.extend(_cluster_lines(scan, cluster, config))
-    return lines
-
-
-def _cluster_lines(scan: LaserScan, cluster: np.ndarray, config: LineConfig) -> list[LineSegment]:
-    if cluster.size < config.min_points:
+    clusters = [c for c in scan_clusters(scan, config) if c.size >= config.min_points]
+    if not clusters:
         return []
-    r, a = scan.ranges[cluster], scan.angles[cluster]
-    pts = np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
-    out = []
-    for i, j in split_and_merge(pts, config.epsilon):
-        if j - i + 1 < config.min_points:
-            continue
-        seg = pts[i : j + 1]
-        rr, alpha, cov = fit_line(seg)
-        start, end = _project(seg[0], rr, alpha), _project(seg[-1], rr, alpha)
-        if math.dist(start, end) < config.min_length:
-            continue
-        out.append(
-            LineSegment(rr, alpha, cov, start, end, int(cluster[i]), int(cluster[j]), j - i + 1)
+    beams = np.concatenate(clusters)
+    r, a = scan.ranges[beams], scan.angles[beams]
+    x, y = r * np.cos(a), r * np.sin(a)
+    sizes = np.array([c.size for c in clusters])
+    stops = np.cumsum(sizes) - 1
+    starts = stops - sizes + 1
+    pieces = split_merge_pieces(x, y, starts, stops, float(config.epsilon))
+    pieces = pieces[pieces[:, 1] - pieces[:, 0] + 1 >= config.min_points]
+    fits = fit_pieces(x, y, pieces)
+    length = np.hypot(fits[:, 7] - fits[:, 5], fits[:, 8] - fits[:, 6])
+    lines = []
+    for (i, j), f in zip(
+        pieces[length >= config.min_length], fits[length >= config.min_length], strict=True
+    ):
+        lines.append(
+            LineSegment(
+                r=float(f[0]),
+                alpha=float(f[1]),
+                covariance=np.array([[f[2], f[3]], [f[3], f[4]]]),
+                start=(float(f[5]), float(f[6])),
+                end=(float(f[7]), float(f[8])),
+                first=int(beams[i]),
+                last=int(beams[j]),
+                n_points=int(j - i + 1),
+            )
         )
-    return out
+    return lines
 
 
 def _project(p: np.ndarray, r: float, alpha: float) -> tuple[float, float]:
