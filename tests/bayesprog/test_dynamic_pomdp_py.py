@@ -7,8 +7,9 @@ is possible; every one of the 10,000 updates per problem is compared with
 observation of probability zero must raise ZeroEvidenceError (pomdp_py returns an all-zero
 histogram there).
 
-pomdp_py loops over states in Python (≈2.5 ms per hallway2 update), so the oracle runs in
-two spawned worker processes, one problem slice each; the models given to it are exactly
+pomdp_py loops over states in Python (≈2-3 ms per hallway2 update, ~30 s of CPU for the
+30,000 updates), so the oracle runs in two spawned worker processes, all problems
+submitted at once when the module starts; the models given to it are exactly
 the parsed arrays, with its conventions: ``TransitionModel.probability(s', s, a)`` is
 ``T[a, s, s']`` and ``ObservationModel.probability(o, s', a)`` is ``O[a, s', o]``.
 """
@@ -71,7 +72,6 @@ def simulate(pomdp, rng, sequences: int, steps: int):
     actions = rng.integers(0, A, size=(sequences, steps))
     observations = np.empty((sequences, steps), dtype=np.int64)
     state = np.minimum(np.searchsorted(np.cumsum(pomdp.start), rng.random(sequences)), S - 1)
-    rows = np.arange(sequences)
     for t in range(steps):
         a = actions[:, t]
         # Comparing against the row's total keeps the file's 1e-6 rounding out of the draw.
@@ -79,37 +79,43 @@ def simulate(pomdp, rng, sequences: int, steps: int):
         state = np.minimum((cum_T[a, state] < u[:, None]).sum(axis=1), S - 1)
         u = rng.random(sequences) * cum_O[a, state, -1]
         observations[:, t] = np.minimum((cum_O[a, state] < u[:, None]).sum(axis=1), Z - 1)
-    assert np.all(pomdp.O[actions, np.repeat(state[:, None], 1, 1), observations][:, -1] > 0)
-    del rows
     return actions, observations
 
 
+ORACLE_PROBLEMS = ("tiger.95", "hallway", "hallway2")
+
+
 @pytest.fixture(scope="module")
-def oracle_pool():
-    # spawn, not fork: the parent runs JAX's threads, which do not survive a fork.
+def oracle():
+    """All of pomdp_py's 3 x 10,000 updates, submitted at once to two spawned workers
+    (spawn, not fork: the parent runs JAX's threads, which do not survive a fork)."""
+    pomdps = {name: read_pomdp(shared_path(f"pomdp/{name}.pomdp")) for name in ORACLE_PROBLEMS}
+    rng = np.random.default_rng(20240611)
+    sequences = {name: simulate(p, rng, SEQUENCES, STEPS) for name, p in pomdps.items()}
     spawn = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=2, mp_context=spawn) as pool:
-        yield pool
+        futures = {
+            name: [pool.submit(pomdp_py_beliefs, p.T, p.O, p.start, sequences[name][0][chunk],
+                               sequences[name][1][chunk])
+                   for chunk in np.array_split(np.arange(SEQUENCES), 4)]
+            for name, p in pomdps.items()}
+        yield pomdps, sequences, futures
 
 
-@pytest.mark.parametrize("name", ["tiger.95", "hallway", "hallway2"])
-def test_belief_updates_equal_pomdp_py(name, oracle_pool):
-    pomdp = read_pomdp(shared_path(f"pomdp/{name}.pomdp"))
-    rng = np.random.default_rng(20240611)
-    actions, observations = simulate(pomdp, rng, SEQUENCES, STEPS)
-    halves = np.array_split(np.arange(SEQUENCES), 2)
-    futures = [oracle_pool.submit(pomdp_py_beliefs, pomdp.T, pomdp.O, pomdp.start,
-                                  actions[h], observations[h]) for h in halves]
-
+@pytest.mark.parametrize("name", ORACLE_PROBLEMS)
+def test_belief_updates_equal_pomdp_py(name, oracle):
+    pomdps, sequences, futures = oracle
+    pomdp = pomdps[name]
+    actions, observations = sequences[name]
     f = BayesFilter.from_pomdp(pomdp)
     ours = f.run_batch(actions.tolist(), observations.tolist())
-    expected = np.concatenate([fut.result() for fut in futures])
+    expected = np.concatenate([fut.result() for fut in futures[name]])
 
-    assert ours.beliefs.shape == (SEQUENCES, STEPS, pomdp.num_states)
+    assert expected.shape == ours.beliefs.shape == (SEQUENCES, STEPS, pomdp.num_states)
     assert np.all(np.isfinite(ours.beliefs))
     np.testing.assert_allclose(ours.beliefs.sum(axis=2), 1.0, atol=1e-12)
     assert np.max(np.abs(ours.beliefs - expected)) <= 1e-9
-    # pomdp_py's own normaliser is P(o | a, b): check our log evidence on the first step.
+    # pomdp_py's normaliser is P(o | a, b): check our log evidence on the first step.
     pred = pomdp.start @ pomdp.T[actions[:, 0]]
     p_obs = np.einsum("bs,bs->b", pred, pomdp.O[actions[:, 0], :, observations[:, 0]])
     np.testing.assert_allclose(ours.log_evidence[:, 0], np.log(p_obs), rtol=0, atol=1e-12)
