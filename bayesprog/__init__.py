@@ -13,8 +13,17 @@ questions P(Searched | Known) compiled into jitted functions::
 """
 
 from bayesprog.config import enable_x64
+from bayesprog.decision import (
+    expected_entropy,
+    min_entropy_action,
+    most_likely_state_action,
+    qmdp_action,
+    qmdp_values,
+    value_iteration,
+)
 from bayesprog.description import P, Program, Term
 from bayesprog.distribution import Distribution
+from bayesprog.dynamic import BayesFilter, FilterResult, SmootherResult
 from bayesprog.errors import (
     BayesProgError,
     DataError,
@@ -36,38 +45,59 @@ from bayesprog.forms import (
     Uniform,
 )
 from bayesprog.interop import from_pgmpy, read_bif, to_pgmpy
+from bayesprog.observations import LogLikelihoodObservation, TableObservation
+from bayesprog.pomdp_format import Pomdp, PomdpFormatError, parse_pomdp, read_pomdp
 from bayesprog.question import Question
+from bayesprog.transitions import DenseTransition, SparseTransition, as_transition
 from bayesprog.variables import Angle, Discrete, Observation, Real, Variable
 
 __all__ = [
     "Angle",
     "AngleMixture",
+    "BayesFilter",
     "BayesProgError",
     "DataError",
+    "DenseTransition",
     "Dirac",
     "Discrete",
     "Distribution",
     "DomainError",
+    "FilterResult",
     "Form",
     "FormError",
     "Functional",
     "Gaussian",
+    "LogLikelihoodObservation",
     "Observation",
     "P",
+    "Pomdp",
+    "PomdpFormatError",
     "Program",
     "Question",
     "QuestionError",
     "Real",
     "SetOf",
+    "SmootherResult",
+    "SparseTransition",
     "SpecError",
     "SubProgram",
     "Table",
+    "TableObservation",
     "Term",
     "Uniform",
     "Variable",
     "ZeroEvidenceError",
+    "as_transition",
     "enable_x64",
+    "expected_entropy",
     "from_pgmpy",
+    "min_entropy_action",
+    "most_likely_state_action",
+    "parse_pomdp",
+    "qmdp_action",
+    "qmdp_values",
     "read_bif",
+    "read_pomdp",
     "to_pgmpy",
+    "value_iteration",
 ]
