@@ -413,3 +413,14 @@ def test_float32_without_x64():
         np.testing.assert_allclose(r.beliefs, expected.beliefs, rtol=0, atol=2e-4)
         assert r.log_likelihood == pytest.approx(expected.log_likelihood, rel=1e-4)
     np.testing.assert_allclose(step, expected.beliefs[0], atol=1e-5)
+
+
+def test_public_api_of_the_issue():
+    pomdp = bp.read_pomdp(shared_path("pomdp/tiger.95.pomdp"))
+    f = bp.BayesFilter.from_pomdp(pomdp)
+    b1 = f.step(pomdp.start, action="listen", observation="tiger-left")
+    assert isinstance(b1, np.ndarray)
+    # Bayes by hand: 0.5·0.85 / (0.5·0.85 + 0.5·0.15).
+    np.testing.assert_allclose(b1, [0.85, 0.15], rtol=1e-14)
+    np.testing.assert_array_equal(f.step(b1, action=0, observation=0),
+                                  f.step(b1, action="listen", observation="tiger-left"))
