@@ -29,15 +29,21 @@ def logsumexp(x: jnp.ndarray, axes: tuple[int, ...]) -> jnp.ndarray:
 
 
 def contraction_path(
-    labels: Sequence[str], sizes: dict[str, int], out: str
+    labels: Sequence[str], sizes: dict[str, int], out: str, optimize: str = "auto"
 ) -> list[tuple[int, ...]]:
     """The pairwise contraction order of factors with axis ``labels`` (one string of
-    single-character labels per factor) into the labels ``out``."""
+    single-character labels per factor) into the labels ``out``.
+
+    ``optimize`` is an ``opt_einsum`` strategy; "auto" takes dynamic programming (the
+    cheapest path) up to 12 factors and the greedy heuristic beyond, where dynamic
+    programming can take seconds (27-factor insurance: 1.9 s against 1 ms).
+    """
     if len(labels) <= 1:
         return [tuple(range(len(labels)))] if labels else []
     eq = ",".join(labels) + "->" + out
     shapes = [tuple(sizes[c] for c in lab) for lab in labels]
-    optimize = "dp" if len(labels) <= 40 else "greedy"
+    if optimize == "auto":
+        optimize = "dp" if len(labels) <= 12 else "greedy"
     path, _ = opt_einsum.contract_path(eq, *shapes, shapes=True, optimize=optimize)
     return [tuple(step) for step in path]
 

@@ -1,0 +1,45 @@
+"""Independent oracles for the engine's answers: forward sampling of discrete networks and
+brute-force enumeration of small programs, in plain numpy/scipy (no bayesprog inference)."""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable, Mapping, Sequence
+
+import numpy as np
+from scipy.special import logsumexp
+
+
+def forward_sample(cpts: Sequence[tuple[str, tuple[str, ...], np.ndarray]], order: Sequence[int],
+                   rng: np.random.Generator, rows: int) -> list[dict[str, int]]:
+    """Ancestral samples (value indices) of a discrete network given as (variable, parents,
+    table with axes (variable, parents...)) in the topological ``order``."""
+    out = []
+    for _ in range(rows):
+        row: dict[str, int] = {}
+        for i in order:
+            var, parents, table = cpts[i]
+            column = table[(slice(None), *(row[p] for p in parents))]
+            row[var] = int(rng.choice(len(column), p=column / column.sum()))
+        out.append(row)
+    return out
+
+
+def enumerate_posterior(
+    axes: Mapping[str, Sequence],
+    log_joint: Callable[[dict], float],
+    searched: Sequence[str],
+) -> np.ndarray:
+    """P(searched | known) ∝ Σ_{other axes} exp(log_joint(assignment)) by brute force over
+    every combination of the enumerated ``axes`` (name → values); Known values are fixed
+    inside ``log_joint``.  Summed in log space; returns probabilities with axes in
+    ``searched`` order."""
+    names = list(axes)
+    full = np.empty(tuple(len(axes[n]) for n in names))
+    for combo in itertools.product(*(range(len(axes[n])) for n in names)):
+        full[combo] = log_joint({n: axes[n][i] for n, i in zip(names, combo, strict=True)})
+    summed = tuple(i for i, n in enumerate(names) if n not in searched)
+    log_p = logsumexp(full, axis=summed) if summed else full
+    kept = [n for n in names if n in searched]
+    log_p = np.transpose(log_p, [kept.index(n) for n in searched])
+    return np.exp(log_p - logsumexp(log_p))

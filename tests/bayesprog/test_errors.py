@@ -1,0 +1,368 @@
+"""Every bad input gets a typed exception whose message names the culprit."""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import bayesprog as bp
+
+A = bp.Discrete("A", ["a0", "a1"])
+B = bp.Discrete("B", ["b0", "b1", "b2"])
+Y = bp.Real("Y")
+
+
+def _ab_program(**table_kw) -> bp.Program:
+    return bp.Program(
+        [A, B], [bp.P(A, form=bp.Table([0.4, 0.6])), bp.P(B, given=A, form=bp.Table(**table_kw))]
+    )
+
+
+# -- specification ------------------------------------------------------------------------
+
+
+def test_variable_on_the_left_of_two_terms() -> None:
+    with pytest.raises(bp.SpecError, match=r"variable A is on the left of two terms: P\(A\) "
+                                           r"and P\(A \| B\)"):
+        bp.Program([A, B], [bp.P(A, form=bp.Uniform()), bp.P(B, form=bp.Uniform()),
+                            bp.P(A, given=B, form=bp.Uniform())])
+
+
+def test_right_hand_variable_never_defined() -> None:
+    with pytest.raises(bp.SpecError, match=r"P\(A \| Z\): right-hand variable Z is never defined"):
+        bp.Program([A], [bp.P(A, given="Z", form=bp.Uniform())])
+
+
+def test_right_hand_variable_declared_but_on_no_left() -> None:
+    with pytest.raises(bp.SpecError, match=r"P\(A \| B\): right-hand variable B is never defined"):
+        bp.Program([A, B], [bp.P(A, given=B, form=bp.Uniform())])
+
+
+def test_cycle_is_named() -> None:
+    with pytest.raises(bp.SpecError, match="cycle") as info:
+        bp.Program([A, B], [bp.P(A, given=B, form=bp.Uniform()),
+                            bp.P(B, given=A, form=bp.Uniform())])
+    assert "A" in str(info.value) and "B" in str(info.value)
+
+
+def test_declared_variable_without_term() -> None:
+    with pytest.raises(bp.SpecError, match="variable B is on the left of no term"):
+        bp.Program([A, B], [bp.P(A, form=bp.Uniform())])
+
+
+def test_duplicate_variable_names() -> None:
+    with pytest.raises(bp.SpecError, match="variable name A is declared twice"):
+        bp.Program([A, bp.Discrete("A", ["x"])], [bp.P(A, form=bp.Uniform())])
+
+
+def test_term_variable_differing_from_declaration() -> None:
+    other = bp.Discrete("A", ["x", "y", "z"])
+    with pytest.raises(bp.SpecError, match=r"term P\(A\): variable A differs"):
+        bp.Program([A], [bp.P(other, form=bp.Uniform())])
+
+
+@pytest.mark.parametrize(
+    ("values", "message"),
+    [([], "needs at least one value"), (["x", "x"], "repeated values 'x'"), ("ab", "sequence")],
+)
+def test_bad_discrete_values(values, message) -> None:
+    with pytest.raises(bp.SpecError, match=message):
+        bp.Discrete("D", values)
+
+
+def test_bad_grid() -> None:
+    with pytest.raises(bp.SpecError, match="Real G: grid must be strictly increasing"):
+        bp.Real("G", grid=[0.0, 2.0, 1.0])
+
+
+# -- forms --------------------------------------------------------------------------------
+
+
+def test_table_of_the_wrong_shape() -> None:
+    with pytest.raises(bp.FormError, match=r"term P\(B \| A\): Table probs have shape \(2, 3\), "
+                                           r"expected \(3, 2\) \(axes B:3, A:2\)"):
+        _ab_program(probs=np.full((2, 3), 0.5))
+
+
+def test_table_not_summing_to_one_names_the_configuration() -> None:
+    probs = np.array([[0.2, 0.5], [0.3, 0.2], [0.5, 0.2]])
+    with pytest.raises(bp.FormError, match=r"P\(B \| A\).*sum to 0\.9.*A='a1'"):
+        _ab_program(probs=probs)
+
+
+def test_table_on_a_real_variable() -> None:
+    with pytest.raises(bp.FormError, match=r"P\(Y \| A\): Table needs Discrete variables, but Y"):
+        bp.Program([A, Y], [bp.P(A, form=bp.Uniform()), bp.P(Y, given=A, form=bp.Table())])
+
+
+def test_gaussian_on_a_discrete_left() -> None:
+    with pytest.raises(bp.FormError, match=r"P\(B \| A\): Gaussian needs a Real left variable, "
+                                           r"but B is Discrete"):
+        bp.Program([A, B], [bp.P(A, form=bp.Uniform()), bp.P(B, given=A, form=bp.Gaussian())])
+
+
+def test_gaussian_parameters_of_the_wrong_shape() -> None:
+    with pytest.raises(bp.FormError, match=r"P\(Y \| A\): Gaussian mean has shape \(3,\), "
+                                           r"expected \(2,\)"):
+        bp.Program([A, Y], [bp.P(A, form=bp.Uniform()),
+                            bp.P(Y, given=A, form=bp.Gaussian(mean=[0, 1, 2], std=1.0))])
+
+
+def test_gaussian_indexed_by_a_real_right_hand_variable() -> None:
+    z = bp.Real("Z")
+    with pytest.raises(bp.FormError, match=r"P\(Y \| Z\).*but Z is Real"):
+        bp.Program([z, Y], [bp.P(z, form=bp.Uniform(low=0, high=1)),
+                            bp.P(Y, given=z, form=bp.Gaussian())])
+
+
+def test_angle_mixture_on_a_real_left() -> None:
+    with pytest.raises(bp.FormError, match=r"P\(Y \| A\): AngleMixture needs an Angle left"):
+        bp.Program([A, Y], [bp.P(A, form=bp.Uniform()),
+                            bp.P(Y, given=A, form=bp.AngleMixture(2))])
+
+
+def test_not_a_form() -> None:
+    with pytest.raises(bp.FormError, match=r"term P\(A\): 'uniform' is not a parametric form"):
+        bp.Program([A], [bp.P(A, form="uniform")])
+
+
+def test_uniform_real_without_bounds() -> None:
+    with pytest.raises(bp.FormError, match=r"P\(Y\): Uniform on Real Y needs low and high"):
+        bp.Program([Y], [bp.P(Y, form=bp.Uniform())])
+
+
+def test_unidentified_program_cannot_be_asked() -> None:
+    with pytest.raises(bp.FormError, match=r"term P\(B \| A\) has free parameters: call "
+                                           r"identify"):
+        _ab_program().ask(B, A)
+
+
+# -- questions ----------------------------------------------------------------------------
+
+
+def test_question_with_an_unknown_name() -> None:
+    with pytest.raises(bp.QuestionError, match="'C' is not a variable of the program"):
+        _ab_program(probs=np.full((3, 2), 1 / 3)).ask("C", "A")
+
+
+def test_name_both_searched_and_known() -> None:
+    with pytest.raises(bp.QuestionError, match="variable A is both Searched and Known"):
+        _ab_program(probs=np.full((3, 2), 1 / 3)).ask(["A", "B"], "A")
+
+
+def test_call_with_a_name_that_is_not_known_or_missing() -> None:
+    q = _ab_program(probs=np.full((3, 2), 1 / 3)).ask("B", "A")
+    with pytest.raises(bp.QuestionError, match="'Z' is not a Known variable"):
+        q({"A": "a0", "Z": 1})
+    with pytest.raises(bp.QuestionError, match="the Known value of A is missing"):
+        q({})
+
+
+def test_searched_real_without_grid() -> None:
+    program = bp.Program([A, Y], [bp.P(A, form=bp.Uniform()),
+                                  bp.P(Y, given=A, form=bp.Gaussian(mean=[0, 1], std=1.0))])
+    with pytest.raises(bp.QuestionError, match="Searched variable Y has no finite axis"):
+        program.ask(Y, A)
+
+
+def test_unknown_real_with_children_needs_a_grid() -> None:
+    w = bp.Discrete("W", ["lo", "hi"])
+    program = bp.Program(
+        [Y, w],
+        [bp.P(Y, form=bp.Uniform(low=0.0, high=1.0)),
+         bp.P(w, given=Y, form=bp.Functional(lambda w, y: jnp.where(w == 1, jnp.log(y),
+                                                                      jnp.log1p(-y))))],
+    )
+    with pytest.raises(bp.QuestionError, match=r"Unknown variable Y must be summed over for "
+                                               r"P\(W \| Y\): give it a grid"):
+        program.ask(w)
+
+
+def test_observation_cannot_be_searched() -> None:
+    o = bp.Observation("O")
+    program = bp.Program([A, o], [bp.P(A, form=bp.Uniform()),
+                                  bp.P(o, given=A, form=bp.Functional(lambda o, a: 0.0 * a))])
+    with pytest.raises(bp.QuestionError, match=r"variable O .* can only be Known"):
+        program.ask(o)
+
+
+def test_sampling_needs_an_explicit_key() -> None:
+    q = _ab_program(probs=np.full((3, 2), 1 / 3)).ask("A", "B", method="likelihood_weighting",
+                                                       samples=100)
+    with pytest.raises(bp.QuestionError, match="needs an explicit PRNG key"):
+        q({"B": "b1"})
+
+
+def test_unknown_method() -> None:
+    with pytest.raises(bp.QuestionError, match="unknown method 'mcmc'"):
+        _ab_program(probs=np.full((3, 2), 1 / 3)).ask("A", method="mcmc")
+
+
+# -- Known values -------------------------------------------------------------------------
+
+
+def test_known_value_outside_its_domain() -> None:
+    q = _ab_program(probs=np.full((3, 2), 1 / 3)).ask("A", "B")
+    with pytest.raises(bp.DomainError, match=r"'b9' is not a value of Discrete B \(values: 'b0'"):
+        q({"B": "b9"})
+    with pytest.raises(bp.DomainError, match="'b9' is not a value of Discrete B"):
+        q.batch({"B": ["b0", "b9"]})
+
+
+def _gaussian_program() -> bp.Program:
+    return bp.Program([A, Y], [bp.P(A, form=bp.Uniform()),
+                               bp.P(Y, given=A, form=bp.Gaussian(mean=[0.0, 1.0], std=1.0))])
+
+
+@pytest.mark.parametrize(
+    ("value", "message"),
+    [([1.0, 2.0], r"Y: expected a scalar, got shape \(2,\)"), (math.nan, "Y: value nan is not "
+     "finite"), ("high", "Y: 'high' is not a number")],
+)
+def test_known_real_of_the_wrong_shape_or_not_finite(value, message) -> None:
+    with pytest.raises(bp.DomainError, match=message):
+        _gaussian_program().ask(A, Y)({"Y": value})
+
+
+def test_known_set_of_the_wrong_shape() -> None:
+    ang = bp.Angle("F")
+    program = bp.Program(
+        [A, ang],
+        [bp.P(A, form=bp.Uniform()),
+         bp.P(ang, given=A, form=bp.SetOf(bp.AngleMixture(1, weights=[[1.0], [1.0]],
+                                                          means=[[0.0], [2.0]],
+                                                          sigmas=[[0.3], [0.3]])))],
+    )
+    q = program.ask(A, ang)
+    with pytest.raises(bp.DomainError, match="F: a SetOf value must be a 1-D sequence"):
+        q({"F": [[0.1, 0.2]]})
+    with pytest.raises(bp.DomainError, match=r"F \(row 1\): element F: row 0 is nan"):
+        q.batch({"F": [[0.1], [math.nan]]})
+
+
+# -- identification data ------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf])
+def test_nan_or_inf_in_identification_data(bad) -> None:
+    program = bp.Program([A, Y], [bp.P(A, form=bp.Table()), bp.P(Y, given=A, form=bp.Gaussian())])
+    with pytest.raises(bp.DataError, match=f"data column 'Y': Y: row 2 is {bad}, not finite"):
+        program.identify({"A": ["a0", "a1", "a0"], "Y": [0.1, 0.2, bad]})
+
+
+def test_unknown_label_in_identification_data() -> None:
+    with pytest.raises(bp.DataError, match="data column 'B': 'b7' is not a value of Discrete B"):
+        _ab_program().identify({"A": ["a0"], "B": ["b7"]})
+
+
+def test_identification_data_problems() -> None:
+    program = _ab_program()
+    with pytest.raises(bp.DataError, match="data columns have different lengths"):
+        program.identify({"A": ["a0", "a1"], "B": ["b0"]})
+    with pytest.raises(bp.DataError, match=r"term P\(B \| A\) is learned from data, but the data "
+                                           r"have no column 'A'"):
+        program.identify({"B": ["b0"]})
+    with pytest.raises(bp.DataError, match="data column 'Q' is not a variable"):
+        program.identify({"A": ["a0"], "B": ["b0"], "Q": [1]})
+
+
+def test_conditioning_value_without_data_is_refused_without_a_prior() -> None:
+    with pytest.raises(bp.DataError, match=r"P\(B \| A\): no data for A='a1' and alpha=0; give "
+                                           r"alpha > 0 to fall back to the uniform"):
+        _ab_program(alpha=0.0).identify({"A": ["a0", "a0"], "B": ["b0", "b2"]})
+
+
+def test_conditioning_value_without_data_falls_back_to_uniform_with_a_prior() -> None:
+    learned = _ab_program(alpha=1.0).identify({"A": ["a0", "a0"], "B": ["b0", "b2"]})
+    d = learned.ask("B", "A")({"A": "a1"})
+    np.testing.assert_allclose(d.probs, np.full(3, 1 / 3), rtol=1e-12)
+
+
+def test_gaussian_conditioning_value_without_data_is_refused() -> None:
+    program = bp.Program([A, Y], [bp.P(A, form=bp.Table()), bp.P(Y, given=A, form=bp.Gaussian())])
+    with pytest.raises(bp.DataError, match=r"P\(Y \| A\): no data for Y when A='a1'"):
+        program.identify({"A": ["a0", "a0"], "Y": [0.1, 0.3]})
+    with pytest.raises(bp.DataError, match=r"Y has zero spread when A='a0'.*min_std"):
+        program.identify({"A": ["a0", "a1", "a1"], "Y": [0.1, 0.3, 0.5]})
+
+
+def test_angle_mixture_conditioning_value_without_data_is_refused() -> None:
+    ang = bp.Angle("F")
+    program = bp.Program([A, ang], [bp.P(A, form=bp.Uniform()),
+                                    bp.P(ang, given=A, form=bp.SetOf(bp.AngleMixture(2)))])
+    with pytest.raises(bp.DataError, match=r"P\(F \| A\): no angles of F when A='a1'"):
+        program.identify({"A": ["a0", "a1"], "F": [[0.1, 0.5, 1.0], []]})
+
+
+# -- evidence of probability zero ---------------------------------------------------------
+
+
+def _deterministic_or() -> bp.Program:
+    """E = A or C, as asia's 'either': a deterministic table."""
+    c = bp.Discrete("C", ["c0", "c1"])
+    e = bp.Discrete("E", ["no", "yes"])
+    table = np.zeros((2, 2, 2))
+    for i in range(2):
+        for j in range(2):
+            table[int(i or j), i, j] = 1.0
+    return bp.Program(
+        [A, c, e],
+        [bp.P(A, form=bp.Table([0.5, 0.5])), bp.P(c, form=bp.Table([0.7, 0.3])),
+         bp.P(e, given=[A, c], form=bp.Table(table))],
+    )
+
+
+def test_zero_evidence_names_the_term() -> None:
+    q = _deterministic_or().ask("C", ["A", "E"])
+    with pytest.raises(bp.ZeroEvidenceError, match=r"P\(E \| A C\) gives probability zero") as e:
+        q({"A": "a1", "E": "no"})
+    assert e.value.terms == ("P(E | A C)",)
+    assert q({"A": "a1", "E": "yes"}).probs == pytest.approx([0.7, 0.3])
+
+
+def test_zero_evidence_in_a_batch_names_the_rows() -> None:
+    q = _deterministic_or().ask("C", ["A", "E"])
+    with pytest.raises(bp.ZeroEvidenceError,
+                       match=r"in rows 1, 2 has probability zero; P\(E \| A C\)"):
+        q.batch({"A": ["a0", "a1", "a1"], "E": ["yes", "no", "no"]})
+
+
+def test_zero_evidence_from_a_combination_of_terms() -> None:
+    # Y1 = X and Y2 = X deterministically; Y1 = 0, Y2 = 1 is impossible though each term
+    # alone allows it for some X.
+    x = bp.Discrete("X", [0, 1])
+    y1 = bp.Discrete("Y1", [0, 1])
+    y2 = bp.Discrete("Y2", [0, 1])
+    same = np.eye(2)
+    program = bp.Program([x, y1, y2], [bp.P(x, form=bp.Uniform()),
+                                       bp.P(y1, given=x, form=bp.Table(same)),
+                                       bp.P(y2, given=x, form=bp.Table(same))])
+    with pytest.raises(bp.ZeroEvidenceError, match="together give probability zero") as e:
+        program.ask(x, [y1, y2])({"Y1": 0, "Y2": 1})
+    assert set(e.value.terms) == {"P(Y1 | X)", "P(Y2 | X)"}
+
+
+def test_zero_evidence_from_a_continuous_term() -> None:
+    program = bp.Program([A, Y], [bp.P(A, form=bp.Uniform()),
+                                  bp.P(Y, given=A, form=bp.Uniform(low=0.0, high=1.0))])
+    with pytest.raises(bp.ZeroEvidenceError, match=r"P\(Y \| A\) gives probability zero"):
+        program.ask(A, Y)({"Y": 2.0})
+
+
+def test_zero_evidence_under_likelihood_weighting() -> None:
+    q = _deterministic_or().ask("C", ["A", "E"], method="likelihood_weighting", samples=64)
+    with pytest.raises(bp.ZeroEvidenceError, match=r"P\(E \| A C\) gives probability zero"):
+        q({"A": "a1", "E": "no"}, key=jax.random.key(0))
+
+
+def test_nan_from_a_functional_is_reported_not_returned() -> None:
+    o = bp.Observation("O")
+    log_gap = bp.Functional(lambda o, a: jnp.log(o - a))
+    program = bp.Program([A, o], [bp.P(A, form=bp.Uniform()), bp.P(o, given=A, form=log_gap)])
+    q = program.ask(A, o)
+    with pytest.raises(bp.FormError, match=r"the answer is NaN; NaN comes from P\(O \| A\)"):
+        q({"O": -1.0})
