@@ -291,15 +291,20 @@ class BayesFilter:
     # ----------------------------------------------------------------- builders
 
     @classmethod
-    def from_pomdp(cls, pomdp, *, sparse: bool = False, tolerance: float = 1e-5) -> BayesFilter:
+    def from_pomdp(cls, pomdp, *, sparse: bool | None = None,
+                   tolerance: float = 1e-5) -> BayesFilter:
         """The belief tracker of a :class:`~bayesprog.pomdp_format.Pomdp` (``read_pomdp``).
 
-        ``T[a, s, s']`` becomes a dense transition (``sparse=True``: its non-zero entries
-        as a sparse one), ``O[a, s', o]`` a :class:`TableObservation` (shared by all
-        actions when the file gives every action the same table, which allows
-        observation-only steps), ``start`` the prior.
+        ``T[a, s, s']`` becomes a sparse transition of its non-zero entries when
+        ``sparse`` (by default: when at most 10% of the entries are non-zero, as in every
+        robot-navigation map of the pomdp.org collection), else a dense one;
+        ``O[a, s', o]`` a :class:`TableObservation` (shared by all actions when the file
+        gives every action the same table, which allows observation-only steps);
+        ``start`` the prior.
         """
         T = np.asarray(pomdp.T)
+        if sparse is None:
+            sparse = np.count_nonzero(T) <= 0.1 * T.size
         transition = (SparseTransition.from_dense(T, tolerance=tolerance) if sparse
                       else DenseTransition.from_array(T, tolerance=tolerance))
         O = np.asarray(pomdp.O)

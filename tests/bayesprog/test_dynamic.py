@@ -146,7 +146,13 @@ def test_run_batch_equals_run():
 
 def test_sparse_and_dense_filters_agree_on_hallway():
     pomdp = read_pomdp(shared_path("pomdp/hallway.pomdp"))
-    dense, sparse = BayesFilter.from_pomdp(pomdp), BayesFilter.from_pomdp(pomdp, sparse=True)
+    dense = BayesFilter.from_pomdp(pomdp, sparse=False)
+    sparse = BayesFilter.from_pomdp(pomdp, sparse=True)
+    assert isinstance(dense.transition, DenseTransition)
+    # By default the 11%-dense hallway stays dense and the 0.7%-dense sunysb map is sparse.
+    assert isinstance(BayesFilter.from_pomdp(pomdp).transition, DenseTransition)
+    sunysb = read_pomdp(shared_path("pomdp/sunysb.pomdp"))
+    assert isinstance(BayesFilter.from_pomdp(sunysb).transition, SparseTransition)
     np.testing.assert_allclose(sparse.transition.to_dense(), pomdp.T, rtol=0, atol=0)
     rng = np.random.default_rng(2)
     b = pomdp.start
@@ -403,7 +409,7 @@ def test_float32_without_x64():
     expected = BayesFilter.from_pomdp(hallway).run(actions[0].tolist(),
                                                    observations[0].tolist())
     with jax.enable_x64(False):
-        f = BayesFilter.from_pomdp(hallway)
+        f = BayesFilter.from_pomdp(hallway, sparse=False)
         sparse = BayesFilter.from_pomdp(hallway, sparse=True)
         result = f.run(actions[0].tolist(), observations[0].tolist())
         result_sparse = sparse.run(actions[0].tolist(), observations[0].tolist())

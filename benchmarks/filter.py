@@ -1,0 +1,149 @@
+"""Benchmark: one Bayes-filter belief update, ours against pomdp_py and scipy.sparse.
+
+1. sunysb (300 states, ../shared/data/pomdp/sunysb.pomdp): ``BayesFilter.step`` (jitted,
+   compiled before timing; the public call with its input checks) against
+   ``pomdp_py.update_histogram_belief`` on the same arrays.  Target: >= 1000x faster.
+2. A random sparse graph of 100,000 nodes with 4 out-neighbours per node (random targets,
+   random weights, rows normalised) and a random observation table: ``step`` against
+   scipy.sparse CSR ``x = Pᵀ b; x *= lik; x /= x.sum()``.  Target: no slower than scipy.
+
+Both sides run in the same process, medians of several repeats; ratios are the last lines.
+Run: ``python benchmarks/filter.py`` (float64, as the tests; ``--x32`` for float32 on our
+side — scipy then gets float32 arrays too).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+import scipy.sparse as sp
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+parser.add_argument("--x32", action="store_true", help="float32 (jax_enable_x64 off)")
+parser.add_argument("--repeats", type=int, default=7)
+args = parser.parse_args()
+jax.config.update("jax_enable_x64", not args.x32)
+
+import pomdp_py  # noqa: E402
+
+from bayesprog.dynamic import BayesFilter, filter_step  # noqa: E402
+from bayesprog.observations import TableObservation  # noqa: E402
+from bayesprog.pomdp_format import read_pomdp  # noqa: E402
+from bayesprog.transitions import SparseTransition  # noqa: E402
+
+DTYPE = np.float32 if args.x32 else np.float64
+
+
+def median_seconds(fn, number: int, repeats: int = args.repeats) -> float:
+    """Median over ``repeats`` of the mean time of ``number`` calls (after one warm-up)."""
+    jax.block_until_ready(fn())
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for _ in range(number):
+            out = fn()
+        jax.block_until_ready(out)
+        times.append((time.perf_counter() - start) / number)
+    return statistics.median(times)
+
+
+class ArrayTransitionModel(pomdp_py.TransitionModel):
+    def __init__(self, T):
+        self.T = T.tolist()
+
+    def probability(self, next_state, state, action):
+        return self.T[action][state][next_state]
+
+
+class ArrayObservationModel(pomdp_py.ObservationModel):
+    def __init__(self, O):
+        self.O = O.tolist()
+
+    def probability(self, observation, next_state, action):
+        return self.O[action][next_state][observation]
+
+
+def bench_sunysb() -> float:
+    pomdp = read_pomdp(ROOT.parent / "shared" / "data" / "pomdp" / "sunysb.pomdp")
+    f = BayesFilter.from_pomdp(pomdp)
+    rng = np.random.default_rng(0)
+    belief = rng.dirichlet(np.ones(pomdp.num_states))
+    action = 1
+    observation = int(np.argmax((belief @ pomdp.T[action]) @ pomdp.O[action]))
+    ours = f.step(belief, action=action, observation=observation)
+
+    tm, om = ArrayTransitionModel(pomdp.T), ArrayObservationModel(pomdp.O)
+    histogram = pomdp_py.Histogram({s: float(p) for s, p in enumerate(belief)})
+    theirs = pomdp_py.update_histogram_belief(histogram, action, observation, om, tm)
+    diff = max(abs(ours[s] - theirs[s]) for s in range(pomdp.num_states))
+
+    t_ours = median_seconds(lambda: f.step(belief, action=action, observation=observation),
+                            number=2000)
+    t_pomdp_py = median_seconds(
+        lambda: pomdp_py.update_histogram_belief(histogram, action, observation, om, tm),
+        number=3, repeats=5)
+    print(f"sunysb ({pomdp.num_states} states, dense T): BayesFilter.step {t_ours * 1e6:.1f} us, "
+          f"pomdp_py.update_histogram_belief {t_pomdp_py * 1e3:.2f} ms, max |diff| {diff:.1e}")
+    return t_pomdp_py / t_ours
+
+
+def bench_sparse_graph(n: int = 100_000, k: int = 4, observations: int = 8):
+    rng = np.random.default_rng(1)
+    src = np.repeat(np.arange(n), k)
+    dst = rng.integers(0, n, size=n * k)
+    weight = rng.random(n * k) + 0.1
+    transition = SparseTransition.from_edges(n, [(src, dst, weight)])
+    table = rng.random((n, observations)) + 1e-3
+    f = BayesFilter(transition, TableObservation.from_array(table))
+    belief = rng.dirichlet(np.ones(n))
+    obs = 3
+
+    P = sp.csr_matrix((weight, (src, dst)), shape=(n, n))
+    P = sp.diags(1.0 / np.asarray(P.sum(axis=1)).ravel()) @ P
+    PT = P.T.tocsr().astype(DTYPE)
+    b, lik = belief.astype(DTYPE), np.ascontiguousarray(table[:, obs]).astype(DTYPE)
+
+    def scipy_step():
+        x = PT @ b
+        x *= lik
+        x /= x.sum()
+        return x
+
+    ours = f.step(belief, action=0, observation=obs)
+    diff = float(np.max(np.abs(ours - scipy_step())))
+
+    # The compiled update alone, on arrays already on the device (no input checks).
+    core = jax.jit(filter_step)
+    b_dev = jax.numpy.asarray(belief, dtype=DTYPE)
+    a_dev, o_dev = np.int32(0), np.int32(obs)
+
+    def core_step():
+        return core(f.transition, f.observation, b_dev, a_dev, o_dev)[0]
+
+    t_scipy = median_seconds(scipy_step, number=200)
+    t_step = median_seconds(lambda: f.step(belief, action=0, observation=obs), number=200)
+    t_core = median_seconds(core_step, number=200)
+    print(f"random graph ({n} nodes, {k} out-neighbours, {transition.slots} slots + "
+          f"{transition.coo_src.shape[1]} remainder edges): scipy CSR {t_scipy * 1e6:.0f} us, "
+          f"BayesFilter.step {t_step * 1e6:.0f} us, compiled update {t_core * 1e6:.0f} us, "
+          f"max |diff| {diff:.1e}")
+    return t_scipy / t_step, t_scipy / t_core
+
+
+if __name__ == "__main__":
+    print(f"jax {jax.__version__}, {jax.devices()[0].platform}, "
+          f"{'float32' if args.x32 else 'float64'}, medians of {args.repeats} repeats")
+    sunysb = bench_sunysb()
+    step_ratio, core_ratio = bench_sparse_graph()
+    print(f"ratio sunysb pomdp_py / BayesFilter.step: {sunysb:.0f}x (target >= 1000x)")
+    print(f"ratio 100k graph scipy / BayesFilter.step: {step_ratio:.2f}x (target >= 1x)")
+    print(f"ratio 100k graph scipy / compiled update: {core_ratio:.2f}x (target >= 1x)")
