@@ -368,23 +368,20 @@ def _traceback(a: Fingerprint, b: Fingerprint, cost: CostModel) -> Alignment:
     )  # fmt: skip
     i, j = len(a), len(b)
     pairs: list[tuple[int | None, int | None]] = []
-    # a move is taken when it reproduces the cell; the tolerance absorbs a fused
-    # multiply-add the compiler may have used
-    tol = 1e-9 * max(1.0, float(v[i, j]))
     while i > 0 or j > 0:
-        here = v[i, j]
+        # the move that reproduces the cell best (exactly, unless the compiler fused a
+        # multiply-add); diagonal first, then an occlusion in b, then one in a
+        moves = []
         if i > 0 and j > 0:
             sub = ea.weight[i - 1] * (matrix[ea.codes[i - 1], eb.codes[j - 1]] * eb.weight[j - 1])
-            if abs(v[i - 1, j - 1] + sub - here) <= tol:
-                pairs.append((i - 1, j - 1))
-                i, j = i - 1, j - 1
-                continue
-        if i > 0 and abs(v[i - 1, j] + ea.gap[i - 1] - here) <= tol:
-            pairs.append((i - 1, None))
-            i -= 1
-            continue
-        pairs.append((None, j - 1))
-        j -= 1
+            moves.append((v[i - 1, j - 1] + sub, (i - 1, j - 1)))
+        if i > 0:
+            moves.append((v[i - 1, j] + ea.gap[i - 1], (i - 1, None)))
+        if j > 0:
+            moves.append((v[i, j - 1] + eb.gap[j - 1], (None, j - 1)))
+        _, pair = min(moves, key=lambda move: abs(move[0] - v[i, j]))
+        pairs.append(pair)
+        i, j = (i if pair[0] is None else i - 1), (j if pair[1] is None else j - 1)
     return Alignment(float(v[len(a), len(b)]), str(a), str(b), tuple(reversed(pairs)))
 
 
