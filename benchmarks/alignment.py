@@ -5,9 +5,11 @@ the 40 rotations of the observation: 80,000 global alignments with the Fig. 4.9 
 (match 0, mismatch 1, occlusion 0.6).  parasail takes integer scores, so it runs the same
 problem scaled by 10 (mismatch −10, linear gap 6 with open = extend = 6) with its scan
 kernel ``nw_scan_profile_16`` (its striped kernels are wrong when open equals extend), one
-profile per rotation, called in a Python loop.  Biopython's PairwiseAligner runs a subset
-and is scaled to alignments per second.  Every peer's best-rotation costs are checked
-against ours before any time is reported.  Medians of repeats; ratios are the last lines.
+profile per rotation, called in a Python loop; it folds case, so the 20 symbols reach it
+as 20 upper-case letters.  Biopython's PairwiseAligner runs a subset and is scaled to
+alignments per second.  JAX runs in float64 like the numba kernel.  Every peer's
+best-rotation costs are checked against ours before any time is reported.  Medians of
+repeats; ratios are the last lines (numba with all its threads, 2 on the reference machine).
 
     python benchmarks/alignment.py [--repeats 5]
 """
@@ -67,8 +69,30 @@ def main() -> None:
     ours_jax, _ = best_rotation(observed, references, cost, backend="jax")  # compiles
     t_jax = median_time(lambda: best_rotation(observed, references, cost, backend="jax"),
                         max(3, repeats // 2))  # fmt: skip
-    top_k(observed, references, 10, cost)
-    t_top = median_time(lambda: top_k(observed, references, 10, cost), repeats)
+    threads = numba.get_num_threads()
+    numba.set_num_threads(1)
+    t_numba_1 = median_time(
+        lambda: best_rotation(observed, references, cost, backend="numba"), repeats
+    )
+    numba.set_num_threads(threads)
+
+    # top_k: on the random references the lower bound prunes little; with 20 noisy copies
+    # of the observed place among them (a map that contains it) it prunes most
+    t_top = {}
+    near = [observed_text[7:] + observed_text[:7]] * 20
+    planted = [Fingerprint.from_string(t) for t in ref_texts[:-20]] + [
+        Fingerprint.from_string(t[:k] + "n" + t[k + 1 :]) for k, t in enumerate(near)
+    ]
+    for label, refs in (
+        ("random", references),
+        ("20 near copies", encode_references(planted, cost)),
+    ):
+        for prune in (False, True):
+            top_k(observed, refs, 10, cost, prune=prune)
+            t_top[label, prune] = median_time(
+                lambda refs=refs, prune=prune: top_k(observed, refs, 10, cost, prune=prune),
+                repeats,
+            )
 
     # --- parasail --------------------------------------------------------------------
     # parasail folds case ('c' would match the hue 'C'): give it 20 upper-case letters
@@ -113,12 +137,12 @@ def main() -> None:
 
     seconds = {
         "ours numba best_rotation": t_numba,
+        "ours numba best_rotation, 1 thread": t_numba_1,
         "ours jax best_rotation": t_jax,
         "parasail nw_scan_profile_16": t_parasail,
         f"biopython PairwiseAligner (scaled from {BIOPYTHON_SUBSET} refs)": t_bio,
     }
     rate = {name: n_alignments / t for name, t in seconds.items()}
-    threads = numba.get_num_threads()
     print(f"backend {jax.default_backend()}, numba threads {threads}")
     print(
         f"1 observed x {N_REFERENCES} references of length {LENGTH}, all {LENGTH} rotations "
@@ -129,9 +153,11 @@ def main() -> None:
         f"biopython {err_bio:.1e}"
     )
     for name, t in seconds.items():
-        print(f"{name:48s} {t * 1e3:9.2f} ms {rate[name]:14,.0f} alignments/s")
-    print(f"{'ours numba top_k(k=10), lower-bound pruning':48s} {t_top * 1e3:9.2f} ms")
-    numba_rate, jax_rate, parasail_rate, bio_rate = rate.values()
+        print(f"{name:52s} {t * 1e3:9.2f} ms {rate[name]:14,.0f} alignments/s")
+    for (label, prune), t in t_top.items():
+        name = f"ours numba top_k(k=10), {label}, prune={prune}"
+        print(f"{name:52s} {t * 1e3:9.2f} ms")
+    numba_rate, _, jax_rate, parasail_rate, bio_rate = rate.values()
     print(f"ratio numba / parasail:  {numba_rate / parasail_rate:.2f}")
     print(f"ratio numba / biopython: {numba_rate / bio_rate:.2f}")
     print(f"ratio jax / parasail:    {jax_rate / parasail_rate:.2f}")
