@@ -7,11 +7,12 @@ Because the robot's heading is unknown, an observed fingerprint is compared with
 one over all its rotations (Fig. 4.13): min_r GA(roll(a, r), b), where roll(a, r) is the
 circular string a read from its feature r on.
 
-Two exact implementations share the arithmetic: a JAX one (``jit``, rows by ``lax.scan``,
-the occlusion chain of a row by a cumulative minimum, batched over references and rotations;
-the path for accelerators and for code inside a compiled question) and a numba CPU kernel
-(:mod:`fingerprint_slam._align_numba`, references in the vector lanes).  ``backend=None``
-picks numba when JAX's default backend is the CPU, JAX otherwise.
+Two exact implementations share the arithmetic: a JAX one (``jit``, a loop over the DP
+rows, the occlusion chain of a row by a cumulative minimum, batched over references and
+rotations; the path for accelerators) and a numba CPU kernel
+(:mod:`fingerprint_slam._align_numba`, references in the vector lanes), which jitted code
+reaches through :func:`best_rotation_host`.  ``backend=None`` picks numba when JAX's
+default backend is the CPU, JAX otherwise.
 """
 
 from __future__ import annotations
