@@ -219,7 +219,12 @@ class CostModel:
         """The per-position arrays of a fingerprint under this model (see the class doc)."""
         if not isinstance(fingerprint, Fingerprint):
             raise DomainError(f"CostModel.encode: {fingerprint!r} is not a Fingerprint")
-        codes = np.array([SYMBOL_INDEX[f.symbol] for f in fingerprint.features], np.int32)
-        weight = np.array([self.weight(f) for f in fingerprint.features], np.float64)
+        features = fingerprint.features
+        codes = np.array([SYMBOL_INDEX[f.symbol] for f in features], np.int32)
+        if self.uncertainty:
+            sensor = dict(self.sensor_weights)
+            weight = np.array([f.uncertainty * sensor[f.sensor] for f in features], np.float64)
+        else:
+            weight = np.ones(len(features))
         gap = weight * self.occlusion_costs()[codes]
         return EncodedFingerprint(codes, weight, gap, np.int32(len(codes)))
