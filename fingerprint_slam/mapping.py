@@ -1,0 +1,402 @@
+"""Automatic topological mapping with fingerprints of places (thesis §6.3.1.2, §6.3.2).
+
+The robot takes a fingerprint every Δd metres (15 cm) or Δt seconds and compares it with
+the previous one:
+
+    prob_matching = P(f_i | f_{i−1}) = 1 / (1 + GA*(f_i, f_{i−1}))
+    dissimilarity(f_i, f_{i−1}) = 1 − prob_matching
+
+with GA* the global alignment with uncertainty, best over the rotations of f_i.  When the
+dissimilarity exceeds θ, an important change of the environment has happened: f_i opens a
+new node, and an edge carrying the odometry displacement joins it to the previous node.
+Every node thus gathers a run of similar fingerprints, which :func:`mean_fingerprint`
+clusters into one representative with per-feature re-observation counts.
+
+θ is calibrated, as the paper did, on a small part of a world (:func:`calibrate_theta`):
+the value that makes the nodes of a 5 m stretch match its real structure.  The default
+:data:`DEFAULT_THETA` was calibrated so on the first corridor of the built-in ``campus``
+world (not one the mission reports on); see :func:`calibrate_theta` for the protocol.
+
+:func:`sensor_fingerprint` is the perception step shared with localization: laser corners,
+camera vertical edges and colour patches fused into a fingerprint (thesis §3.4.3).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from bayesprog.errors import DomainError
+from fingerprint_slam.alignment import best_rotation, global_alignment
+from fingerprint_slam.cost import CostModel
+from fingerprint_slam.features.laser import LineConfig, extract_corners
+from fingerprint_slam.features.vision import (
+    ColourConfig,
+    EdgeConfig,
+    colour_patches,
+    vertical_edges,
+)
+from fingerprint_slam.fingerprint import Feature, Fingerprint, wrap_angle
+from fingerprint_slam.sensors import LaserScan, PanoramicImage
+from fingerprint_slam.topomap import MapEdge, MapNode, TopologicalMap, relative_pose
+
+__all__ = [
+    "DEFAULT_THETA",
+    "MappingConfig",
+    "Segmenter",
+    "build_map",
+    "calibrate_theta",
+    "dissimilarities",
+    "mean_fingerprint",
+    "sample_indices",
+    "segment_nodes",
+    "sensor_fingerprint",
+]
+
+#: the map-building threshold θ on the dissimilarity 1 − 1/(1 + GA*) (see the module doc)
+DEFAULT_THETA = 0.8
+
+
+# --------------------------------------------------------------------------- perception
+
+
+def sensor_fingerprint(
+    scan: LaserScan | None,
+    image: PanoramicImage | None = None,
+    *,
+    lines: LineConfig | None = None,
+    edges: EdgeConfig | None = None,
+    colours: ColourConfig | None = None,
+) -> Fingerprint:
+    """The fingerprint of a place from a 360° scan and a panorama (thesis §3.4.3).
+
+    Laser corners become ``c`` (sensor laser), vertical edges ``v`` and colour patches their
+    hue letter (sensor camera), each with its extraction uncertainty (eq. 3.6–3.7);
+    :meth:`Fingerprint.from_features` fuses corners and edges at the same bearing into
+    ``f`` and fills empty arcs wider than 20° with ``n``.  Either sensor may be missing
+    (``None``): a laser-only fingerprint is what a CARMEN log gives.  The extractors'
+    parameters default to their own defaults.  A place where
+    nothing is extracted is all empty space (``n`` all around, uncertainty 0.99).
+    Bearings are radians in the robot frame.
+    """
+    features: list[Feature] = []
+    if scan is not None:
+        features += [Feature("c", c.bearing, c.uncertainty, "laser")
+                     for c in extract_corners(scan, config=lines or LineConfig())]
+    if image is not None:
+        features += [Feature("v", e.azimuth, e.uncertainty, "camera")
+                     for e in vertical_edges(image, edges or EdgeConfig())]
+        features += [Feature(p.letter, p.azimuth, p.uncertainty, "camera")
+                     for p in colour_patches(image, colours or ColourConfig())]
+    if not features:
+        count = 18  # 360° / 20°: the circle split into arcs of at most 20°
+        return Fingerprint(tuple(Feature("n", -math.pi + 2 * math.pi * k / count, 0.99, "none")
+                                 for k in range(count)))
+    return Fingerprint.from_features(features)
+
+
+def sample_indices(
+    odometry: np.ndarray,
+    delta_d: float = 0.15,
+    timestamps: np.ndarray | None = None,
+    delta_t: float | None = None,
+) -> np.ndarray:
+    """The readings to fingerprint: the first, then each one after the robot has moved
+    ``delta_d`` metres (odometric path length) or ``delta_t`` seconds since the last taken.
+    """
+    odometry = np.asarray(odometry, dtype=float)
+    if delta_d <= 0 and delta_t is None:
+        raise DomainError("sample_indices needs delta_d > 0 or a delta_t")
+    step = np.concatenate([[0.0], np.hypot(*np.diff(odometry[:, :2], axis=0).T)])
+    taken = [0]
+    travelled = 0.0
+    for k in range(1, len(odometry)):
+        travelled += step[k]
+        late = (delta_t is not None and timestamps is not None
+                and timestamps[k] - timestamps[taken[-1]] >= delta_t)
+        if (delta_d > 0 and travelled >= delta_d) or late:
+            taken.append(k)
+            travelled = 0.0
+    return np.array(taken, dtype=np.int64)
+
+
+# --------------------------------------------------------------------------- mean fingerprint
+
+
+def _circular_mean(angles: Sequence[float]) -> float:
+    return wrap_angle(math.atan2(sum(map(math.sin, angles)), sum(map(math.cos, angles))))
+
+
+def mean_fingerprint(
+    members: Sequence[Fingerprint], cost: CostModel
+) -> tuple[Fingerprint, tuple[int, ...], int]:
+    """The mean fingerprint of a node's members (thesis §6.3.2), its counts and medoid.
+
+    Clustering: the medoid m = argmin_i Σ_j GA*(f_j, f_i) is the representative; every
+    other member is aligned to it at its best rotation and turned into its frame by the
+    heading offset of that alignment.  Feature k of m is re-observed by member j when the
+    alignment pairs it with a feature of the same symbol.  The mean fingerprint keeps m's
+    symbols with, for feature k,
+
+    * bearing: the circular mean of the re-observed bearings (m's included), radians in
+      m's frame;
+    * uncertainty: Σ_j u_jk / M over all M members, where u_jk is the uncertainty of the
+      feature of j that re-observes k and 0 when j does not: the probability that the
+      feature is present, as its extraction certainty times how often it is seen;
+    * count: the number of members that re-observe it (m included).
+
+    Returns (mean, counts, medoid index).  One member is its own mean with counts 1.
+    """
+    members = list(members)
+    if not members:
+        raise DomainError("mean_fingerprint: a node needs at least one member fingerprint")
+    if len(members) == 1:
+        return members[0], (1,) * len(members[0]), 0
+    totals = np.zeros(len(members))
+    for fp in members:
+        costs, _ = best_rotation(fp, members, cost)
+        totals += costs  # totals[i] += GA*(f_j, f_i)
+    medoid = int(np.argmin(totals))
+    ref = members[medoid]
+    angles = [[f.angle] for f in ref.features]
+    certainty = [f.uncertainty for f in ref.features]
+    counts = [1] * len(ref)
+    for j, fp in enumerate(members):
+        if j == medoid:
+            continue
+        _, shift = best_rotation(fp, [ref], cost)
+        rolled = fp.roll(int(shift[0]))
+        pairs = [(a, b) for a, b in global_alignment(rolled, ref, cost,
+                                                     return_alignment=True).pairs
+                 if a is not None and b is not None]
+        if not pairs:
+            continue
+        # the heading offset of heading_offset(), from the pairs already at hand
+        offset = _circular_mean([ref.features[b].angle - rolled.features[a].angle
+                                 for a, b in pairs])
+        for a, b in pairs:
+            if rolled.features[a].symbol != ref.features[b].symbol:
+                continue
+            angles[b].append(rolled.features[a].angle + offset)
+            certainty[b] += rolled.features[a].uncertainty
+            counts[b] += 1
+    n = len(members)
+    mean = Fingerprint(tuple(
+        Feature(f.symbol, _circular_mean(angles[k]), min(1.0, certainty[k] / n), f.sensor)
+        for k, f in enumerate(ref.features)
+    ))
+    return mean, tuple(counts), medoid
+
+
+# --------------------------------------------------------------------------- segmentation
+
+
+def dissimilarities(fingerprints: Sequence[Fingerprint], cost: CostModel) -> np.ndarray:
+    """dissimilarity(f_i, f_{i−1}) = 1 − 1/(1 + GA*(f_i, f_{i−1})) for i ≥ 1 (entry 0 is 0)."""
+    out = np.zeros(len(fingerprints))
+    for i in range(1, len(fingerprints)):
+        costs, _ = best_rotation(fingerprints[i], [fingerprints[i - 1]], cost)
+        out[i] = 1.0 - 1.0 / (1.0 + costs[0])
+    return out
+
+
+@dataclass(frozen=True)
+class MappingConfig:
+    """Parameters of automatic mapping.
+
+    theta: the dissimilarity above which a new node opens, in [0, 1); delta_d: metres of
+    odometric travel between fingerprints (15 cm in the paper); delta_t: seconds, an
+    alternative trigger (None: distance only); reference: what f_i is compared with,
+    ``"node"`` (the last mapped place: the first ``anchor`` fingerprints of the open node,
+    the best match of them) or ``"previous"`` (f_{i−1} literally); debounce: how many
+    consecutive fingerprints must exceed θ before the node is closed, so that one noisy
+    reading does not open a node; min_members: the fewest fingerprints of a node.
+
+    Why ``"node"`` by default: two readings 15 cm apart differ mostly by extraction noise
+    (median GA* 0.6 on the office exploration, dissimilarity 0.38, 95th percentile 0.69),
+    so comparing consecutive readings detects noise spikes and never a gradual change,
+    while the dissimilarity to the node's first readings grows with the distance travelled
+    and crosses θ when the place has really changed.
+    """
+
+    theta: float = DEFAULT_THETA
+    delta_d: float = 0.15
+    delta_t: float | None = None
+    reference: str = "node"
+    anchor: int = 3
+    debounce: int = 2
+    min_members: int = 2
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.theta < 1.0:
+            raise DomainError(f"MappingConfig.theta = {self.theta!r}: must lie in [0, 1)")
+        if self.delta_d < 0 or (self.delta_d == 0 and self.delta_t is None):
+            raise DomainError("MappingConfig needs delta_d > 0 metres or a delta_t")
+        if self.delta_t is not None and not self.delta_t > 0:
+            raise DomainError(f"MappingConfig.delta_t = {self.delta_t!r}: must be > 0 s")
+        if self.reference not in ("node", "previous"):
+            raise DomainError(f"MappingConfig.reference = {self.reference!r}: must be "
+                              "'node' or 'previous'")
+        for name in ("anchor", "debounce", "min_members"):
+            if int(getattr(self, name)) < 1:
+                raise DomainError(f"MappingConfig.{name} must be at least 1")
+
+
+class Segmenter:
+    """The node-opening test of §6.3.1.2 run one fingerprint at a time (mutable state).
+
+    ``push(fp)`` returns True when ``fp`` opens a new node (the first fingerprint always
+    does).  ``last`` is the dissimilarity of the last fingerprint pushed.
+    """
+
+    def __init__(self, cost: CostModel, config: MappingConfig) -> None:
+        self.cost, self.config = cost, config
+        self.node: list[Fingerprint] = []
+        self.previous: Fingerprint | None = None
+        self.over = 0
+        self.last = 0.0
+
+    def dissimilarity(self, fp: Fingerprint) -> float:
+        """1 − P(fp | reference) against the reference of the open node (see MappingConfig)."""
+        if self.config.reference == "previous":
+            refs = [self.previous]
+        else:
+            refs = self.node[: self.config.anchor]
+        costs, _ = best_rotation(fp, refs, self.cost)
+        return float(1.0 - 1.0 / (1.0 + costs.min()))
+
+    def push(self, fp: Fingerprint) -> bool:
+        if not self.node:
+            self.node, self.previous, self.last = [fp], fp, 0.0
+            return True
+        self.last = self.dissimilarity(fp)
+        self.previous = fp
+        self.over = self.over + 1 if self.last > self.config.theta else 0
+        if self.over >= self.config.debounce and len(self.node) >= self.config.min_members:
+            self.node, self.over = [fp], 0
+            return True
+        self.node.append(fp)
+        return False
+
+    def restart(self, members: Sequence[Fingerprint]) -> None:
+        """Continue as if ``members`` were the open node (after a loop closure)."""
+        self.node = list(members)
+        self.previous = self.node[-1] if self.node else None
+        self.over = 0
+
+
+def segment_nodes(
+    fingerprints: Sequence[Fingerprint], cost: CostModel, config: MappingConfig = MappingConfig()
+) -> np.ndarray:
+    """The index of the first fingerprint of every node (0 first), by :class:`Segmenter`."""
+    segmenter = Segmenter(cost, config)
+    return np.array([i for i, fp in enumerate(fingerprints) if segmenter.push(fp)],
+                    dtype=np.int64)
+
+
+def _node_from_run(
+    node_id: int,
+    fps: Sequence[Fingerprint],
+    odometry: np.ndarray,
+    cost: CostModel,
+    true_poses: np.ndarray | None,
+    labels: Sequence[str | None] | None,
+) -> tuple[MapNode, int]:
+    mean, counts, medoid = mean_fingerprint(fps, cost)
+    # the mean's bearings are in the medoid's frame: the node's heading is the medoid's
+    pose = (*odometry[:, :2].mean(axis=0), odometry[medoid, 2])
+    true_pose = None
+    if true_poses is not None:
+        true_pose = (*true_poses[:, :2].mean(axis=0), true_poses[medoid, 2])
+    label = None
+    if labels is not None:
+        named = [lab for lab in labels if lab is not None]
+        label = max(set(named), key=named.count) if named else None
+    node = MapNode(node_id, mean, tuple(fps), counts, len(fps), pose, true_pose, label)
+    return node, medoid
+
+
+def build_map(
+    fingerprints: Sequence[Fingerprint],
+    odometry: np.ndarray,
+    cost: CostModel,
+    config: MappingConfig = MappingConfig(),
+    *,
+    true_poses: np.ndarray | None = None,
+    labels: Sequence[str | None] | None = None,
+    name: str = "map",
+) -> tuple[TopologicalMap, np.ndarray]:
+    """The topological map of one drive (thesis §6.3.1.2), built off-line as in the paper.
+
+    ``fingerprints[i]`` was taken at odometric pose ``odometry[i]`` (x, y metres, θ
+    radians), already sampled every Δd (:func:`sample_indices`).  Nodes are the runs that
+    :func:`segment_nodes` cuts at θ; a node's pose is the mean position of its fingerprints
+    with the heading of its medoid; consecutive nodes are joined by an edge with the
+    displacement between their poses and the odometric path length between their medoids.
+    ``true_poses`` and ``labels`` (ground truth, optional) are carried into the nodes for
+    evaluation.  Returns the map and the node id of every fingerprint.
+    """
+    fingerprints = list(fingerprints)
+    odometry = np.asarray(odometry, dtype=float)
+    if len(fingerprints) == 0:
+        raise DomainError("build_map: no fingerprints")
+    if odometry.shape != (len(fingerprints), 3):
+        raise DomainError(f"build_map: odometry must be ({len(fingerprints)}, 3) poses, got "
+                          f"shape {odometry.shape}")
+    if true_poses is not None:
+        true_poses = np.asarray(true_poses, dtype=float)
+    starts = segment_nodes(fingerprints, cost, config)
+    stops = np.append(starts[1:], len(fingerprints))
+    travelled = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(odometry[:, :2], axis=0).T))])
+    topomap = TopologicalMap((), (), name, {"theta": config.theta, "delta_d": config.delta_d})
+    assignment = np.empty(len(fingerprints), dtype=np.int64)
+    previous: tuple[MapNode, float] | None = None
+    for node_id, (a, b) in enumerate(zip(starts, stops, strict=True)):
+        node, medoid = _node_from_run(
+            node_id, fingerprints[a:b], odometry[a:b], cost,
+            None if true_poses is None else true_poses[a:b],
+            None if labels is None else labels[a:b],
+        )
+        topomap = topomap.add_node(node)
+        assignment[a:b] = node_id
+        at = travelled[a + medoid]
+        if previous is not None:
+            last, last_at = previous
+            dx, dy, dtheta = relative_pose(last.pose, node.pose)
+            length = max(at - last_at, math.hypot(dx, dy))
+            topomap = topomap.add_edge(MapEdge(last.id, node.id, dx, dy, dtheta, length))
+        previous = (node, at)
+    return topomap, assignment
+
+
+# --------------------------------------------------------------------------- calibration
+
+
+def calibrate_theta(
+    fingerprints: Sequence[Fingerprint],
+    true_changes: int,
+    cost: CostModel,
+    config: MappingConfig = MappingConfig(),
+    candidates: Sequence[float] | None = None,
+) -> float:
+    """θ for which a calibration stretch gets as many nodes as its real structure.
+
+    ``fingerprints`` were taken along a small part of the environment (the paper used
+    5 m) that holds ``true_changes`` + 1 real places.  Among ``candidates`` (default 0.50,
+    0.51, …, 0.95) the θ values giving the closest node count (``config`` otherwise) form
+    a set; its median is returned, the choice least sensitive to noise.
+    """
+    if true_changes < 0:
+        raise DomainError("calibrate_theta: true_changes must be >= 0")
+    grid = (np.round(np.arange(0.50, 0.951, 0.01), 2) if candidates is None
+            else np.asarray(candidates, dtype=float))
+    errors = np.array([
+        abs(len(segment_nodes(fingerprints, cost, replace(config, theta=float(t))))
+            - 1 - true_changes)
+        for t in grid
+    ])
+    best = grid[errors == errors.min()]
+    return float(best[len(best) // 2])
