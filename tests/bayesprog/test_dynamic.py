@@ -78,12 +78,7 @@ def _steps(O, actions, observations):
                                                                  strict=True)]
 
 
-@settings(max_examples=25, deadline=None)
-@given(small_problems(), st.booleans())
-def test_filter_and_smoother_equal_enumeration(problem, sparse):
-    prior, T, O, actions, observations = problem
-    transition = SparseTransition.from_dense(T) if sparse else DenseTransition.from_array(T)
-    f = BayesFilter(transition, TableObservation.from_array(O), prior=prior)
+def _check_against_enumeration(f, prior, T, O, actions, observations):
     steps = _steps(O, actions, observations)
     marginals, evidence = enumerate_joint(prior, T, steps)
 
@@ -97,6 +92,28 @@ def test_filter_and_smoother_equal_enumeration(problem, sparse):
     np.testing.assert_allclose(smoothed.initial, marginals[0], rtol=0, atol=1e-12)
     np.testing.assert_allclose(smoothed.beliefs, marginals[1:], rtol=0, atol=1e-12)
     assert smoothed.log_likelihood == pytest.approx(np.log(evidence), abs=1e-12)
+
+
+@settings(max_examples=25, deadline=None)
+@given(small_problems())
+def test_filter_and_smoother_equal_enumeration(problem):
+    prior, T, O, actions, observations = problem
+    f = BayesFilter(DenseTransition.from_array(T), TableObservation.from_array(O), prior=prior)
+    _check_against_enumeration(f, prior, T, O, actions, observations)
+
+
+def test_sparse_filter_and_smoother_equal_enumeration():
+    # (Not under hypothesis: every sparsity pattern is a new layout shape, a new compile.)
+    rng = np.random.default_rng(12)
+    S, A, Z = 4, 2, 3
+    T = rng.dirichlet(np.ones(S), size=(A, S)) * (rng.random((A, S, S)) < 0.5)
+    T[:, np.arange(S), (np.arange(S) + 1) % S] += 0.2
+    T /= T.sum(axis=2, keepdims=True)
+    O = rng.dirichlet(np.ones(Z), size=S)
+    prior = rng.dirichlet(np.ones(S))
+    f = BayesFilter(SparseTransition.from_dense(T), TableObservation.from_array(O), prior=prior)
+    assert f.transition.slots < S
+    _check_against_enumeration(f, prior, T, O, [0, 1, None, 1, 0, 0], [2, None, 0, 1, None, 2])
 
 
 def test_predict_only_and_observation_only_steps():
