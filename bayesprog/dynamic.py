@@ -16,7 +16,7 @@ program is shifted by its maximum before exponentiation, and no NaN can appear. 
 log-space carry was measured 8× slower at 100,000 states (XLA's float64 exp/log cost
 ~3-4 ns per element on this CPU, and a log-space step needs three of them per state),
 which would lose the sparse update to scipy; the only states it would keep that this
-representation rounds to 0 are those below 1e-308 of the most probable one.
+representation rounds to 0 are those below ~1e-308 of the total (float32: ~1e-38).
 
 Pure functions (:func:`filter_step`, :func:`filter_scan`, :func:`smoother_scan`) take the
 transition and observation pytrees and are ``jit``-compiled at the boundary by
@@ -51,6 +51,9 @@ __all__ = [
 
 # Step status codes carried through a scan.
 _OK, _ZERO, _NOT_FINITE = 0, 1, 2
+# A belief given by the user must sum to one this closely (the pomdp.org files round their
+# start beliefs to 6 decimals).
+_BELIEF_TOLERANCE = 1e-5
 
 
 # --------------------------------------------------------------------------- pure math
@@ -100,16 +103,13 @@ def filter_step(
     return _condition(predicted, lik, log_scale)
 
 
-def _masked_step(transition, observation, belief, action, has_action, encoded, has_obs,
-                 observe_any: bool):
-    predicted = jnp.where(has_action, transition.predict(belief, action), belief)
-    if observe_any:
-        lik, log_scale = observation.likelihood(action, encoded)
-        lik = jnp.where(has_obs, lik, jnp.ones_like(lik))
-        log_scale = jnp.where(has_obs, log_scale, jnp.zeros_like(log_scale))
-    else:
-        lik, log_scale = jnp.ones_like(predicted), jnp.zeros((), predicted.dtype)
-    return predicted, lik, log_scale
+def _masked_likelihood(observation, action, encoded, has_obs, observe_any: bool, like):
+    """``(lik, log_scale)`` of the step's observation, or ``(1, 0)`` where it has none."""
+    if not observe_any:
+        return jnp.ones_like(like), jnp.zeros((), like.dtype)
+    lik, log_scale = observation.likelihood(action, encoded)
+    return (jnp.where(has_obs, lik, jnp.ones_like(lik)),
+            jnp.where(has_obs, log_scale, jnp.zeros_like(log_scale)))
 
 
 def filter_scan(
@@ -138,8 +138,8 @@ def filter_scan(
     def body(carry, x):
         b, first_bad, bad_status, t = carry
         a, ha, o, ho = x
-        predicted, lik, log_scale = _masked_step(transition, observation, b, a, ha, o, ho,
-                                                 observe_any)
+        predicted = jnp.where(ha, transition.predict(b, a), b)
+        lik, log_scale = _masked_likelihood(observation, a, o, ho, observe_any, b)
         posterior, log_ev, status = _condition(predicted, lik, log_scale)
         new_bad = (first_bad < 0) & (status != _OK)
         first_bad = jnp.where(new_bad, t, first_bad)
@@ -179,7 +179,7 @@ def smoother_scan(
     def body(beta, x):
         alpha, a, ha, o, ho = x
         smoothed = _normalise(alpha * beta)
-        _, lik, _ = _masked_step(transition, observation, alpha, a, ha, o, ho, observe_any)
+        lik, _ = _masked_likelihood(observation, a, o, ho, observe_any, alpha)
         message = lik * beta
         previous = jnp.where(ha, transition.pullback(message, a), message)
         return _normalise(previous), smoothed
@@ -296,8 +296,8 @@ class BayesFilter:
         """The belief tracker of a :class:`~bayesprog.pomdp_format.Pomdp` (``read_pomdp``).
 
         ``T[a, s, s']`` becomes a sparse transition of its non-zero entries when
-        ``sparse`` (by default: when at most 10% of the entries are non-zero, as in every
-        robot-navigation map of the pomdp.org collection), else a dense one;
+        ``sparse`` (by default: when at most 10% of the entries are non-zero, as in the
+        building maps mit, cit, sunysb, pentagon and fourth, under 1%), else a dense one;
         ``O[a, s', o]`` a :class:`TableObservation` (shared by all actions when the file
         gives every action the same table, which allows observation-only steps);
         ``start`` the prior.
@@ -513,8 +513,9 @@ class BayesFilter:
         if not np.all(np.isfinite(b)) or np.any(b < 0):
             raise DomainError(f"{name} must be finite and non-negative")
         total = b.sum()
-        if abs(total - 1.0) > 1e-6:
-            raise DomainError(f"{name} sums to {total:.9g}, expected 1 (tolerance 1e-6)")
+        if abs(total - 1.0) > _BELIEF_TOLERANCE:
+            raise DomainError(f"{name} sums to {total:.9g}, expected 1 (tolerance "
+                              f"{_BELIEF_TOLERANCE:g})")
         return b
 
     def _encode_sequence(self, actions, observations) -> _Sequence:
