@@ -12,9 +12,10 @@ neighbour layout (ELL, ``K`` incoming slots per node, stored slot-major so that 
 one contiguous 1-D gather) plus a sorted coordinate remainder for the few nodes whose
 in-degree exceeds ``K`` (summed with ``segment_sum``).  ``K`` is chosen at build time to
 minimise the work ``K·N + 4·remainder``.  Measured on this 2-core machine at 100,000 nodes
-with 4 neighbours, one update takes ~0.2 ms on a lattice and ~0.4 ms on a random graph,
-against 0.3 ms and 1.0 ms for scipy's CSR mat-vec plus normalisation; a 2-D gather of the
-ELL block (``(W * b[src]).sum(1)``) was 3× slower and scatter-add ("push") 1.5× slower.
+with 4 neighbours (float64), one update with its normalisation takes ~0.25 ms on a lattice
+and ~0.4 ms on a random graph, against 0.3 ms and 1.0 ms for scipy's CSR mat-vec plus
+normalisation; a 2-D gather of the ELL block (``(W * b[src]).sum(1)``) was 3× slower and
+scatter-add ("push") 1.5× slower.
 """
 
 from __future__ import annotations
