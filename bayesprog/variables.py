@@ -128,16 +128,14 @@ class Discrete(Variable):
         return np.asarray(self.index(value), dtype=np.int32)
 
     def encode_many(self, values: Any) -> np.ndarray:
-        arr = np.asarray(values, dtype=object) if not isinstance(values, np.ndarray) else values
-        if arr.ndim != 1:
+        if isinstance(values, np.ndarray) and values.ndim != 1:
             raise DomainError(f"the column of {self.name} must be one-dimensional")
-        # Map each distinct label once: a column of 10^4 rows costs one dict lookup per label.
         try:
-            uniq, inverse = np.unique(arr, return_inverse=True)
-        except TypeError:
-            return np.asarray([self.index(v) for v in arr], dtype=np.int32)
-        codes = np.asarray([self.index(v) for v in uniq], dtype=np.int32)
-        return codes[inverse.reshape(-1)]
+            # One dict lookup per row (≈ 30 ns); numpy scalars hash like Python values.
+            return np.fromiter(map(self._lookup.__getitem__, values), dtype=np.int32,
+                               count=len(values))
+        except (KeyError, TypeError):
+            return np.asarray([self.index(v) for v in values], dtype=np.int32)
 
     def describe(self) -> str:
         shown = ", ".join(str(v) for v in self.values[:6])
