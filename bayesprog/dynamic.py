@@ -75,9 +75,19 @@ def _condition(prior: jax.Array, lik: jax.Array, log_scale: jax.Array):
     total = jnp.sum(joint)
     status = jnp.where(jnp.isfinite(total), jnp.where(total > 0, _OK, _ZERO), _NOT_FINITE)
     good = status == _OK
-    posterior = jnp.where(good, joint / jnp.where(good, total, 1), prior)
+    posterior = _divide_or_keep(good, joint, total, prior)
     log_evidence = jnp.where(good, jnp.log(jnp.where(good, total, 1)) + log_scale, -jnp.inf)
     return posterior, log_evidence, status
+
+
+def _divide_or_keep(good: jax.Array, v: jax.Array, total: jax.Array, fallback: jax.Array):
+    """``v / total`` where the scalar ``good`` holds, else ``fallback``.
+
+    A ``lax.cond``, not ``jnp.where``: XLA:CPU runs a vector select (or any element-wise
+    use) of a scalar computed from a reduction as a separate, slow kernel — measured 50-90
+    µs against 7 µs at 300 states; under ``vmap`` the cond becomes that select anyway.
+    """
+    return jax.lax.cond(good, lambda: v / total, lambda: fallback)
 
 
 def filter_step(
@@ -105,11 +115,17 @@ def filter_step(
 
 def _masked_likelihood(observation, action, encoded, has_obs, observe_any: bool, like):
     """``(lik, log_scale)`` of the step's observation, or ``(1, 0)`` where it has none."""
-    if not observe_any:
+    def none():
         return jnp.ones_like(like), jnp.zeros((), like.dtype)
-    lik, log_scale = observation.likelihood(action, encoded)
-    return (jnp.where(has_obs, lik, jnp.ones_like(lik)),
-            jnp.where(has_obs, log_scale, jnp.zeros_like(log_scale)))
+
+    if not observe_any:
+        return none()
+    return jax.lax.cond(has_obs, lambda: observation.likelihood(action, encoded), none)
+
+
+def _masked_predict(transition, belief, action, has_action):
+    """The prediction of the step's action, or the belief itself where it has none."""
+    return jax.lax.cond(has_action, lambda: transition.predict(belief, action), lambda: belief)
 
 
 def filter_scan(
@@ -138,7 +154,7 @@ def filter_scan(
     def body(carry, x):
         b, first_bad, bad_status, t = carry
         a, ha, o, ho = x
-        predicted = jnp.where(ha, transition.predict(b, a), b)
+        predicted = _masked_predict(transition, b, a, ha)
         lik, log_scale = _masked_likelihood(observation, a, o, ho, observe_any, b)
         posterior, log_ev, status = _condition(predicted, lik, log_scale)
         new_bad = (first_bad < 0) & (status != _OK)
@@ -181,7 +197,7 @@ def smoother_scan(
         smoothed = _normalise(alpha * beta)
         lik, _ = _masked_likelihood(observation, a, o, ho, observe_any, alpha)
         message = lik * beta
-        previous = jnp.where(ha, transition.pullback(message, a), message)
+        previous = jax.lax.cond(ha, lambda: transition.pullback(message, a), lambda: message)
         return _normalise(previous), smoothed
 
     beta0, smoothed = jax.lax.scan(
@@ -192,7 +208,7 @@ def smoother_scan(
 
 def _normalise(v: jax.Array) -> jax.Array:
     total = jnp.sum(v)
-    return v / jnp.where(total > 0, total, 1)
+    return _divide_or_keep(total > 0, v, total, v)
 
 
 _step = jax.jit(filter_step, static_argnames=("predict", "observe"))
