@@ -162,7 +162,12 @@ def scan_clusters(scan: LaserScan, config: LineConfig = LineConfig()) -> list[np
     if not closed:
         cut[-1] = True
     if not cut.any():
-        return [beams]
+        # one closed ring of points: open it at the farthest return, which is a wall end
+        # (the range along a straight wall has no interior maximum), and repeat that
+        # point at the end so the last line and the first meet there
+        start = int(np.argmax(r))
+        ring = np.roll(beams, -start)
+        return [np.concatenate([ring, ring[:1]])]
     # start after a cut, so a cluster running over the wrap-around stays whole
     first = (int(np.flatnonzero(cut)[-1]) + 1) % beams.size
     order = np.roll(np.arange(beams.size), -first)

@@ -228,6 +228,7 @@ def _column_azimuth(image: PanoramicImage, position: np.ndarray) -> np.ndarray:
 
 def vertical_edges(image: PanoramicImage, config: EdgeConfig = EdgeConfig()) -> list[VerticalEdge]:
     """The vertical edges of a panorama, sorted by azimuth (see the module doc)."""
+    step = _column_step(image)
     histogram = edge_histogram(image, config)
     threshold = _threshold(histogram, config.min_strength)
     peaks = _local_maxima(histogram, threshold)
@@ -235,7 +236,7 @@ def vertical_edges(image: PanoramicImage, config: EdgeConfig = EdgeConfig()) -> 
         return []
     positions = _refine(histogram, peaks)
     order = np.argsort(-histogram[peaks], kind="stable")
-    min_sep = math.radians(config.min_separation_deg) / _column_step(image)
+    min_sep = math.radians(config.min_separation_deg) / step
     kept: list[int] = []
     w = histogram.size
     for i in order:
@@ -342,6 +343,7 @@ def colour_patches(
     image: PanoramicImage, config: ColourConfig = ColourConfig()
 ) -> list[ColourPatch]:
     """The colour patches of a panorama, sorted by azimuth (see the module doc)."""
+    _column_step(image)
     peaks = _bin_patches(image, colour_histograms(image, config), config)
     fuse = math.radians(config.fuse_deg)
     # strongest first: each peak is fused with, or absorbed by, at most one stronger one

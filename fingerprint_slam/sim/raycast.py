@@ -21,7 +21,7 @@ def hit_distances(
     ex, ey = (end - start)[:, 0], (end - start)[:, 1]
     wx, wy = start[:, 0] - origin[0], start[:, 1] - origin[1]
     denom = dx * ey - dy * ex
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         t = (wx * ey - wy * ex) / denom
         s = (wx * dy - wy * dx) / denom
     ok = (np.abs(denom) > 1e-12) & (t > 1e-9) & (s >= 0.0) & (s <= 1.0)

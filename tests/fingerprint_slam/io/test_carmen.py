@@ -1,0 +1,117 @@
+"""The CARMEN log reader on the real Freiburg log and on hand-written lines."""
+
+from __future__ import annotations
+
+import gzip
+import math
+
+import numpy as np
+import pytest
+
+from fingerprint_slam.io.carmen import (
+    CarmenFormatError,
+    CarmenOdometry,
+    carmen_records,
+    flaser_bearings,
+    read_carmen_scans,
+)
+from tests.conftest import shared_path
+
+FLASER = "FLASER 4 1.0 2.0 81.91 3.5 0.1 0.2 0.3 0.1 0.2 0.3 12.5 host 12.6"
+
+
+def _write(tmp_path, text: str, name: str = "log.txt", zipped: bool = False):
+    path = tmp_path / name
+    if zipped:
+        with gzip.open(path, "wt") as handle:
+            handle.write(text)
+    else:
+        path.write_text(text)
+    return path
+
+
+def test_freiburg_079_is_read_completely():
+    path = shared_path("carmen/freiburg-079-corrected.log.gz")
+    scans = list(read_carmen_scans(path))
+    assert len(scans) == 4791
+    first = scans[0]
+    assert first.angles.size == 360
+    assert math.degrees(first.angles[0]) == pytest.approx(-90.0)
+    assert math.degrees(first.angles[-1]) == pytest.approx(89.5)
+    assert first.max_range == pytest.approx(80.99)  # from PARAM robot_front_laser_max
+    # the first FLASER line of the file, read by hand
+    with gzip.open(path, "rt") as handle:
+        line = next(raw for raw in handle if raw.startswith("FLASER"))
+    fields = line.split()
+    np.testing.assert_allclose(first.ranges, [float(v) for v in fields[2:362]])
+    np.testing.assert_allclose(first.pose, [float(v) for v in fields[362:365]])
+    assert first.timestamp == pytest.approx(float(fields[368]))
+    assert 0.95 < np.mean([s.valid.mean() for s in scans[:200]]) <= 1.0  # 81.91 is "no return"
+
+
+def test_records_include_odometry_with_line_numbers(tmp_path):
+    text = (
+        "# a comment\nPARAM robot_front_laser_max 50 host 1\n"
+        + FLASER
+        + "\nODOM 1 2 0.5 0.3 0.1 0 7.5 host 7.6\n"
+    )
+    records = list(carmen_records(_write(tmp_path, text)))
+    assert [(line, kind) for line, kind, _ in records] == [(3, "FLASER"), (4, "ODOM")]
+    scan, odom = records[0][2], records[1][2]
+    assert scan.max_range == 50.0 and scan.valid.tolist() == [True, True, False, True]
+    np.testing.assert_allclose(scan.angles, np.radians([-90, -45, 0, 45]))
+    assert odom == CarmenOdometry(1, 2, 0.5, 0.3, 0.1, 0, 7.5)
+
+
+def test_comments_unknown_lines_and_gzip_are_handled(tmp_path):
+    text = (
+        "\n".join(
+            ["# header", "SYNC whatever 1 2", "NEFF 0.5", "", "FOO bar", FLASER, "ROBOTFOO 1 2 3"]
+        )
+        + "\n"
+    )
+    plain = list(read_carmen_scans(_write(tmp_path, text)))
+    zipped = list(read_carmen_scans(_write(tmp_path, text, "log.gz", zipped=True)))
+    assert len(plain) == len(zipped) == 1
+    np.testing.assert_array_equal(plain[0].ranges, zipped[0].ranges)
+
+
+def test_rear_laser_and_robotlaser1(tmp_path):
+    rear = FLASER.replace("FLASER", "RLASER")
+    robot = (
+        "ROBOTLASER1 0 -1.5708 3.1416 0.0174533 8.0 0.01 0 3 1.0 2.0 3.0 0 "
+        "0.1 0.2 0.3 0.0 0.0 0.3 0.5 0.1 0.4 0.2 0.3 42.0 host 42.1"
+    )
+    path = _write(tmp_path, "\n".join([FLASER, rear, robot]) + "\n")
+    assert len(list(read_carmen_scans(path))) == 2  # FLASER and ROBOTLASER1 by default
+    (r,) = read_carmen_scans(path, lasers=("RLASER",))
+    np.testing.assert_allclose(r.angles, np.radians([90, 135, 180, 225]))
+    (b,) = read_carmen_scans(path, lasers=("ROBOTLASER1",))
+    np.testing.assert_allclose(b.angles, -1.5708 + 0.0174533 * np.arange(3))
+    assert b.max_range == 8.0 and b.timestamp == 42.0
+    np.testing.assert_allclose(b.pose, [0.1, 0.2, 0.3])
+    with pytest.raises(ValueError, match="unknown laser line types"):
+        list(read_carmen_scans(path, lasers=("SONAR",)))
+
+
+def test_odd_beam_counts_span_both_ends():
+    np.testing.assert_allclose(np.degrees(flaser_bearings(181))[[0, 90, 180]], [-90, 0, 90])
+
+
+@pytest.mark.parametrize(
+    ("line", "problem"),
+    [
+        ("FLASER 4 1.0 2.0 3.0", "fields for 4 beams"),
+        ("FLASER four 1 2", "number of beams 'four' is not an integer"),
+        (FLASER.replace("2.0", "two", 1), "'two' is not a number"),
+        (FLASER.replace("0.1 0.2 0.3 0.1", "0.1 nan 0.3 0.1", 1), "not finite"),
+        ("ODOM 1 2 3", "ODOM: 4 fields"),
+        ("ROBOTLASER1 0 -1.5 3.1 0.01 8 0.01 0 5 1 2", "line ends inside the 5 ranges"),
+    ],
+)
+def test_malformed_known_lines_raise_with_the_line_number(tmp_path, line, problem):
+    path = _write(tmp_path, f"# ok\n{FLASER}\n{line}\n{FLASER}\n")
+    with pytest.raises(CarmenFormatError) as err:
+        list(carmen_records(path))
+    assert err.value.line == 3
+    assert f"{path}:3:" in str(err.value) and problem in str(err.value)

@@ -1,0 +1,136 @@
+"""Sensor records and the differential-drive odometry model (thesis eq. 2.1–2.4)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from fingerprint_slam.sensors import (
+    LaserScan,
+    Odometry,
+    PanoramicImage,
+    integrate_odometry,
+    odometry_jacobians,
+    odometry_step,
+    propagate_covariance,
+    sample_wheel_slip,
+    wheel_displacements,
+)
+
+
+def test_laser_scan_validity_and_points():
+    scan = LaserScan(angles=[-0.5, 0.0, 0.5, 1.0], ranges=[1.0, np.inf, 8.0, 2.0], max_range=8.0)
+    assert scan.valid.tolist() == [True, False, False, True]
+    np.testing.assert_allclose(
+        scan.points(), [[math.cos(-0.5), math.sin(-0.5)], [2 * math.cos(1.0), 2 * math.sin(1.0)]]
+    )
+    with pytest.raises(ValueError, match="strictly increasing"):
+        LaserScan(angles=[0.0, 0.0], ranges=[1.0, 1.0])
+    with pytest.raises(ValueError, match=r"has 2 beams but LaserScan\.ranges has 3"):
+        LaserScan(angles=[0.0, 0.1], ranges=[1.0, 1.0, 1.0])
+    with pytest.raises(ValueError, match="pose must be"):
+        LaserScan(angles=[0.0, 0.1], ranges=[1.0, 1.0], pose=[1.0, 2.0])
+    with pytest.raises(ValueError):
+        scan.ranges[0] = 3.0  # records are read-only
+
+
+def test_panoramic_image_validation():
+    pixels = np.zeros((4, 8, 3))
+    image = PanoramicImage(pixels, np.linspace(-3, 3, 8))
+    assert image.shape == (4, 8)
+    with pytest.raises(ValueError, match="NaN or inf"):
+        PanoramicImage(np.full((4, 8, 3), np.nan), np.linspace(-3, 3, 8))
+    with pytest.raises(ValueError, match="8 columns but 7 azimuths"):
+        PanoramicImage(pixels, np.linspace(-3, 3, 7))
+
+
+def test_odometry_step_straight_and_turning():
+    pose = np.array([1.0, 2.0, 0.5])
+    np.testing.assert_allclose(
+        odometry_step(pose, 0.3, 0.3, 0.5), [1 + 0.3 * math.cos(0.5), 2 + 0.3 * math.sin(0.5), 0.5]
+    )
+    # turning on the spot: δρ = 0, δθ = (δρ_R − δρ_L)/d
+    np.testing.assert_allclose(odometry_step(pose, 0.1, -0.1, 0.5), [1.0, 2.0, 0.9])
+    # an arc: eq. 2.3 moves by δρ along the mean heading θ + δθ/2
+    out = odometry_step(pose, 0.35, 0.25, 0.5)
+    d_rho, d_theta = 0.3, 0.2
+    np.testing.assert_allclose(
+        out, [1 + d_rho * math.cos(0.6), 2 + d_rho * math.sin(0.6), 0.5 + d_theta]
+    )
+
+
+def test_wheel_displacements_invert_eq_2_3():
+    d_right, d_left = wheel_displacements(0.4, 0.3, 0.5, 0.6)
+    assert 0.5 * (d_right + d_left) == pytest.approx(0.2)
+    assert (d_right - d_left) / 0.6 == pytest.approx(0.15)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(-3, 3), st.floats(-0.5, 0.5), st.floats(-0.5, 0.5), st.floats(0.2, 1.0))
+def test_jacobians_match_finite_differences(theta, d_right, d_left, wheelbase):
+    pose = np.array([0.3, -0.2, theta])
+    fx, fu = odometry_jacobians(pose, d_right, d_left, wheelbase)
+    h = 1e-6
+    for j in range(3):
+        dp = np.zeros(3)
+        dp[j] = h
+        num = (
+            odometry_step(pose + dp, d_right, d_left, wheelbase)
+            - odometry_step(pose - dp, d_right, d_left, wheelbase)
+        ) / (2 * h)
+        num[2] = math.remainder(num[2] * 2 * h, 2 * math.pi) / (2 * h)
+        np.testing.assert_allclose(fx[:, j], num, atol=1e-6)
+    for j, (dr, dl) in enumerate(((h, 0.0), (0.0, h))):
+        plus = odometry_step(pose, d_right + dr, d_left + dl, wheelbase)
+        minus = odometry_step(pose, d_right - dr, d_left - dl, wheelbase)
+        num = (plus - minus) / (2 * h)
+        num[2] = math.remainder((plus - minus)[2], 2 * math.pi) / (2 * h)
+        np.testing.assert_allclose(fu[:, j], num, atol=1e-6)
+
+
+def test_integrate_equals_step_by_step():
+    rng = np.random.default_rng(0)
+    d_right, d_left = rng.uniform(0, 0.2, 50), rng.uniform(0, 0.2, 50)
+    poses = integrate_odometry(np.array([1.0, 1.0, 3.0]), d_right, d_left, 0.5)
+    pose = np.array([1.0, 1.0, 3.0])
+    for k in range(50):
+        pose = odometry_step(pose, d_right[k], d_left[k], 0.5)
+        np.testing.assert_allclose(poses[k + 1], pose, atol=1e-12)
+
+
+def test_covariance_propagation_matches_monte_carlo():
+    """Eq. 2.4 with U of eq. 2.2 against 20 000 noisy runs of a 20-step curve."""
+    drive = Odometry(wheelbase=0.5, k_right=4e-4, k_left=2e-4)
+    d_right, d_left = np.full(20, 0.11), np.full(20, 0.09)
+    pose, cov = np.zeros(3), np.zeros((3, 3))
+    for k in range(20):
+        cov = drive.covariance(pose, cov, d_right[k], d_left[k])
+        pose = drive.step(pose, d_right[k], d_left[k])
+    rng = np.random.default_rng(1)
+    runs = 20000
+    poses = np.zeros((runs, 3))
+    for k in range(20):
+        noisy_r, noisy_l = sample_wheel_slip(
+            rng, np.full(runs, d_right[k]), np.full(runs, d_left[k]), 4e-4, 2e-4
+        )
+        poses = odometry_step(poses, noisy_r, noisy_l, 0.5)
+    np.testing.assert_allclose(poses.mean(axis=0), pose, atol=3e-3)
+    empirical = np.cov(poses.T)
+    # the linearised covariance is close to the sampled one (both within sampling error)
+    np.testing.assert_allclose(np.diag(empirical), np.diag(cov), rtol=0.06)
+    corr = lambda c: c[0, 2] / math.sqrt(c[0, 0] * c[2, 2])  # noqa: E731
+    assert abs(corr(empirical) - corr(cov)) < 0.03
+
+
+def test_wheel_slip_variance_is_proportional_to_distance():
+    rng = np.random.default_rng(2)
+    noisy, _ = sample_wheel_slip(rng, np.full(100000, 0.5), np.zeros(100000), 1e-3, 1e-3)
+    assert noisy.var() == pytest.approx(1e-3 * 0.5, rel=0.02)
+    with pytest.raises(ValueError, match="k_right and k_left must be >= 0"):
+        Odometry(k_right=-1.0)
+    direct = propagate_covariance(np.zeros(3), np.zeros((3, 3)), 0.5, 0.5, 0.5, 1e-3, 1e-3)
+    assert direct[0, 0] == pytest.approx(0.25 * 2 * 1e-3 * 0.5)  # ½² (σ_R² + σ_L²) along x
