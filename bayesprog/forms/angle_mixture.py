@@ -135,17 +135,15 @@ class AngleMixture(Form):
         w, mu, sigma = self._params(theta, term, values, layout)
         return mixture_logpdf(values[0], w, mu, sigma)
 
-    def sample(self, theta: Any, term: TermInfo, key: Any, values: Sequence[Any]) -> Any:
+    def sample(self, theta: Any, term: TermInfo, u: Any, values: Sequence[Any]) -> Any:
         layout = Layout((False,) * len(values), ())
         w, mu, sigma = self._params(theta, term, values, layout)
-        k_comp, k_dev = jax.random.split(key)
-        c = jax.random.categorical(k_comp, jnp.log(w))
-        # Rejection-free draw from the truncated normal on (-π, π] around the mean (eq. 4.5):
-        # invert the normal CDF restricted to the circle's window.
+        c = jnp.minimum(jnp.sum(jnp.cumsum(w) < u[0]), self.k - 1)
+        # The distance to the mean is a normal truncated to (-π, π) (eq. 4.5): invert its CDF
+        # restricted to that window.
         s = sigma[c]
         lo = jax.scipy.stats.norm.cdf(-jnp.pi / s)
-        u = jax.random.uniform(k_dev, (), minval=lo, maxval=1.0 - lo)
-        d = s * jax.scipy.stats.norm.ppf(u)
+        d = s * jax.scipy.stats.norm.ppf(lo + u[1] * (1.0 - 2.0 * lo))
         return angle_diff(0.0, mu[c] + d)
 
     def describe(self) -> str:

@@ -110,8 +110,9 @@ class Form:
         """An identification data column of the left variable, encoded."""
         return term.left[0].encode_many(values)
 
-    def sample(self, theta: Any, term: TermInfo, key: Any, values: Sequence[Any]) -> Any:
-        """Draw the (single, continuous) left variable given Known right values; optional."""
+    def sample(self, theta: Any, term: TermInfo, u: Any, values: Sequence[Any]) -> Any:
+        """Draw the (single, continuous) left variable given Known right values from two
+        uniforms ``u`` in (0, 1) (by inverse CDF); optional."""
         raise FormError(
             f"term {term.label}: {self.describe()} cannot sample {term.left[0].name} without "
             "a grid; give the variable a grid"

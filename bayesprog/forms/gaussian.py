@@ -155,10 +155,10 @@ class Gaussian(Form):
         mean, std = self._params(theta, term, values, layout)
         return gaussian_logpdf(values[0], mean, std)
 
-    def sample(self, theta: Any, term: TermInfo, key: Any, values: Sequence[Any]) -> Any:
+    def sample(self, theta: Any, term: TermInfo, u: Any, values: Sequence[Any]) -> Any:
         layout = Layout((False,) * len(values), ())
         mean, std = self._params(theta, term, values, layout)
-        return mean + std * jax.random.normal(key, jnp.shape(mean))
+        return mean + std * jax.scipy.special.ndtri(u[0])
 
     def describe(self) -> str:
         if self.mean is None:

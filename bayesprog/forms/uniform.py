@@ -67,14 +67,10 @@ class Uniform(Form):
                 total = total + jnp.where(inside, -math.log(high - low), -jnp.inf)
         return total
 
-    def sample(self, theta: Any, term: TermInfo, key: Any, values: Sequence[Any]) -> Any:
-        import jax
-
+    def sample(self, theta: Any, term: TermInfo, u: Any, values: Sequence[Any]) -> Any:
         v = term.left[0]
-        if isinstance(v, Angle):
-            return jax.random.uniform(key, (), minval=-math.pi, maxval=math.pi)
-        low, high = self._bounds(v, term)
-        return jax.random.uniform(key, (), minval=low, maxval=high)
+        low, high = (-math.pi, math.pi) if isinstance(v, Angle) else self._bounds(v, term)
+        return low + u[0] * (high - low)
 
     def describe(self) -> str:
         if self.low is not None:

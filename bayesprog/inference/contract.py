@@ -16,7 +16,7 @@ from collections.abc import Sequence
 import jax.numpy as jnp
 import opt_einsum
 
-__all__ = ["contraction_path", "log_contract", "logsumexp"]
+__all__ = ["contraction_path", "largest_step", "log_contract", "logsumexp"]
 
 
 def logsumexp(x: jnp.ndarray, axes: tuple[int, ...]) -> jnp.ndarray:
@@ -46,6 +46,31 @@ def contraction_path(
         optimize = "dp" if len(labels) <= 12 else "greedy"
     path, _ = opt_einsum.contract_path(eq, *shapes, shapes=True, optimize=optimize)
     return [tuple(step) for step in path]
+
+
+def largest_step(
+    labels: Sequence[str], sizes: dict[str, int], out: str, path: Sequence[tuple[int, ...]]
+) -> int:
+    """Entries of the largest broadcast array a :func:`log_contract` step builds (the union
+    of the axes of the factors it combines), for memory checks before compiling."""
+    ops = [set(lab) for lab in labels]
+    largest = max((_size(op, sizes) for op in ops), default=1)
+    for step in path:
+        union = set().union(*(ops[i] for i in step))
+        rest = [op for i, op in enumerate(ops) if i not in step]
+        needed = set(out).union(*rest)
+        largest = max(largest, _size(union, sizes))
+        ops = [*rest, union & needed]
+    if len(ops) > 1:
+        largest = max(largest, _size(set().union(*ops), sizes))
+    return largest
+
+
+def _size(labels: set[str], sizes: dict[str, int]) -> int:
+    n = 1
+    for c in labels:
+        n *= sizes[c]
+    return n
 
 
 def _align(x: jnp.ndarray, labels: str, union: str) -> jnp.ndarray:

@@ -16,13 +16,18 @@ import jax.numpy as jnp
 import numpy as np
 import opt_einsum
 
-from bayesprog.inference.contract import contraction_path, log_contract
+from bayesprog.errors import QuestionError
+from bayesprog.inference.contract import contraction_path, largest_step, log_contract
 from bayesprog.inference.plan import Plan
 
 if TYPE_CHECKING:
     from bayesprog.description import Program
 
 __all__ = ["diagnose", "exact_log_joint", "factor_builder"]
+
+# Largest array (entries) an exact question may build in one contraction step: 2^26 float64
+# entries are 512 MiB.  Beyond it the question is refused with a pointer to sampling.
+MAX_STEP_ENTRIES = 2**26
 
 # diagnostics per active term: 0 fine, 1 every entry is −inf (probability zero), 2 NaN.
 ZERO, NAN = 1, 2
@@ -93,6 +98,13 @@ def exact_log_joint(program: Program, plan: Plan) -> tuple[Callable, dict]:
     out = "".join(symbols[n] for n in plan.searched)
     tensor_labels = [lab for lab, s in zip(labels, scalar, strict=True) if not s]
     path = contraction_path(tensor_labels, sizes, out)
+    largest = largest_step(tensor_labels, sizes, out, path)
+    if largest > MAX_STEP_ENTRIES:
+        raise QuestionError(
+            f"exact inference for P({' '.join(plan.searched)} | {' '.join(plan.known)}) would "
+            f"build an array of {largest:,} entries (limit {MAX_STEP_ENTRIES:,}); use "
+            "method='likelihood_weighting'"
+        )
 
     def log_joint(thetas: tuple, known: dict) -> jnp.ndarray:
         factors = build(thetas, known)
@@ -100,6 +112,6 @@ def exact_log_joint(program: Program, plan: Plan) -> tuple[Callable, dict]:
         constant = sum((f for f, s in zip(factors, scalar, strict=True) if s), jnp.zeros(()))
         return log_contract(tensors, tensor_labels, out, path) + constant
 
-    info = {"path": path, "labels": tuple(labels), "sizes": sizes}
+    info = {"path": path, "labels": tuple(labels), "sizes": sizes, "largest": largest}
     return log_joint, info
 

@@ -29,7 +29,17 @@ from bayesprog.variables import Discrete
 if TYPE_CHECKING:
     from bayesprog.description import Program
 
-__all__ = ["likelihood_weighting"]
+__all__ = ["inverse_cdf", "likelihood_weighting"]
+
+
+def inverse_cdf(logits: jnp.ndarray, u: jnp.ndarray) -> jnp.ndarray:
+    """The index i drawn with probability ∝ exp(logits[i]) by the uniform u ∈ (0, 1):
+    the first i whose cumulative mass reaches u × total (zero-mass entries are never drawn)."""
+    top = jnp.max(logits)
+    weights = jnp.exp(logits - jnp.where(jnp.isfinite(top), top, 0.0))
+    cdf = jnp.cumsum(weights)
+    i = jnp.sum(cdf < u * cdf[-1])
+    return jnp.minimum(i, logits.shape[0] - 1).astype(jnp.int32)
 
 
 def likelihood_weighting(program: Program, plan: Plan, samples: int) -> Callable:
@@ -76,12 +86,11 @@ def likelihood_weighting(program: Program, plan: Plan, samples: int) -> Callable
     n_cells = int(np.prod(shape))
     weigh_terms = [i for i, s in enumerate(steps) if s[0] == "weigh"]
 
-    def one_sample(thetas, known, key):
+    def one_sample(thetas, known, uniforms):
         drawn: dict = {}
         index: dict = {}
         logw = []
-        keys = jax.random.split(key, max(1, len(steps)))
-        for (kind, _, info, form, extra), theta, k in zip(steps, thetas, keys, strict=False):
+        for (kind, _, info, form, extra), theta, u in zip(steps, thetas, uniforms, strict=False):
             values = [drawn[v.name] if v.name in drawn else known.get(v.name)
                       for v in info.variables]
             if kind == "weigh":
@@ -92,23 +101,26 @@ def likelihood_weighting(program: Program, plan: Plan, samples: int) -> Callable
                 layout, axes, widths = extra
                 left_vals = [jnp.asarray(a) for a in axes]
                 lp = form.log_prob(theta, info, [*left_vals, *values[len(info.left):]], layout)
-                logits = jnp.broadcast_to(lp, layout.shape) + widths
-                flat = jax.random.categorical(k, logits.reshape(-1))
-                idx = jnp.unravel_index(flat, layout.shape)
+                logits = (jnp.broadcast_to(lp, layout.shape) + widths).reshape(-1)
+                idx = jnp.unravel_index(inverse_cdf(logits, u[0]), layout.shape)
                 for v, i in zip(info.left, idx, strict=True):
                     index[v.name] = i
                     drawn[v.name] = i if isinstance(v, Discrete) else jnp.asarray(
                         v.axis_array())[i]
             else:
-                drawn[info.left[0].name] = form.sample(theta, info, k, values)
+                drawn[info.left[0].name] = form.sample(theta, info, u, values)
         cell = jnp.ravel_multi_index(tuple(index[n] for n in plan.searched), shape, mode="clip") \
             if shape else jnp.zeros((), jnp.int32)
         w = jnp.stack(logw) if logw else jnp.zeros((0,))
         return cell, w
 
     def run(thetas, known, key):
-        keys = jax.random.split(key, samples)
-        cells, w_terms = jax.vmap(one_sample, in_axes=(None, None, 0))(thetas, known, keys)
+        # One PRNG call for the whole run: two uniforms per sample and step, consumed by
+        # inverse-CDF draws (splitting keys per step costs seconds of compilation).
+        dtype = jnp.result_type(float)
+        uniforms = jax.random.uniform(key, (samples, max(1, len(steps)), 2), dtype=dtype,
+                                      minval=jnp.finfo(dtype).tiny, maxval=1.0)
+        cells, w_terms = jax.vmap(one_sample, in_axes=(None, None, 0))(thetas, known, uniforms)
         logw = jnp.sum(w_terms, axis=1)
         total = logsumexp(logw, (0,))
         onehot = cells[:, None] == jnp.arange(n_cells)[None, :]

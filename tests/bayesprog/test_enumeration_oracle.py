@@ -379,3 +379,27 @@ def test_random_discrete_programs_equal_enumeration(case) -> None:
     d = q(evidence)
     assert d.probs.sum() == pytest.approx(1.0, abs=1e-12)
     np.testing.assert_allclose(d.probs, ref, atol=1e-12)
+
+
+def test_sub_program_with_a_continuous_right_hand_variable() -> None:
+    # inner: P(W) P(Y | W), asked P(W | Y); outer: P(Y) P(W | Y) = inner, P(Z | W)
+    grid = np.linspace(-3.0, 4.0, 71)
+    y = bp.Real("Y", grid=grid)
+    p_w, means = np.array([0.4, 0.6]), np.array([-0.5, 1.5])
+    inner = bp.Program([W, y], [bp.P(W, form=bp.Table(p_w)),
+                                bp.P(y, given=W, form=bp.Gaussian(mean=means, std=0.8))])
+    outer = bp.Program([y, W, Z], [bp.P(y, form=bp.Gaussian(mean=1.0, std=1.2)),
+                                   bp.P(W, given=y, form=inner.ask("W", "Y")),
+                                   bp.P(Z, given=W, form=bp.Table(P_Z_W))])
+
+    def p_w_given(y_value):
+        joint = p_w * norm.pdf(y_value, means, 0.8)
+        return joint / joint.sum()
+
+    d = outer.ask("Z", "Y")({"Y": 0.3})
+    np.testing.assert_allclose(d.probs, P_Z_W @ p_w_given(0.3), rtol=1e-12)
+    # Y Unknown: summed on its grid through the sub-program, vmapped over the grid values
+    weights = norm.pdf(grid, 1.0, 1.2)  # uniform grid: equal cells
+    mixture = sum(wt * p_w_given(g) for wt, g in zip(weights, grid, strict=True))
+    expected = P_Z_W @ (mixture / weights.sum())
+    np.testing.assert_allclose(outer.ask("Z")().probs, expected, rtol=1e-12)

@@ -229,3 +229,33 @@ def test_enable_x64_switches_jax_precision() -> None:
         assert jnp.zeros(()).dtype == jnp.float64
     finally:
         bp.enable_x64(before)
+
+
+def _chain_of_sums(size: int) -> bp.Program:
+    """V_i | V_0..V_{i-1}: V_i = (Σ parents) mod size with probability 0.9; every term
+    depends on all earlier variables, so the exact contraction grows as size^6."""
+    variables = [bp.Discrete(f"V{i}", list(range(size))) for i in range(6)]
+
+    def noisy_sum(v, *parents):
+        target = sum(parents, jnp.zeros((), jnp.int32)) % size
+        return jnp.where(v == target, jnp.log(0.9), jnp.log(0.1 / (size - 1)))
+
+    return bp.Program(variables, [
+        bp.P(v, given=variables[:i], form=bp.Functional(noisy_sum) if i else bp.Uniform())
+        for i, v in enumerate(variables)
+    ])
+
+
+def test_too_large_exact_contraction_points_to_sampling() -> None:
+    big = _chain_of_sums(24)
+    with pytest.raises(bp.QuestionError, match=r"array of 191,102,976 entries .* use "
+                                               r"method='likelihood_weighting'"):
+        big.ask(["V0", "V5"])
+    d = big.ask(["V0", "V5"], method="likelihood_weighting", samples=2000)(
+        key=jax.random.key(2))
+    assert d.probs.shape == (24, 24) and d.probs.sum() == pytest.approx(1.0)
+    small = _chain_of_sums(3)
+    exact = small.ask("V0", "V5")({"V5": 1})
+    approx = small.ask("V0", "V5", method="likelihood_weighting", samples=20_000)(
+        {"V5": 1}, key=jax.random.key(4))
+    assert np.all(np.abs(approx.probs - exact.probs) < 4 * approx.stderr + 1e-12)
