@@ -252,7 +252,7 @@ def _end_corner(
     valid = bool(scan.valid[j])
     if not valid:
         # the wall would have returned this beam had it gone on within range
-        return _bisector_point(scan, k, j, line) if t_line < scan.max_range else None
+        return _bisector_point(scan, k, j, line, at_start) if t_line < scan.max_range else None
     rj = float(scan.ranges[j])
     if abs(rj - t_line) <= config.continuation:
         # on the extension; the wall goes on unless the beam after it leaves the line
@@ -277,15 +277,18 @@ def _end_corner(
         return tuple(end)  # a short face we did not keep turns off here
     if rj < t_line:
         return None  # a jump to something nearer: a shadow, not an end
-    return _bisector_point(scan, k, j, line)
+    return _bisector_point(scan, k, j, line, at_start)
 
 
-def _bisector_point(scan: LaserScan, k: int, j: int, line: LineSegment) -> tuple[float, float]:
+def _bisector_point(
+    scan: LaserScan, k: int, j: int, line: LineSegment, at_start: bool
+) -> tuple[float, float]:
+    """Where the line meets the ray halfway between its end beam k and the next beam j."""
     ak, aj = float(scan.angles[k]), float(scan.angles[j])
     mid = ak + 0.5 * ((aj - ak + math.pi) % (2.0 * math.pi) - math.pi)
     t = _ray_line(mid, line.r, line.alpha)
     if not math.isfinite(t):
-        return line.start if j < k else line.end
+        return line.start if at_start else line.end
     return (t * math.cos(mid), t * math.sin(mid))
 
 

@@ -55,7 +55,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fingerprint_slam.features.uncertainty import colour_uncertainty, edge_uncertainty
-from fingerprint_slam.fingerprint import HUE_LETTERS, hue_letter_angle
+from fingerprint_slam.fingerprint import HUE_LETTERS, hue_letter_angle, wrap_angle
 from fingerprint_slam.sensors import PanoramicImage
 
 __all__ = [
@@ -247,7 +247,7 @@ def vertical_edges(image: PanoramicImage, config: EdgeConfig = EdgeConfig()) -> 
     azimuths = _column_azimuth(image, positions[kept])
     edges = [
         VerticalEdge(
-            azimuth=_wrap(float(a)),
+            azimuth=wrap_angle(float(a)),
             strength=float(histogram[peaks[i]]),
             threshold=threshold,
             uncertainty=edge_uncertainty(float(histogram[peaks[i]]), threshold, high),
@@ -359,7 +359,7 @@ def colour_patches(
         for j in range(i + 1, len(peaks)):
             q = peaks[j]
             neighbours = (q.bin - p.bin) % HUE_BINS in (1, HUE_BINS - 1)
-            if used[j] or not neighbours or abs(_wrap(q.azimuth - p.azimuth)) > fuse:
+            if used[j] or not neighbours or abs(wrap_angle(q.azimuth - p.azimuth)) > fuse:
                 continue
             used[j] = True  # fused into p, or p's spill-over into a neighbouring bin
             if not fused and q.strength >= config.fuse_ratio * p.strength:
@@ -367,11 +367,11 @@ def colour_patches(
                 lower = p.bin if (q.bin - p.bin) % HUE_BINS == 1 else q.bin
                 letter_index = (2 * lower + 1) % len(HUE_LETTERS)
                 share = q.strength / (p.strength + q.strength)
-                azimuth = _wrap(p.azimuth + share * _wrap(q.azimuth - p.azimuth))
+                azimuth = wrap_angle(p.azimuth + share * wrap_angle(q.azimuth - p.azimuth))
                 width = max(width, q.width)
         patches.append(
             ColourPatch(
-                azimuth=_wrap(azimuth),
+                azimuth=wrap_angle(azimuth),
                 letter=HUE_LETTERS[letter_index],
                 width=width,
                 strength=strength,
@@ -379,7 +379,3 @@ def colour_patches(
             )
         )
     return sorted(patches, key=lambda c: c.azimuth)
-
-
-def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi

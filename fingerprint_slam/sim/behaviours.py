@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fingerprint_slam.features.laser import LineConfig, LineSegment, extract_lines
+from fingerprint_slam.fingerprint import wrap_angle
 from fingerprint_slam.sensors import LaserScan
 
 __all__ = [
@@ -72,10 +73,6 @@ class Percept:
 _LINES = LineConfig()
 
 
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
 @dataclass(frozen=True)
 class Wall:
     """A wall seen in the robot frame: distance r (m), normal angle α (rad), total length of
@@ -96,7 +93,10 @@ def detect_walls(
     for line in sorted(extract_lines(scan, config), key=lambda s: -s.length):
         for group in groups:
             ref = group[0]
-            if abs(_wrap(line.alpha - ref.alpha)) < math.radians(5) and abs(line.r - ref.r) < 0.15:
+            if (
+                abs(wrap_angle(line.alpha - ref.alpha)) < math.radians(5)
+                and abs(line.r - ref.r) < 0.15
+            ):
                 group.append(line)
                 break
         else:
@@ -114,7 +114,7 @@ def _side_wall(walls: list[Wall], side: int) -> Wall | None:
     """The longest wall whose normal points within 45° of the robot's left (side=+1) or
     right (side=−1)."""
     for wall in walls:
-        if abs(_wrap(wall.alpha - side * math.pi / 2)) < math.pi / 4:
+        if abs(wrap_angle(wall.alpha - side * math.pi / 2)) < math.pi / 4:
             return wall
     return None
 
@@ -147,7 +147,7 @@ class MidlineFollowing:
         for wall, side in ((left, +1), (right, -1)):
             if wall is not None:
                 # a wall along the robot has its normal at ±90°; the remainder is −θ
-                thetas.append(_wrap(side * math.pi / 2 - wall.alpha))
+                thetas.append(wrap_angle(side * math.pi / 2 - wall.alpha))
                 weights.append(wall.length)
         theta = float(np.average(thetas, weights=weights))
         # offset to the left of the mid-line (r is the perpendicular distance to a wall)
@@ -200,7 +200,9 @@ class WallFollowing:
         wall = _side_wall(detect_walls(percept.scan), +1 if mirror else -1)
         if wall is not None:
             theta_obs = (
-                _wrap(wall.alpha - math.pi / 2) if mirror else _wrap(-math.pi / 2 - wall.alpha)
+                wrap_angle(wall.alpha - math.pi / 2)
+                if mirror
+                else wrap_angle(-math.pi / 2 - wall.alpha)
             )
             z = np.array([wall.r - self.distance, theta_obs])
             c = wall.covariance
@@ -236,7 +238,7 @@ def kalman_predict(
     b = d_rho * math.cos(a) / (2.0 * wheelbase)
     fu = np.array([[0.5 * math.sin(a) + b, 0.5 * math.sin(a) - b], [1 / wheelbase, -1 / wheelbase]])
     u = np.diag([k_r * abs(d_right), k_l * abs(d_left)])
-    x_new = np.array([x[0] + d_rho * math.sin(a), _wrap(x[1] + d_theta)])
+    x_new = np.array([x[0] + d_rho * math.sin(a), wrap_angle(x[1] + d_theta)])
     return x_new, fx @ p @ fx.T + fu @ u @ fu.T
 
 
@@ -247,7 +249,7 @@ def kalman_update(
     X' = X + G (z − X) (angle innovation wrapped), P' = P − G P."""
     gain = p @ np.linalg.inv(p + r)
     innovation = z - x
-    innovation[1] = _wrap(innovation[1])
+    innovation[1] = wrap_angle(innovation[1])
     return x + gain @ innovation, p - gain @ p
 
 
@@ -308,7 +310,7 @@ class WaypointFollowing:
         if state >= len(self.waypoints):
             return Command(0.0, 0.0, done=True), state
         gx, gy = self.waypoints[state]
-        error = _wrap(math.atan2(gy - pose[1], gx - pose[0]) - pose[2])
+        error = wrap_angle(math.atan2(gy - pose[1], gx - pose[0]) - pose[2])
         v = self.speed * max(0.0, math.cos(error))
         omega = self.k_turn * error
         scan = percept.scan

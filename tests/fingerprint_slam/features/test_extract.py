@@ -98,11 +98,9 @@ def test_a_real_half_circle_scan_gives_a_laser_only_fingerprint():
     corners = fp.angles[np.array([f.symbol == "c" for f in fp.features])]
     assert np.all(np.abs(corners) <= math.pi / 2 + 1e-9)  # the front half only
     # the blind back half is empty space: n features every 20° at most
-    back = fp.angles[np.abs(fp.angles) > math.pi / 2 + math.radians(20)]
-    assert back.size >= 6 and all(
-        fp.features[i].symbol == "n"
-        for i in np.flatnonzero(np.abs(fp.angles) > math.pi / 2 + math.radians(20))
-    )
+    behind = np.abs(fp.angles) > math.pi / 2 + math.radians(20)
+    assert behind.sum() >= 6
+    assert {fp.features[i].symbol for i in np.flatnonzero(behind)} == {"n"}
 
 
 def test_no_feature_at_all_gives_an_all_empty_fingerprint():

@@ -79,6 +79,9 @@ def test_illumination_gain_and_noise():
     dim = render_panorama(g, pose, CameraConfig(gain=0.5))
     full = render_panorama(g, pose)
     np.testing.assert_allclose(dim.pixels, 0.5 * full.pixels, atol=1e-6)
+    tint = (1.1, 1.0, 0.8)  # a warmer light: red up, blue down
+    warm = render_panorama(g, pose, CameraConfig(gain=0.7, tint=tint))
+    np.testing.assert_allclose(warm.pixels, np.clip(0.7 * full.pixels * tint, 0, 1), atol=1e-6)
     noisy = render_panorama(g, pose, rng=np.random.default_rng(0))
     assert 0.015 < float((noisy.pixels - full.pixels).std()) < 0.021  # σ = 0.02, clipped at 0/1
 
