@@ -61,7 +61,8 @@ def learn(program: Program, data: Mapping[str, Any], *, incremental: bool) -> tu
     params = []
     for i, (term, old) in enumerate(zip(program.terms, program.params, strict=True)):
         info = program.term_info(i)
-        if term.form.given(info) is not None:
+        # Parameters fixed by the specification: a theta that was never learned.
+        if old["theta"] is not None and old["stats"] is None:
             params.append(old)
             continue
         missing = [v.name for v in info.variables if v.name not in columns]

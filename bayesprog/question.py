@@ -81,13 +81,13 @@ class Question:
         total = logsumexp(lj, tuple(range(lj.ndim)))
         log_p = jnp.where(jnp.isfinite(total), lj - total, -jnp.inf)
         # Per-term diagnostics are computed only on the (rare) error path, see _diagnose.
-        return jnp.exp(log_p), jnp.zeros_like(log_p), total, jnp.zeros((0,), jnp.int32)
+        return jnp.exp(log_p), total
 
     def _sampled_answer(self, thetas: tuple, known: dict, key):
         self.traces += 1
         log_p, se, lj, diag = self._sampler(thetas, known, key)
         total = logsumexp(lj, tuple(range(lj.ndim)))
-        return jnp.exp(log_p), se, total, diag
+        return jnp.exp(log_p), total, se, diag
 
     def log_joint_impl(self, thetas: tuple, known: dict, key: Any = None) -> jnp.ndarray:
         """log Σ_U P(S U K) from explicit parameters (the thetas of ``plan.terms``)."""
@@ -180,14 +180,12 @@ class Question:
         encoded = self.encode_known(known)
         k = self._key(key)
         args = (self.thetas, encoded) if k is None else (self.thetas, encoded, k)
-        probs, se, total, diag = jax.device_get(self._answer(*args))
+        probs, total, *sampled = jax.device_get(self._answer(*args))
         if not np.isfinite(total):
-            self._raise_if_bad(np.asarray(total)[None], self._diagnose(encoded, diag, None),
-                               known)
-        return Distribution(
-            self.searched, np.asarray(probs), self.method,
-            None if self.method == "exact" else np.asarray(se), dict(known),
-        )
+            diag = self._diagnose(encoded, sampled[1] if sampled else None, None)
+            self._raise_if_bad(np.asarray(total)[None], diag, known)
+        return Distribution(self.searched, np.asarray(probs), self.method,
+                            np.asarray(sampled[0]) if sampled else None, dict(known))
 
     def batch(self, known: Mapping[str, Any] | None = None, *, key: Any = None) -> Distribution:
         """Answers for many rows of Known values at once (vmap): ``probs`` has a leading
@@ -201,14 +199,13 @@ class Question:
             out = self._batch(self.thetas, encoded)
         else:
             out = self._batch(self.thetas, encoded, jax.random.split(k, rows))
-        probs, se, total, diag = jax.device_get(out)
+        probs, total, *sampled = jax.device_get(out)
         total = np.asarray(total)
         if not np.all(np.isfinite(total)):
-            self._raise_if_bad(total, self._diagnose(encoded, diag, total), None)
-        return Distribution(
-            self.searched, np.asarray(probs), self.method,
-            None if self.method == "exact" else np.asarray(se),
-        )
+            diag = self._diagnose(encoded, sampled[1] if sampled else None, total)
+            self._raise_if_bad(total, diag, None)
+        return Distribution(self.searched, np.asarray(probs), self.method,
+                            np.asarray(sampled[0]) if sampled else None)
 
     def log_joint(self, known: Mapping[str, Any] | None = None, *, key: Any = None) -> jnp.ndarray:
         """log Σ_Unknown P(Searched Unknown Known = known), unnormalised, over the Searched
@@ -220,12 +217,14 @@ class Question:
 
     # -- errors -----------------------------------------------------------------------------
 
-    def _diagnose(self, encoded: dict, diag: np.ndarray, total: np.ndarray | None) -> np.ndarray:
+    def _diagnose(
+        self, encoded: dict, diag: np.ndarray | None, total: np.ndarray | None
+    ) -> np.ndarray:
         """Per-term diagnostics (rows × terms) for the rows whose answer is not finite: the
         sampler returns them; the exact path recomputes the factors of the first bad row
         eagerly, outside the compiled function, so that the fast path carries no checks."""
-        diag = np.asarray(diag)
-        if self.method != "exact":
+        if diag is not None:
+            diag = np.asarray(diag)
             return diag if total is not None else diag[None]
         rows = 1 if total is None else total.shape[0]
         out = np.zeros((rows, len(self.plan.terms)), dtype=np.int32)

@@ -86,7 +86,8 @@ def make_plan(
             if name in relevant:
                 continue
             v = program.variable(name)
-            user = next(program.terms[u].label for u in terms if name in program.terms[u].given)
+            users = [program.terms[u].label for u in terms if name in program.terms[u].given]
+            user = users[0] if users else program.terms[t].label
             if isinstance(v, Observation) or program.terms[t].form.known_only:
                 raise QuestionError(
                     f"variable {name} is Unknown but {user} needs it; an observation must be "

@@ -403,3 +403,10 @@ def test_sub_program_with_a_continuous_right_hand_variable() -> None:
     mixture = sum(wt * p_w_given(g) for wt, g in zip(weights, grid, strict=True))
     expected = P_Z_W @ (mixture / weights.sum())
     np.testing.assert_allclose(outer.ask("Z")().probs, expected, rtol=1e-12)
+
+
+def test_conjunction_with_an_unknown_left_variable_without_children() -> None:
+    a, b = bp.Discrete("A", [0, 1, 2]), bp.Discrete("B", [0, 1])
+    joint = np.array([[0.1, 0.2], [0.3, 0.1], [0.2, 0.1]])
+    program = bp.Program([a, b], [bp.P([a, b], form=bp.Table(joint))])
+    np.testing.assert_allclose(program.ask("A")().probs, joint.sum(axis=1), rtol=1e-12)
