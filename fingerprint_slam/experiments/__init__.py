@@ -16,6 +16,7 @@ __all__ = ["EXPERIMENTS", "ResultTable", "run_experiment", "write_result"]
 #: experiment name → "module:function" under fingerprint_slam.experiments
 EXPERIMENTS = {
     "table4.1": "table4_1:run",
+    "table4.7": "table4_7:run",
     "table5.1": "table5:run_5_1",
     "table5.2": "table5:run_5_2",
     "table5.3": "table5:run_5_3",

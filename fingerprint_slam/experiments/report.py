@@ -42,9 +42,7 @@ class ResultTable:
 
 def _cell(value: Any) -> str:
     if isinstance(value, float):
-        if math.isnan(value):
-            return "–"
-        return f"{value:.3g}" if abs(value) >= 100 or value == int(value) else f"{value:.3f}"
+        return "–" if math.isnan(value) else f"{value:.4g}"
     return str(value)
 
 

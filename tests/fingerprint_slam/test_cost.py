@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 import pytest
@@ -51,7 +52,11 @@ def test_symbol_costs_are_a_metric_on_the_alphabet_with_epsilon(model):
         assert d[i, k] <= d[i, j] + d[j, k] + 1e-12
 
 
-def test_uncertainty_weights_occlusions_and_substitutions():
+def _information(u: float) -> float:
+    return math.log(1 - min(u, 0.99)) / math.log(0.01)
+
+
+def test_uncertainty_weights_occlusions_not_substitutions():
     model = CostModel.with_uncertainty(laser=1.0, camera=0.8)
     corner = Feature("c", 0.0, 1.0, "laser")
     doubtful_corner = Feature("c", 0.0, 0.7, "laser")
@@ -59,14 +64,15 @@ def test_uncertainty_weights_occlusions_and_substitutions():
     red = Feature("A", 0.0, 0.9, "camera")
     orange = Feature("B", 0.0, 0.5, "camera")
     # a missing certain feature costs more than a missing doubtful one
-    assert model.occlusion_cost(corner) == 0.6
-    assert model.occlusion_cost(doubtful_corner) == pytest.approx(0.42)
+    assert model.occlusion_cost(corner) == pytest.approx(0.6)
+    assert model.occlusion_cost(doubtful_corner) == pytest.approx(0.6 * _information(0.7))
+    assert model.occlusion_cost(doubtful_corner) < model.occlusion_cost(corner)
     # laser features weigh more than camera ones
     assert model.occlusion_cost(edge) == pytest.approx(0.48)
     assert model.occlusion_cost(edge) < model.occlusion_cost(corner)
-    # substitution: w(x) · w(y) · M[x, y]
-    assert model.substitution_cost(corner, edge) == pytest.approx(1.0 * 0.8 * 1.0)
-    assert model.substitution_cost(red, orange) == pytest.approx(0.72 * 0.4 * 0.125)
+    # substitution: M[x, y], not discounted by the certainties
+    assert model.substitution_cost(corner, edge) == pytest.approx(1.0)
+    assert model.substitution_cost(red, orange) == pytest.approx(0.125)
     assert model.substitution_cost(red, red) == 0.0
 
 
@@ -82,8 +88,9 @@ def test_encode_gives_the_per_position_cost_arrays():
     fp = Fingerprint.from_string("cvA", uncertainties=[0.9, 0.7, 1.0])
     enc = model.encode(fp)
     np.testing.assert_array_equal(enc.codes, [SYMBOL_INDEX[s] for s in "cvA"])
-    np.testing.assert_allclose(enc.weight, [0.9, 0.7 * 0.8, 0.8])
-    np.testing.assert_allclose(enc.gap, 0.6 * enc.weight)
+    np.testing.assert_allclose(enc.weight, [1.0, 1.0, 1.0])
+    expected = [_information(0.9), 0.8 * _information(0.7), 0.8 * _information(1.0)]
+    np.testing.assert_allclose(enc.gap, 0.6 * np.array(expected))
     assert int(enc.length) == 3
     padded = enc.padded(5)
     assert padded.codes.shape == (5,) and int(padded.length) == 3

@@ -59,3 +59,18 @@ def test_run_experiment_writes_markdown_csv_json(tmp_path) -> None:
     assert paths["md"].read_text().startswith("# Table 5.2")
     assert paths["csv"].read_text().count("\n") == len(DOORS) + 2
     assert len(STRUCTURES) == 7
+
+
+def test_table_4_7_compares_the_four_matchers() -> None:
+    from fingerprint_slam.experiments.table4_7 import METHODS, run
+
+    table = run(seed=0, quick=True)
+    methods = table.headline["methods"]
+    assert set(methods) == set(METHODS)
+    assert table.headline["tests"] == 9
+    for name, figures in methods.items():
+        assert 0.0 <= figures["right"] <= 1.0
+        assert 1.0 <= figures["mean_rank"] <= 3.0, name
+    # three rooms: every matcher must do better than chance
+    assert methods["global_alignment"]["right"] > 1 / 3
+    assert methods["global_alignment_uncertainty"]["right"] > 1 / 3
