@@ -111,9 +111,12 @@ class Question:
             return f"P({s})"
         return f"P({s} | {' '.join(v.name for v in self.known)})"
 
-    def _check_names(self, values: Mapping[str, Any]) -> None:
+    def _named(self, values: Mapping[Any, Any]) -> dict[str, Any]:
+        """The Known values keyed by variable name (keys may be names or Variables), checked:
+        exactly the Known variables of the question."""
         if not isinstance(values, Mapping):
             raise QuestionError(f"{self.label}: Known values must be a mapping name → value")
+        values = {getattr(k, "name", k): v for k, v in values.items()}
         names = {v.name for v in self.known}
         for name in values:
             if name not in names:
@@ -124,6 +127,7 @@ class Question:
         for name in names:
             if name not in values:
                 raise QuestionError(f"{self.label}: the Known value of {name} is missing")
+        return values
 
     def _encoder(self, name: str):
         program = self.program
@@ -137,7 +141,7 @@ class Question:
     def encode_known(self, known: Mapping[str, Any]) -> dict:
         """The Known values as the pytree the compiled function takes (DomainError naming
         the variable for a value outside its domain or of the wrong shape)."""
-        self._check_names(known)
+        known = self._named(known)
         out = {}
         for v in self.known:
             info, form = self._encoder(v.name)
@@ -147,7 +151,7 @@ class Question:
 
     def encode_known_many(self, columns: Mapping[str, Any]) -> tuple[dict, int]:
         """Columns of Known values encoded with a leading axis of rows, and the row count."""
-        self._check_names(columns)
+        columns = self._named(columns)
         out, rows = {}, None
         for v in self.known:
             info, form = self._encoder(v.name)
@@ -176,7 +180,7 @@ class Question:
 
     def __call__(self, known: Mapping[str, Any] | None = None, *, key: Any = None) -> Distribution:
         """P(Searched | Known = known): a Distribution over the Searched variables."""
-        known = {} if known is None else known
+        known = self._named({} if known is None else known)
         encoded = self.encode_known(known)
         k = self._key(key)
         args = (self.thetas, encoded) if k is None else (self.thetas, encoded, k)

@@ -1,5 +1,5 @@
-"""Independent oracles for the engine's answers: forward sampling of discrete networks and
-brute-force enumeration of small programs, in plain numpy/scipy (no bayesprog inference)."""
+"""An independent oracle for the engine's answers: brute-force enumeration of small
+programs in plain numpy/scipy (no bayesprog inference)."""
 
 from __future__ import annotations
 
@@ -8,21 +8,6 @@ from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 from scipy.special import logsumexp
-
-
-def forward_sample(cpts: Sequence[tuple[str, tuple[str, ...], np.ndarray]], order: Sequence[int],
-                   rng: np.random.Generator, rows: int) -> list[dict[str, int]]:
-    """Ancestral samples (value indices) of a discrete network given as (variable, parents,
-    table with axes (variable, parents...)) in the topological ``order``."""
-    out = []
-    for _ in range(rows):
-        row: dict[str, int] = {}
-        for i in order:
-            var, parents, table = cpts[i]
-            column = table[(slice(None), *(row[p] for p in parents))]
-            row[var] = int(rng.choice(len(column), p=column / column.sum()))
-        out.append(row)
-    return out
 
 
 def enumerate_posterior(

@@ -259,3 +259,9 @@ def test_too_large_exact_contraction_points_to_sampling() -> None:
     approx = small.ask("V0", "V5", method="likelihood_weighting", samples=20_000)(
         {"V5": 1}, key=jax.random.key(4))
     assert np.all(np.abs(approx.probs - exact.probs) < 4 * approx.stderr + 1e-12)
+
+
+def test_known_values_may_be_keyed_by_variables() -> None:
+    q = _sprinkler().ask(RAIN, GRASS)
+    np.testing.assert_array_equal(q({GRASS: "wet"}).probs, q({"Grass": "wet"}).probs)
+    np.testing.assert_array_equal(q.batch({GRASS: ["wet"]}).probs[0], q({"Grass": "wet"}).probs)
