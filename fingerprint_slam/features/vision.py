@@ -14,7 +14,7 @@ threshold as for edges, patches as runs of columns above it, and colour fusion: 
 of neighbouring bins at the same bearing become one patch of the in-between letter when
 the weaker has at least ``fuse_ratio`` of the stronger's votes (a red and a yellow vote
 from an orange ball, Fig. 3.15); below that ratio the weaker is the stronger's spill-over
-and is dropped.
+and is dropped, as is any weak patch of a neighbouring bin inside the stronger's extent.
 
 Hue letters (the one table of the project, shared with the cost model through
 ``fingerprint_slam.fingerprint``): hue is measured on [0, 256) as in the thesis; letter i
@@ -359,11 +359,15 @@ def colour_patches(
         for j in range(i + 1, len(peaks)):
             q = peaks[j]
             neighbours = (q.bin - p.bin) % HUE_BINS in (1, HUE_BINS - 1)
-            if used[j] or not neighbours or abs(wrap_angle(q.azimuth - p.azimuth)) > fuse:
+            if used[j] or not neighbours:
                 continue
-            used[j] = True  # fused into p, or p's spill-over into a neighbouring bin
-            if not fused and q.strength >= config.fuse_ratio * p.strength:
-                fused = True
+            close = abs(wrap_angle(q.azimuth - p.azimuth)) <= fuse
+            weak = q.strength < config.fuse_ratio * p.strength
+            inside = abs(wrap_angle(q.azimuth - p.azimuth)) <= 0.5 * p.width
+            if weak and (close or inside):
+                used[j] = True  # p's spill-over into a neighbouring bin
+            elif close and not fused:
+                used[j] = fused = True  # two votes for one colour: the in-between letter
                 lower = p.bin if (q.bin - p.bin) % HUE_BINS == 1 else q.bin
                 letter_index = (2 * lower + 1) % len(HUE_LETTERS)
                 share = q.strength / (p.strength + q.strength)

@@ -60,6 +60,25 @@ def _angle_gaps(a, b) -> np.ndarray:
     return np.abs((a[:, None] - b[None, :] + math.pi) % (2 * math.pi) - math.pi)
 
 
+def _patch_scores(geometry, pose, image, camera) -> tuple[int, int, int, int]:
+    """(right, wanted, on a patch, found): true patches of >= 9 rows and >= 1.5° with an
+    extracted patch of their letter within 3°, and extracted patches lying on a visible
+    patch of their letter."""
+    patches = colour_patches(image)
+    visible = visible_patches(geometry, pose, camera, min_rows=1)
+    wanted = [
+        p for p in visible_patches(geometry, pose, camera, min_rows=9)
+        if (p.high - p.low) % (2 * math.pi) >= math.radians(1.5)
+    ]  # fmt: skip
+
+    def hit(q, p) -> bool:
+        return q.letter == p.letter and p.contains(q.azimuth, EDGE_TOL)
+
+    right = sum(any(hit(q, p) for q in patches) for p in wanted)
+    on_patch = sum(any(hit(q, p) for p in visible) for q in patches)
+    return right, len(wanted), on_patch, len(patches)
+
+
 @pytest.fixture(scope="module")
 def office_scores() -> dict[str, tuple[int, int]]:
     world = load_world("office")
@@ -98,22 +117,11 @@ def office_scores() -> dict[str, tuple[int, int]]:
         counts["e_rec"][0] += sum(strong[c] for _, c in pairs)
         counts["e_rec"][1] += int(strong.sum())
 
-        patches = colour_patches(image)
-        visible = visible_patches(geometry, pose, camera, min_rows=1)
-        wanted = [
-            p for p in visible_patches(geometry, pose, camera, min_rows=9)
-            if (p.high - p.low) % (2 * math.pi) >= math.radians(1.5)
-        ]  # fmt: skip
-        counts["p_right"][0] += sum(
-            any(q.letter == p.letter and p.contains(q.azimuth, EDGE_TOL) for q in patches)
-            for p in wanted
-        )
-        counts["p_right"][1] += len(wanted)
-        counts["p_prec"][0] += sum(
-            any(q.letter == p.letter and p.contains(q.azimuth, EDGE_TOL) for p in visible)
-            for q in patches
-        )
-        counts["p_prec"][1] += len(patches)
+        right, wanted, on_patch, extracted = _patch_scores(geometry, pose, image, camera)
+        counts["p_right"][0] += right
+        counts["p_right"][1] += wanted
+        counts["p_prec"][0] += on_patch
+        counts["p_prec"][1] += extracted
     return {k: (v[0], v[1]) for k, v in counts.items()}
 
 
@@ -142,3 +150,20 @@ def test_colour_patches_have_the_right_hue_letter_at_least_85_percent(office_sco
     assert office_scores["p_right"][1] >= 200
     assert right >= 0.85, f"right hue letter {right:.3f} {office_scores['p_right']}"
     assert precision >= 0.85, f"patch precision {precision:.3f} {office_scores['p_prec']}"
+
+
+def test_colour_letters_survive_dimmer_light():
+    """Hue and saturation do not change when the light dims (gain 0.6): 60 poses with the
+    same criteria still give >= 85 % right letters and >= 85 % precision."""
+    world = load_world("office")
+    geometry = compile_world(world)
+    rng = np.random.default_rng(11)
+    camera = CameraConfig(gain=0.6)
+    totals = np.zeros(4, dtype=int)
+    for pose in random_poses(world, geometry, rng, 60, min_clearance=0.4):
+        image = render_panorama(geometry, pose, camera, rng=rng)
+        totals += _patch_scores(geometry, pose, image, camera)
+    right, wanted_total, on_patch, found_total = (int(v) for v in totals)
+    assert wanted_total >= 60 and found_total > 0
+    assert right / wanted_total >= 0.85, (right, wanted_total)
+    assert on_patch / found_total >= 0.85, (on_patch, found_total)
