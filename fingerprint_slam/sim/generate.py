@@ -4,7 +4,7 @@ Floor plans are laid out as axis-aligned rectangles (rooms, corridors, crossings
 with a region label; :func:`walls_from_rooms` puts a wall on every rectangle side except
 where two rectangles declared connected touch.  Doors, posters and furniture are then
 placed on that plan.  The built-in worlds of ``worlds/*.json`` are made by
-:func:`builtin_world` and written by ``python -m fingerprint_slam.sim.generate`` (a test
+:func:`builtin_world` and written by ``python -m fingerprint_slam.sim`` (a test
 checks that the shipped files equal what the code builds):
 
 * ``office``: a 46 × 21 m part of an office floor (about the thesis's 50 × 25 m test
@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import json
 import math
 from pathlib import Path
 
@@ -38,7 +37,7 @@ from fingerprint_slam.sim.world import (
     FORMAT,
     World,
     parse_world,
-    world_to_dict,
+    world_json,
 )
 
 __all__ = ["builtin_world", "random_world", "walls_from_rooms"]
@@ -389,9 +388,4 @@ def main(argv: list[str] | None = None) -> None:
     from fingerprint_slam.io.atomic import atomic_write_text
 
     for name in BUILTIN_WORLDS:
-        text = json.dumps(world_to_dict(builtin_world(name)), indent=1) + "\n"
-        atomic_write_text(args.out / f"{name}.json", text)
-
-
-if __name__ == "__main__":
-    main()
+        atomic_write_text(args.out / f"{name}.json", world_json(builtin_world(name)))

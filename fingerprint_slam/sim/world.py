@@ -90,6 +90,7 @@ __all__ = [
     "parse_world",
     "save_world",
     "wall_edge_of",
+    "world_json",
     "world_to_dict",
 ]
 
@@ -620,8 +621,30 @@ def load_world(source: str | Path) -> World:
         raise WorldFormatError(f"{origin}: {err}") from None
 
 
+def world_json(world: World) -> str:
+    """The JSON text of ``world``: one line per top-level field and per element."""
+    raw = world_to_dict(world)
+    lines = ["{"]
+    keys = list(raw)
+    for i, key in enumerate(keys):
+        comma = "," if i < len(keys) - 1 else ""
+        value = raw[key]
+        if isinstance(value, list) and key in _KEYS:
+            if not value:
+                lines.append(f'  "{key}": []{comma}')
+                continue
+            lines.append(f'  "{key}": [')
+            items = [f"    {json.dumps(item)}" for item in value]
+            lines.append(",\n".join(items))
+            lines.append(f"  ]{comma}")
+        else:
+            lines.append(f"  {json.dumps(key)}: {json.dumps(value)}{comma}")
+    lines.append("}")
+    return "\n".join(lines) + "\n"
+
+
 def save_world(world: World, path: str | Path) -> None:
     """Write ``world`` as JSON to ``path`` atomically (the old file survives a failure)."""
     from fingerprint_slam.io.atomic import atomic_write_text
 
-    atomic_write_text(path, json.dumps(world_to_dict(world), indent=1) + "\n")
+    atomic_write_text(path, world_json(world))
