@@ -7,6 +7,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.integrate import quad
 
 import bayesprog as bp
@@ -91,6 +93,31 @@ def test_update_is_exact_incremental_learning() -> None:
     from_scratch = program.update(first)
     np.testing.assert_allclose(np.asarray(from_scratch.params[3]["theta"]["std"]),
                                np.asarray(program.identify(first).params[3]["theta"]["std"]))
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(0, 60), st.integers(0, 60))
+def test_update_after_any_split_equals_identify_on_the_union(seed: int, n1: int, n2: int) -> None:
+    rng = np.random.default_rng(seed)
+    # every part holds two rows of each (Loc, Door), so that each part alone is learnable
+    cover = {"Loc": [l for l in LOC.values for _ in range(4)],
+             "Door": [d for _ in LOC.values for d in DOOR.values for _ in range(2)]}
+    parts = []
+    for n in (n1, n2):
+        extra = _data(rng, n)
+        y = np.concatenate([rng.normal(0, 1, len(cover["Loc"])), extra["Y"]])
+        parts.append({"Loc": cover["Loc"] + extra["Loc"], "Door": cover["Door"] + extra["Door"],
+                      "Y": y})
+    union = {k: np.concatenate([np.asarray(p[k]) for p in parts]) for k in parts[0]}
+    program = bp.Program([LOC, DOOR, Y], [bp.P(LOC, form=bp.Table()),
+                                          bp.P(DOOR, given=LOC, form=bp.Table(alpha=0.5)),
+                                          bp.P(Y, given=[LOC, DOOR], form=bp.Gaussian())])
+    stepwise = program.update(parts[0]).update(parts[1])
+    at_once = program.identify(union)
+    for a, b in zip(stepwise.params, at_once.params, strict=True):
+        for key in a["theta"]:
+            np.testing.assert_allclose(np.asarray(a["theta"][key]), np.asarray(b["theta"][key]),
+                                       rtol=1e-9, atol=1e-12)
 
 
 def test_identify_returns_a_new_program_and_keeps_given_terms() -> None:
