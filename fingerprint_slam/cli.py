@@ -33,6 +33,53 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_mission(args: argparse.Namespace) -> int:
+    from fingerprint_slam.mission import MissionConfig, run_mission
+
+    config = MissionConfig(world=args.world, seed=args.seed, quick=args.quick,
+                           paths=args.paths, min_path_length=args.min_length,
+                           kidnappings=args.kidnappings, theta=args.theta,
+                           camera=not args.laser_only)
+    report = run_mission(config, args.out, progress=not args.no_progress)
+    print(f"wrote {args.out}/report.md, report.json, map.json and the pictures")
+    for key in ("nodes", "rooms_visited", "localization_success", "ga_only_success",
+                "kidnappings_recovered", "kidnappings", "loop_closures_detected",
+                "loop_closures", "false_merges", "mean_step_ms"):
+        print(f"  {key}: {report[key]}")
+    return 0
+
+
+def _cmd_map(args: argparse.Namespace) -> int:
+    from fingerprint_slam.mission import map_log
+
+    summary = map_log(args.log, args.out, start=args.start, stop=args.stop, theta=args.theta,
+                      seed=args.seed, progress=not args.no_progress)
+    print(f"wrote {args.out}: {summary['nodes']} nodes, {summary['edges']} edges, "
+          f"{summary['loops_closed']} loops closed, from {summary['readings']} fingerprints "
+          f"over {summary['distance_m']} m")
+    return 0
+
+
+def _cmd_localize(args: argparse.Namespace) -> int:
+    from fingerprint_slam.io.mapfile import load_map
+    from fingerprint_slam.mission import localize_log
+
+    topomap = load_map(args.map)
+    report = localize_log(args.log, topomap, args.out, start=args.start, stop=args.stop,
+                          seed=args.seed, progress=not args.no_progress)
+    print(f"wrote {args.out}/report.md and report.json: localization_success "
+          f"{report['localization_success']:.3f} over {report['readings']} fingerprints")
+    return 0
+
+
+def _log_part(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--start", type=float, default=0.0,
+                   help="use the log from this fraction of its scans on (default 0)")
+    p.add_argument("--stop", type=float, default=1.0,
+                   help="use the log up to this fraction of its scans (default 1; 0.5 is the "
+                   "first half)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``fpslam`` with all its subcommands."""
     parser = argparse.ArgumentParser(
@@ -66,6 +113,69 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true",
                    help="small sizes for a smoke run (what the tests use); the figures are noisier")
     p.set_defaults(func=_cmd_experiment)
+
+    p = sub.add_parser(
+        "mission",
+        help="run a whole simulated SLAM mission and write its report",
+        description="Explore a simulated world, build its topological map automatically "
+        "(with loop closing), then localize globally on new paths with kidnappings, updating "
+        "the map; compare POMDP, stability mode and route consistency. Writes "
+        "DIR/report.md, DIR/report.json, DIR/map.json and pictures (map.png, belief.png, "
+        "entropy.png, fingerprints.png).",
+    )
+    p.add_argument("--world", default="office",
+                   help="a built-in world (office, symmetric, campus) or a world-file path "
+                   "(default office)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of every random choice: noise, paths, kidnappings (default 0)")
+    p.add_argument("--out", default="mission",
+                   help="folder the report is written to (created if needed; default ./mission)")
+    p.add_argument("--quick", action="store_true",
+                   help="small sizes (4 regions explored, 2 paths of 6 m, 1 kidnapping): a "
+                   "smoke run, what the tests use")
+    p.add_argument("--paths", type=int, default=None,
+                   help="number of localization paths (default 10, quick 2)")
+    p.add_argument("--min-length", type=float, default=None,
+                   help="shortest localization path in metres (default 25, quick 6)")
+    p.add_argument("--kidnappings", type=int, default=None,
+                   help="paths with a kidnapping, at most one each (default 7, quick 1)")
+    p.add_argument("--theta", type=float, default=None,
+                   help="map-building threshold θ (default: calibrated on the first 5 m)")
+    p.add_argument("--laser-only", action="store_true",
+                   help="fingerprints from the laser alone (no camera)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_mission)
+
+    p = sub.add_parser(
+        "map",
+        help="build a topological map from a real CARMEN log (laser-only fingerprints)",
+        description="Read a CARMEN log, take a laser-only fingerprint every 15 cm of the "
+        "logged trajectory, build the map with loop closing and save it (JSON, versioned, "
+        "written atomically). The logged poses are kept in the nodes as ground truth.",
+    )
+    p.add_argument("log", metavar="LOG", help="the CARMEN log (plain or .gz)")
+    p.add_argument("--out", required=True, metavar="MAP", help="the map file to write")
+    _log_part(p)
+    p.add_argument("--theta", type=float, default=None,
+                   help="map-building threshold θ (default: the calibrated default)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the odometry noise (default 0)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_map)
+
+    p = sub.add_parser(
+        "localize",
+        help="localize a CARMEN log against a saved map",
+        description="Global localization of a log's laser-only fingerprints on a map saved "
+        "by 'fpslam map'; ground truth is the map node nearest to the logged pose. Writes "
+        "DIR/report.json (with localization_success), DIR/report.md and pictures.",
+    )
+    p.add_argument("log", metavar="LOG", help="the CARMEN log (plain or .gz)")
+    p.add_argument("--map", required=True, metavar="MAP", help="the map file ('fpslam map')")
+    p.add_argument("--out", required=True, metavar="DIR", help="folder for the report")
+    _log_part(p)
+    p.add_argument("--seed", type=int, default=1, help="seed of the odometry noise (default 1)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_localize)
     return parser
 
 

@@ -28,35 +28,48 @@ this module evaluates them fast (numba alignment, sparse transition, the engine'
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from scipy.optimize import minimize_scalar
+from scipy.special import logsumexp
 
 from bayesprog.dynamic import entropy, filter_scan, filter_step
 from bayesprog.errors import DomainError, ZeroEvidenceError
+from bayesprog.forms import Functional
 from bayesprog.observations import LogLikelihoodObservation
 from bayesprog.transitions import SparseTransition
 from fingerprint_slam.alignment import EncodedReferences, best_rotation, encode_references
 from fingerprint_slam.cost import CostModel
-from fingerprint_slam.fingerprint import Fingerprint
-from fingerprint_slam.topomap import TopologicalMap
+from fingerprint_slam.fingerprint import Feature, Fingerprint, wrap_angle
+from fingerprint_slam.likelihood import alignment_log_likelihood
+from fingerprint_slam.mapping import MappingConfig, Segmenter, node_from_readings
+from fingerprint_slam.stability import correspondence
+from fingerprint_slam.topomap import MapEdge, MapNode, TopologicalMap, relative_pose
 
 __all__ = [
     "Localizer",
     "LocalizerConfig",
     "NodeMotion",
     "RunResult",
+    "SlamResult",
     "StepResult",
+    "UpdateConfig",
     "calibrate_sharpness",
+    "map_with_loops",
+    "node_extents",
     "node_motion",
     "observation_log_likelihood",
     "observation_term",
     "transition_term",
     "truth_nodes",
+    "update_map",
+    "update_node",
 ]
 
 
@@ -128,10 +141,16 @@ def node_motion(
         w += [e.traversals, e.traversals]
     moves = SparseTransition.from_edges(
         n, [(np.array(src, np.int64), np.array(dst, np.int64), np.array(w, float))])
-    members = np.array([max(1, len(node.members)) for node in topomap.nodes], dtype=float)
-    extent = np.maximum(min_extent, members * delta_d)
     dtype = jnp.result_type(float)
-    return NodeMotion(moves, jnp.asarray(extent, dtype), jnp.asarray(kidnap, dtype))
+    return NodeMotion(moves, jnp.asarray(node_extents(topomap, delta_d, min_extent), dtype),
+                      jnp.asarray(kidnap, dtype))
+
+
+def node_extents(topomap: TopologicalMap, delta_d: float, min_extent: float) -> np.ndarray:
+    """ℓ_s = max(min_extent, members(s) · delta_d): metres the robot travelled in each node
+    while mapping it, the mean distance before it leaves."""
+    members = np.array([max(1, len(node.members)) for node in topomap.nodes], dtype=float)
+    return np.maximum(min_extent, members * delta_d)
 
 
 def observation_log_likelihood(costs: np.ndarray, sharpness: float = 1.0) -> np.ndarray:
@@ -142,8 +161,6 @@ def observation_log_likelihood(costs: np.ndarray, sharpness: float = 1.0) -> np.
 def transition_term(motion: NodeMotion):
     """P(S | S_prev D) of :mod:`programs.pomdp_localization` as a ``bp.Functional``:
     log T(s_prev, d, s), the dense matrix built in JAX from ``motion`` (small maps)."""
-    from bayesprog import Functional
-
     n = motion.num_states
 
     def log_transition(s, s_prev, d):
@@ -157,9 +174,6 @@ def observation_term(topomap: TopologicalMap, cost: CostModel, sharpness: float 
     """P(Fp | S) of :mod:`programs.pomdp_localization` as a ``bp.Functional``:
     −β log(1 + GA*(fp, fp_s)) by the JAX alignment kernel; encode the fingerprint with
     :func:`fingerprint_slam.likelihood.fingerprint_encoder` and the same ``cost``."""
-    from bayesprog import Functional
-    from fingerprint_slam.likelihood import alignment_log_likelihood
-
     base = alignment_log_likelihood(topomap.means, cost)
     beta = float(sharpness)
 
@@ -177,9 +191,6 @@ def calibrate_sharpness(costs: np.ndarray, truth: np.ndarray,
     ``truth`` (T,) their true nodes; β maximises Σ_t log softmax_s(−β log(1 + costs[t]))
     at the true node (the log score of the normalised OS), a 1-D bounded optimisation.
     """
-    from scipy.optimize import minimize_scalar
-    from scipy.special import logsumexp
-
     costs = np.log1p(np.asarray(costs, dtype=float))
     truth = np.asarray(truth, dtype=np.int64)
     if costs.ndim != 2 or truth.shape != (costs.shape[0],) or costs.shape[0] == 0:
@@ -274,6 +285,22 @@ class Localizer:
     def num_states(self) -> int:
         return len(self.topomap)
 
+    def with_map(self, topomap: TopologicalMap) -> Localizer:
+        """The localizer of an updated map with the same nodes and edges in the same order
+        (after :func:`update_map`): the transition's edge layout is reused, the node
+        extents and the encoded mean fingerprints are rebuilt."""
+        if topomap.ids != self.topomap.ids or topomap.edges != self.topomap.edges:
+            return Localizer(topomap, self.cost, self.config)
+        new = object.__new__(Localizer)
+        c = self.config
+        extent = jnp.asarray(node_extents(topomap, c.delta_d, c.min_extent),
+                             self.motion.extent.dtype)
+        for name, value in (("topomap", topomap), ("cost", self.cost), ("config", c),
+                            ("motion", replace(self.motion, extent=extent)),
+                            ("references", encode_references(topomap.means, self.cost))):
+            object.__setattr__(new, name, value)
+        return new
+
     def uniform(self) -> np.ndarray:
         """The belief of global localization: every node equally likely."""
         return np.full(self.num_states, 1.0 / self.num_states)
@@ -332,6 +359,100 @@ class Localizer:
                          np.asarray(log_ev))
 
 
+# --------------------------------------------------------------------------- map update
+
+
+@dataclass(frozen=True)
+class UpdateConfig:
+    """The entropy-gated map update of paper 001 §III.C (thesis §6.3.5).
+
+    confident: the map is updated only when the belief's entropy is below this (nats);
+    laser_weight / camera_weight / none_weight: the weight w of a new observation in the
+    average u' = (1 − w) u_map + w u_obs of a re-observed feature's uncertainty, by the
+    sensor of the feature (laser above camera: its extraction is more robust; ``f``
+    counts as laser, ``n`` as none); a new feature enters with u = w u_obs, as if averaged
+    with an absent one; decay: how much certainty an expected feature that is not seen
+    loses per update; delete_below: features whose certainty falls under it are deleted.
+    The node's members stay the readings it was mapped from (they measure its extent).
+    """
+
+    confident: float = 1.0
+    laser_weight: float = 0.6
+    camera_weight: float = 0.3
+    none_weight: float = 0.3
+    decay: float = 0.05
+    delete_below: float = 0.2
+
+    def __post_init__(self) -> None:
+        for name in ("laser_weight", "camera_weight", "none_weight", "decay", "delete_below"):
+            value = getattr(self, name)
+            if not 0.0 <= value <= 1.0:
+                raise DomainError(f"UpdateConfig.{name} = {value!r}: must lie in [0, 1]")
+        if not self.confident > 0:
+            raise DomainError("UpdateConfig.confident must be > 0 nats")
+
+    def weight(self, sensor: str) -> float:
+        """The weight w of a new observation of a feature from ``sensor``."""
+        if sensor in ("laser", "both"):
+            return self.laser_weight
+        return self.camera_weight if sensor == "camera" else self.none_weight
+
+
+def update_node(node: MapNode, observed: Fingerprint, cost: CostModel,
+                config: UpdateConfig = UpdateConfig()) -> MapNode:
+    """The node after ``observed`` was taken in it (see :class:`UpdateConfig`).
+
+    The observation is brought into the node's frame by :func:`~fingerprint_slam.
+    stability.correspondence`; a re-observed feature gets its certainty averaged, its
+    bearing moved by 1/(views + 1) of the difference and one more vote; an unseen one loses
+    ``decay``; an unmatched observed feature is added; features under ``delete_below`` are
+    removed (the most certain one always stays).  Returns a new node (nothing is
+    mutated).
+    """
+    found = correspondence(node.mean, observed, cost)
+    obs = observed.features
+    matched = dict(found.pairs)
+    rows: list[tuple[Feature, int]] = []
+    for k, f in enumerate(node.mean.features):
+        if k in matched:
+            o = obs[matched[k]]
+            w = config.weight(f.sensor)
+            u = (1.0 - w) * f.uncertainty + w * o.uncertainty
+            angle = f.angle + wrap_angle(o.angle + found.offset - f.angle) / (node.views + 1)
+            rows.append((Feature(f.symbol, angle, u, f.sensor), node.counts[k] + 1))
+        else:
+            u = max(0.0, f.uncertainty - config.decay)
+            rows.append((Feature(f.symbol, f.angle, u, f.sensor), node.counts[k]))
+    for j in found.new:
+        o = obs[j]
+        rows.append((Feature(o.symbol, o.angle + found.offset,
+                             config.weight(o.sensor) * o.uncertainty, o.sensor), 1))
+    kept = [r for r in rows if r[0].uncertainty >= config.delete_below]
+    if not kept:
+        kept = [max(rows, key=lambda r: r[0].uncertainty)]
+    kept.sort(key=lambda r: r[0].angle)
+    return replace(node, mean=Fingerprint(tuple(f for f, _ in kept)),
+                   counts=tuple(c for _, c in kept), views=node.views + 1)
+
+
+def update_map(topomap: TopologicalMap, belief: np.ndarray, observed: Fingerprint,
+               cost: CostModel, config: UpdateConfig = UpdateConfig()
+               ) -> tuple[TopologicalMap, int | None]:
+    """The map after an observation, gated by the belief's entropy (paper 001 §III.C).
+
+    When H(belief) < ``config.confident`` the most probable node is updated with
+    ``observed`` (:func:`update_node`) and its state index returned; otherwise the map is
+    returned unchanged with None: the robot keeps localizing to reduce its entropy.
+    """
+    belief = np.asarray(belief, dtype=float)
+    if belief.shape != (len(topomap),):
+        raise DomainError(f"belief must have {len(topomap)} entries, got {belief.shape}")
+    if float(entropy(belief)) >= config.confident:
+        return topomap, None
+    best = int(np.argmax(belief))
+    return topomap.replace_node(update_node(topomap.nodes[best], observed, cost, config)), best
+
+
 def truth_nodes(topomap: TopologicalMap, member_xy: np.ndarray, member_node: np.ndarray,
                 true_xy: np.ndarray) -> np.ndarray:
     """The true node of each position (x, y metres): the node owning the member fingerprint
@@ -343,3 +464,334 @@ def truth_nodes(topomap: TopologicalMap, member_xy: np.ndarray, member_node: np.
     for k, p in enumerate(np.asarray(true_xy, dtype=float)):
         out[k] = index[np.argmin(np.hypot(*(member_xy - p[:2]).T))]
     return out
+
+
+# --------------------------------------------------------------------------- loop closing
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """Mapping with loop closing by the localizer (paper 001 §III.D, thesis §6.3.6).
+
+    While mapping, the belief is over the committed nodes and one more state, NEW: "the
+    robot is in the place being mapped now".  NEW's observation function is the constant
+    (1 / (1 + reference_cost))^β, the match a place has with its own mean (a revisited
+    old node must match better than that to win); the last committed nodes within
+    ``recent`` metres of travel share NEW's likelihood (they are the new chain, not loop
+    candidates).  A mapped node is left into unmapped space with weight ``frontier``
+    against one traversal of each of its edges; a robot in unmapped space arrives in a
+    mapped place at ``arrive`` per metre (uniformly: a loop may close anywhere).
+
+    The belief *splits* when NEW and an old node both hold at least ``split``: the mapper
+    is turned off and both hypotheses are followed.  The old one wins when the old nodes
+    hold ``resolve`` of the mass for ``confirm`` steps: the loop is closed, the nodes
+    created since the split are merged into the old nodes the belief tracked them to, and
+    the old nodes are updated with the revisit's readings.  NEW wins the same way: the
+    split was an alias, the mapper resumes on the buffered readings.
+    """
+
+    reference_cost: float = 2.0
+    recent: float = 2.0
+    frontier: float = 1.0
+    arrive: float = 0.02
+    split: float = 0.15
+    resolve: float = 0.9
+    confirm: int = 3
+
+    def __post_init__(self) -> None:
+        if not self.reference_cost >= 0:
+            raise DomainError("LoopConfig.reference_cost must be >= 0")
+        if not 0 < self.split < self.resolve < 1:
+            raise DomainError("LoopConfig needs 0 < split < resolve < 1")
+        if self.confirm < 1 or self.recent < 0 or self.frontier < 0 or self.arrive < 0:
+            raise DomainError("LoopConfig: confirm >= 1 and recent, frontier, arrive >= 0")
+
+
+@dataclass(frozen=True)
+class LoopEvent:
+    """A closed loop: at ``step``; the old nodes had been gaining belief since ``start``,
+    and the nodes mapped since were merged: ``merged`` lists (new id, old id) pairs; the
+    robot was found in old node ``into``."""
+
+    step: int
+    start: int
+    merged: tuple[tuple[int, int], ...]
+    into: int
+
+
+class SlamResult(NamedTuple):
+    """Mapping with loop closing over a drive of T readings.
+
+    ``topomap``: the final map; ``assignment`` (T,): the node id each reading ended in;
+    ``events``: the closed loops; ``mode`` (T,): 0 mapping, 1 split (mapper off), 2 in a
+    mapped place; ``new_mass`` (T,): the belief of NEW; ``entropy`` (T,) nats.
+    """
+
+    topomap: TopologicalMap
+    assignment: np.ndarray
+    events: tuple[LoopEvent, ...]
+    mode: np.ndarray
+    new_mass: np.ndarray
+    entropy: np.ndarray
+
+
+_MAPPING, _SPLIT, _TRACKING = 0, 1, 2
+
+
+def _slam_transition(topomap: TopologicalMap, extent: np.ndarray, distance: float,
+                     kidnap: float, loop: LoopConfig, candidates: np.ndarray) -> np.ndarray:
+    """T over [mapped nodes, NEW] for one step of ``distance`` metres (dense, small maps)."""
+    n = len(topomap)
+    T = np.zeros((n + 1, n + 1))
+    leave = 1.0 - np.exp(-abs(distance) / extent)
+    weights = np.zeros((n, n))
+    for e in topomap.edges:
+        a, b = topomap.index(e.source), topomap.index(e.target)
+        weights[a, b] += e.traversals
+        weights[b, a] += e.traversals
+    total = weights.sum(axis=1) + loop.frontier
+    T[:n, :n] = leave[:, None] * weights / total[:, None]
+    T[np.arange(n), np.arange(n)] += 1.0 - leave
+    T[:n, n] = leave * loop.frontier / total
+    arrive = 1.0 - math.exp(-loop.arrive * abs(distance))
+    if candidates.any():
+        T[n, :n] = arrive * candidates / candidates.sum()
+        T[n, n] = 1.0 - arrive
+    else:
+        T[n, n] = 1.0
+    return (1.0 - kidnap) * T + kidnap / (n + 1)
+
+
+class _Slam:
+    """The state of mapping with loop closing (mutable; used by :func:`map_with_loops`)."""
+
+    def __init__(self, cost, mapping, localizer, loop, update, name):
+        self.cost, self.mapping, self.loc, self.loop, self.update = (
+            cost, mapping, localizer, loop, update)
+        self.map = TopologicalMap((), (), name, {"theta": mapping.theta,
+                                                 "delta_d": mapping.delta_d})
+        self.segmenter = Segmenter(cost, mapping)
+        self.open: list[int] = []  # reading indices of the place being mapped
+        self.previous: int | None = None  # committed node the open place follows
+        self.at: dict[int, float] = {}  # travel (metres) at each node's medoid
+        self.last_seen: dict[int, float] = {}  # travel at each node's last reading
+        self.belief = np.ones(1)  # [mapped nodes..., NEW]
+        self.mode = _MAPPING
+        self.pending: list[int] = []  # readings taken while the mapper is off
+        self.rise = 0  # first step of the current rise of the old nodes' mass
+        self.old_streak = self.new_streak = 0  # steps a hypothesis held `resolve`
+        self.owner: dict[int, int] = {}  # reading -> node id, for committed readings
+        self.tracked: dict[int, int | None] = {}  # reading -> most probable old node
+        self.events: list[LoopEvent] = []
+
+    # readings of the drive, set by the driver
+    fps: Sequence[Fingerprint]
+    odometry: np.ndarray
+    travelled: np.ndarray
+    true_poses: np.ndarray | None
+    labels: Sequence[str | None] | None
+
+    def commit(self) -> None:
+        """Make the open place a node joined to the previous one."""
+        idx = self.open
+        node_id = self.map.next_id
+        node, medoid = node_from_readings(
+            node_id, [self.fps[i] for i in idx], self.odometry[idx], self.cost,
+            None if self.true_poses is None else self.true_poses[idx],
+            None if self.labels is None else [self.labels[i] for i in idx])
+        self.map = self.map.add_node(node)
+        at = float(self.travelled[idx[medoid]])
+        if self.previous is not None and self.previous in self.map:
+            prev = self.map.node(self.previous)
+            dx, dy, dth = relative_pose(prev.pose, node.pose)
+            length = max(abs(at - self.at[self.previous]), math.hypot(dx, dy))
+            self.map = self.map.add_edge(MapEdge(self.previous, node_id, dx, dy, dth, length))
+        self.at[node_id] = at
+        self.last_seen[node_id] = float(self.travelled[idx[-1]])
+        for i in idx:
+            self.owner[i] = node_id
+        # the robot is in the next place, still NEW: the committed node starts with no mass
+        self.belief = np.concatenate([self.belief[:-1], [0.0], self.belief[-1:]])
+        self.previous = node_id
+        self.open = []
+
+    def extent(self) -> np.ndarray:
+        return node_extents(self.map, self.loc.delta_d, self.loc.min_extent)
+
+    def filter(self, t: int, distance: float) -> None:
+        n = len(self.map)
+        here = float(self.travelled[t])
+        recent = np.array([here - self.last_seen[node.id] < self.loop.recent
+                           for node in self.map.nodes], dtype=bool)
+        candidates = (~recent).astype(float)
+        T = _slam_transition(self.map, self.extent(), distance, self.loc.kidnap, self.loop,
+                             candidates)
+        predicted = self.belief @ T
+        log_ref = -self.loc.sharpness * math.log1p(self.loop.reference_cost)
+        loglik = np.full(n + 1, log_ref)
+        if n:
+            costs = best_rotation(self.fps[t], encode_references(self.map.means, self.cost),
+                                  self.cost)[0]
+            loglik[:n] = np.where(recent, log_ref,
+                                  observation_log_likelihood(costs, self.loc.sharpness))
+        post = predicted * np.exp(loglik - loglik.max())
+        self.belief = post / post.sum()
+        self.candidates = candidates
+
+    def old_mass(self) -> float:
+        return float(self.belief[:-1] @ self.candidates) if len(self.map) else 0.0
+
+    def old_peak(self) -> int:
+        return int(np.argmax(self.belief[:-1] * self.candidates))
+
+    def close(self, t: int) -> None:
+        """The old hypothesis won: merge what was mapped since the belief began to move to
+        the old nodes, and follow the map from the old node the robot is in."""
+        into = self.map.nodes[self.old_peak()].id
+        start = min(self.rise, t)
+        committed_after = {}
+        for i, o in self.owner.items():
+            committed_after.setdefault(o, []).append(i)
+        new_ids = [nid for nid, steps in committed_after.items()
+                   if min(steps) >= start and nid != into]
+        merged = []
+        for nid in new_ids:
+            votes = [self.tracked[i] for i in committed_after[nid]
+                     if self.tracked.get(i) is not None and self.tracked[i] not in new_ids]
+            merged.append((nid, max(set(votes), key=votes.count) if votes else into))
+        for nid, target in merged:
+            mass = self.belief[self.map.index(nid)]
+            node = self.map.node(target)
+            for fp in self.map.node(nid).members:
+                node = update_node(node, fp, self.cost, self.update)
+            self.belief = np.delete(self.belief, self.map.index(nid))
+            self.map = self.map.merge(target, nid, node)
+            self.belief[self.map.index(target)] += mass
+            for i in committed_after[nid]:
+                self.owner[i] = target
+            if self.previous == nid:
+                self.previous = target
+        # readings of the open place from before the loop began are a place of their own
+        before = [i for i in self.open if i < start]
+        after = [i for i in (*self.open, *self.pending) if i >= start]
+        if before:
+            self.open = before
+            self.commit()
+        self.open, self.pending = [], []
+        first = into
+        for i in after:
+            target = self.tracked.get(i)
+            target = target if target is not None and target in self.map else into
+            first = target if i == after[0] else first
+            self.map = self.map.replace_node(
+                update_node(self.map.node(target), self.fps[i], self.cost, self.update))
+            self.owner[i] = target
+        if self.previous is not None and self.previous in self.map and self.previous != first:
+            # the edge that closes the loop: the last new place to the first old one
+            a, b = self.map.node(self.previous), self.map.node(first)
+            dx, dy, dth = relative_pose(a.pose, b.pose)
+            length = max(abs(self.at[first] - self.at[self.previous]), math.hypot(dx, dy))
+            self.map = self.map.add_edge(MapEdge(a.id, b.id, dx, dy, dth, length))
+        self.belief[self.map.index(into)] += self.belief[-1]
+        self.belief[-1] = 0.0
+        self.belief /= self.belief.sum()
+        self.previous = into
+        self.events.append(LoopEvent(t, start, tuple(merged), into))
+        self.mode, self.old_streak, self.new_streak = _TRACKING, 0, 0
+
+    def push_mapper(self, t: int) -> None:
+        """The mapper's turn: ``t`` joins the open place or opens the next one."""
+        if self.segmenter.push(self.fps[t]) and self.open:
+            self.commit()
+        self.open.append(t)
+
+    def step(self, t: int, distance: float) -> None:
+        self.filter(t, distance)
+        old, new = self.old_mass(), float(self.belief[-1])
+        self.tracked[t] = self.map.nodes[self.old_peak()].id if len(self.map) else None
+        loop = self.loop
+        self.old_streak = self.old_streak + 1 if old >= loop.resolve else 0
+        self.new_streak = self.new_streak + 1 if new >= loop.resolve else 0
+        if old < 0.5 * loop.split:
+            self.rise = t + 1  # the old nodes hold (almost) nothing: no loop under way
+        if self.mode == _TRACKING:
+            if self.new_streak >= loop.confirm:
+                # back into unmapped space: a new place follows the node last tracked
+                self.mode = _MAPPING
+                self.previous = self.tracked.get(t - loop.confirm) or self.previous
+                self.segmenter.restart([])
+                self.push_mapper(t)
+                return
+            best = self.map.nodes[self.old_peak()]
+            if float(entropy(self.belief)) < self.update.confident:
+                self.map = self.map.replace_node(
+                    update_node(best, self.fps[t], self.cost, self.update))
+            self.owner[t] = best.id
+            return
+        if self.old_streak >= loop.confirm:
+            self.pending.append(t)
+            self.close(t)
+            return
+        if self.mode == _MAPPING:
+            peak = float(self.belief[self.old_peak()]) if len(self.map) else 0.0
+            if new >= loop.split and peak >= loop.split:
+                self.mode = _SPLIT  # the mapper is off: both hypotheses are followed
+                self.pending.append(t)
+                return
+            self.push_mapper(t)
+            return
+        self.pending.append(t)
+        if self.new_streak >= loop.confirm:  # an alias: the mapper catches up
+            self.mode = _MAPPING
+            buffered, self.pending = self.pending, []
+            for i in buffered:
+                self.push_mapper(i)
+
+
+def map_with_loops(
+    fingerprints: Sequence[Fingerprint],
+    odometry: np.ndarray,
+    cost: CostModel,
+    mapping=None,
+    localizer: LocalizerConfig = LocalizerConfig(),
+    loop: LoopConfig = LoopConfig(),
+    update: UpdateConfig = UpdateConfig(),
+    *,
+    true_poses: np.ndarray | None = None,
+    labels: Sequence[str | None] | None = None,
+    name: str = "map",
+    progress=None,
+) -> SlamResult:
+    """Topological SLAM over a drive: automatic mapping (§6.3.1.2) with the POMDP running
+    alongside, which closes loops (see :class:`LoopConfig`) and updates revisited nodes.
+
+    ``fingerprints[t]`` was taken at odometric pose ``odometry[t]`` (x, y metres, θ
+    radians), sampled every Δd; ``mapping`` is a
+    :class:`~fingerprint_slam.mapping.MappingConfig` (default: its defaults); ground truth
+    (``true_poses``, ``labels``) is only carried into the nodes for evaluation.
+    """
+    fingerprints = list(fingerprints)
+    odometry = np.asarray(odometry, dtype=float)
+    if not fingerprints or odometry.shape != (len(fingerprints), 3):
+        raise DomainError(f"map_with_loops needs (T, 3) odometric poses for T > 0 "
+                          f"fingerprints, got {len(fingerprints)} and {odometry.shape}")
+    slam = _Slam(cost, mapping or MappingConfig(), localizer, loop, update, name)
+    slam.fps, slam.odometry = fingerprints, odometry
+    slam.travelled = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(odometry[:, :2],
+                                                                        axis=0).T))])
+    slam.true_poses = None if true_poses is None else np.asarray(true_poses, dtype=float)
+    slam.labels = labels
+    steps = len(fingerprints)
+    mode, new_mass, ent = np.zeros(steps, np.int8), np.zeros(steps), np.zeros(steps)
+    for t in range(steps):
+        distance = float(slam.travelled[t] - slam.travelled[t - 1]) if t else 0.0
+        slam.step(t, distance)
+        mode[t], new_mass[t] = slam.mode, slam.belief[-1]
+        ent[t] = float(entropy(slam.belief))
+        if progress is not None:
+            progress.update(1)
+    slam.open += slam.pending
+    if slam.open:
+        slam.commit()
+    assignment = np.array([slam.owner[t] for t in range(steps)], dtype=np.int64)
+    return SlamResult(slam.map, assignment, tuple(slam.events), mode, new_mass, ent)

@@ -17,8 +17,8 @@ the value that makes the nodes of a 5 m stretch match its real structure.  The d
 :data:`DEFAULT_THETA` was calibrated so on the first corridor of the built-in ``campus``
 world (not one the mission reports on); see :func:`calibrate_theta` for the protocol.
 
-:func:`sensor_fingerprint` is the perception step shared with localization: laser corners,
-camera vertical edges and colour patches fused into a fingerprint (thesis §3.4.3).
+The fingerprints come from :func:`fingerprint_slam.features.extract.place_fingerprint`
+(laser corners, camera edges and colour patches, thesis §3.4.3).
 """
 
 from __future__ import annotations
@@ -30,17 +30,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from bayesprog.errors import DomainError
-from fingerprint_slam.alignment import best_rotation, global_alignment
+from fingerprint_slam.alignment import best_rotation, encode_references, global_alignment
 from fingerprint_slam.cost import CostModel
-from fingerprint_slam.features.laser import LineConfig, extract_corners
-from fingerprint_slam.features.vision import (
-    ColourConfig,
-    EdgeConfig,
-    colour_patches,
-    vertical_edges,
-)
 from fingerprint_slam.fingerprint import Feature, Fingerprint, wrap_angle
-from fingerprint_slam.sensors import LaserScan, PanoramicImage
 from fingerprint_slam.topomap import MapEdge, MapNode, TopologicalMap, relative_pose
 
 __all__ = [
@@ -51,51 +43,16 @@ __all__ = [
     "calibrate_theta",
     "dissimilarities",
     "mean_fingerprint",
+    "node_from_readings",
     "sample_indices",
     "segment_nodes",
-    "sensor_fingerprint",
 ]
 
 #: the map-building threshold θ on the dissimilarity 1 − 1/(1 + GA*) (see the module doc)
 DEFAULT_THETA = 0.8
 
 
-# --------------------------------------------------------------------------- perception
-
-
-def sensor_fingerprint(
-    scan: LaserScan | None,
-    image: PanoramicImage | None = None,
-    *,
-    lines: LineConfig | None = None,
-    edges: EdgeConfig | None = None,
-    colours: ColourConfig | None = None,
-) -> Fingerprint:
-    """The fingerprint of a place from a 360° scan and a panorama (thesis §3.4.3).
-
-    Laser corners become ``c`` (sensor laser), vertical edges ``v`` and colour patches their
-    hue letter (sensor camera), each with its extraction uncertainty (eq. 3.6–3.7);
-    :meth:`Fingerprint.from_features` fuses corners and edges at the same bearing into
-    ``f`` and fills empty arcs wider than 20° with ``n``.  Either sensor may be missing
-    (``None``): a laser-only fingerprint is what a CARMEN log gives.  The extractors'
-    parameters default to their own defaults.  A place where
-    nothing is extracted is all empty space (``n`` all around, uncertainty 0.99).
-    Bearings are radians in the robot frame.
-    """
-    features: list[Feature] = []
-    if scan is not None:
-        features += [Feature("c", c.bearing, c.uncertainty, "laser")
-                     for c in extract_corners(scan, config=lines or LineConfig())]
-    if image is not None:
-        features += [Feature("v", e.azimuth, e.uncertainty, "camera")
-                     for e in vertical_edges(image, edges or EdgeConfig())]
-        features += [Feature(p.letter, p.azimuth, p.uncertainty, "camera")
-                     for p in colour_patches(image, colours or ColourConfig())]
-    if not features:
-        count = 18  # 360° / 20°: the circle split into arcs of at most 20°
-        return Fingerprint(tuple(Feature("n", -math.pi + 2 * math.pi * k / count, 0.99, "none")
-                                 for k in range(count)))
-    return Fingerprint.from_features(features)
+# --------------------------------------------------------------------------- sampling
 
 
 def sample_indices(
@@ -131,11 +88,11 @@ def _circular_mean(angles: Sequence[float]) -> float:
 
 
 def mean_fingerprint(
-    members: Sequence[Fingerprint], cost: CostModel
+    members: Sequence[Fingerprint], cost: CostModel, candidates: int = 24
 ) -> tuple[Fingerprint, tuple[int, ...], int]:
     """The mean fingerprint of a node's members (thesis §6.3.2), its counts and medoid.
 
-    Clustering: the medoid m = argmin_i Σ_j GA*(f_j, f_i) is the representative; every
+    Clustering: the medoid m = argmin_i Σ_j GA*(f_i, f_j) is the representative; every
     other member is aligned to it at its best rotation and turned into its frame by the
     heading offset of that alignment.  Feature k of m is re-observed by member j when the
     alignment pairs it with a feature of the same symbol.  The mean fingerprint keeps m's
@@ -149,17 +106,21 @@ def mean_fingerprint(
     * count: the number of members that re-observe it (m included).
 
     Returns (mean, counts, medoid index).  One member is its own mean with counts 1.
+    The medoid is searched among at most ``candidates`` members spread evenly over the
+    run (all of them for small nodes): Σ_j GA* is flat near its minimum and the exact
+    medoid of a 300-member node would cost 90,000 alignments.
     """
     members = list(members)
     if not members:
         raise DomainError("mean_fingerprint: a node needs at least one member fingerprint")
     if len(members) == 1:
         return members[0], (1,) * len(members[0]), 0
-    totals = np.zeros(len(members))
-    for fp in members:
-        costs, _ = best_rotation(fp, members, cost)
-        totals += costs  # totals[i] += GA*(f_j, f_i)
-    medoid = int(np.argmin(totals))
+    pool = np.unique(np.linspace(0, len(members) - 1, min(candidates, len(members))).round()
+                     ).astype(int)
+    encoded = encode_references(members, cost)
+    # Σ_j GA*(f_c, f_j) for every candidate c: one call against all members each
+    totals = [best_rotation(members[c], encoded, cost)[0].sum() for c in pool]
+    medoid = int(pool[int(np.argmin(totals))])
     ref = members[medoid]
     angles = [[f.angle] for f in ref.features]
     certainty = [f.uncertainty for f in ref.features]
@@ -297,14 +258,18 @@ def segment_nodes(
                     dtype=np.int64)
 
 
-def _node_from_run(
+def node_from_readings(
     node_id: int,
     fps: Sequence[Fingerprint],
     odometry: np.ndarray,
     cost: CostModel,
-    true_poses: np.ndarray | None,
-    labels: Sequence[str | None] | None,
+    true_poses: np.ndarray | None = None,
+    labels: Sequence[str | None] | None = None,
 ) -> tuple[MapNode, int]:
+    """The node of a run of readings: its mean fingerprint and counts
+    (:func:`mean_fingerprint`), pose = (mean odometric position, the medoid's heading, in
+    whose frame the mean's bearings are), the same for the true poses, the most frequent
+    label.  Returns the node and the medoid's index in the run."""
     mean, counts, medoid = mean_fingerprint(fps, cost)
     # the mean's bearings are in the medoid's frame: the node's heading is the medoid's
     pose = (*odometry[:, :2].mean(axis=0), odometry[medoid, 2])
@@ -355,7 +320,7 @@ def build_map(
     assignment = np.empty(len(fingerprints), dtype=np.int64)
     previous: tuple[MapNode, float] | None = None
     for node_id, (a, b) in enumerate(zip(starts, stops, strict=True)):
-        node, medoid = _node_from_run(
+        node, medoid = node_from_readings(
             node_id, fingerprints[a:b], odometry[a:b], cost,
             None if true_poses is None else true_poses[a:b],
             None if labels is None else labels[a:b],
