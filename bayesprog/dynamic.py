@@ -288,8 +288,8 @@ class BayesFilter:
         if table is not None and table.shape[0] not in (1, self.transition.num_actions):
             raise DomainError(f"the observation table has {table.shape[0]} actions, the "
                               f"transition {self.transition.num_actions}")
-        prior = np.full(n, 1.0 / n) if self.prior is None else self._check_belief(self.prior,
-                                                                                  "prior", n)
+        prior = (np.full(n, 1.0 / n) if self.prior is None
+                 else np.array(self._check_belief(self.prior, "prior", n)))
         prior.setflags(write=False)
         object.__setattr__(self, "prior", prior)
         states = tuple(range(n)) if self.states is None else tuple(self.states)
@@ -406,9 +406,10 @@ class BayesFilter:
         posterior, _, status = _step(self.transition, self.observation, b, np.int32(a),
                                      encoded, predict=action is not None,
                                      observe=observation is not None)
-        if int(status) != _OK:
+        posterior, status = jax.device_get((posterior, status))  # one transfer, not two
+        if status != _OK:
             self._raise_bad_step(int(status), None, 0, action, observation)
-        return np.asarray(posterior)
+        return posterior
 
     def predict(self, belief, action) -> np.ndarray:
         """``Σ_s P(S' | s, a) b(s)``: a step without observation."""
@@ -521,7 +522,9 @@ class BayesFilter:
                               "action, so a step with an observation needs its action")
 
     @staticmethod
-    def _check_belief(belief, name: str, n: int) -> np.ndarray:
+    def _check_belief(belief, name: str, n: int):
+        """The validated belief: a numpy vector, or the caller's JAX array itself (checked
+        through a host view), so that a belief already on the device is not copied."""
         b = np.asarray(belief, dtype=float)
         if b.shape != (n,):
             raise DomainError(f"{name} must be a vector of {n} probabilities, got shape "
@@ -532,6 +535,8 @@ class BayesFilter:
         if abs(total - 1.0) > _BELIEF_TOLERANCE:
             raise DomainError(f"{name} sums to {total:.9g}, expected 1 (tolerance "
                               f"{_BELIEF_TOLERANCE:g})")
+        if isinstance(belief, jax.Array) and belief.dtype == jnp.result_type(float):
+            return belief
         return b
 
     def _encode_sequence(self, actions, observations) -> _Sequence:

@@ -43,17 +43,21 @@ from bayesprog.transitions import SparseTransition  # noqa: E402
 DTYPE = np.float32 if args.x32 else np.float64
 
 
-def median_seconds(fn, number: int, repeats: int = args.repeats) -> float:
-    """Median over ``repeats`` of the mean time of ``number`` calls (after one warm-up)."""
-    jax.block_until_ready(fn())
-    times = []
+def median_seconds(cases: dict, repeats: int = args.repeats) -> dict:
+    """For each ``name: (fn, number)``, the median over ``repeats`` of the mean time of
+    ``number`` calls; the cases alternate within each repeat, so that a load that comes
+    and goes on the machine falls on all of them alike."""
+    for fn, _ in cases.values():
+        jax.block_until_ready(fn())
+    times: dict = {name: [] for name in cases}
     for _ in range(repeats):
-        start = time.perf_counter()
-        for _ in range(number):
-            out = fn()
-        jax.block_until_ready(out)
-        times.append((time.perf_counter() - start) / number)
-    return statistics.median(times)
+        for name, (fn, number) in cases.items():
+            start = time.perf_counter()
+            for _ in range(number):
+                out = fn()
+            jax.block_until_ready(out)
+            times[name].append((time.perf_counter() - start) / number)
+    return {name: statistics.median(t) for name, t in times.items()}
 
 
 class ArrayTransitionModel(pomdp_py.TransitionModel):
@@ -86,14 +90,15 @@ def bench_sunysb() -> float:
     theirs = pomdp_py.update_histogram_belief(histogram, action, observation, om, tm)
     diff = max(abs(ours[s] - theirs[s]) for s in range(pomdp.num_states))
 
-    t_ours = median_seconds(lambda: f.step(belief, action=action, observation=observation),
-                            number=2000)
-    t_pomdp_py = median_seconds(
-        lambda: pomdp_py.update_histogram_belief(histogram, action, observation, om, tm),
-        number=3, repeats=5)
-    print(f"sunysb ({pomdp.num_states} states, dense T): BayesFilter.step {t_ours * 1e6:.1f} us, "
-          f"pomdp_py.update_histogram_belief {t_pomdp_py * 1e3:.2f} ms, max |diff| {diff:.1e}")
-    return t_pomdp_py / t_ours
+    t = median_seconds({
+        "ours": (lambda: f.step(belief, action=action, observation=observation), 1000),
+        "pomdp_py": (lambda: pomdp_py.update_histogram_belief(histogram, action, observation,
+                                                              om, tm), 3)})
+    kind = type(f.transition).__name__
+    print(f"sunysb ({pomdp.num_states} states, {kind}): BayesFilter.step "
+          f"{t['ours'] * 1e6:.1f} us, pomdp_py.update_histogram_belief "
+          f"{t['pomdp_py'] * 1e3:.2f} ms, max |diff| {diff:.1e}")
+    return t["pomdp_py"] / t["ours"]
 
 
 def bench_sparse_graph(n: int = 100_000, k: int = 4, observations: int = 8):
@@ -129,14 +134,15 @@ def bench_sparse_graph(n: int = 100_000, k: int = 4, observations: int = 8):
     def core_step():
         return core(f.transition, f.observation, b_dev, a_dev, o_dev)[0]
 
-    t_scipy = median_seconds(scipy_step, number=200)
-    t_step = median_seconds(lambda: f.step(belief, action=0, observation=obs), number=200)
-    t_core = median_seconds(core_step, number=200)
+    t = median_seconds({
+        "scipy": (scipy_step, 100),
+        "step": (lambda: f.step(belief, action=0, observation=obs), 100),
+        "core": (core_step, 100)})
     print(f"random graph ({n} nodes, {k} out-neighbours, {transition.slots} slots + "
-          f"{transition.coo_src.shape[1]} remainder edges): scipy CSR {t_scipy * 1e6:.0f} us, "
-          f"BayesFilter.step {t_step * 1e6:.0f} us, compiled update {t_core * 1e6:.0f} us, "
-          f"max |diff| {diff:.1e}")
-    return t_scipy / t_step, t_scipy / t_core
+          f"{transition.coo_src.shape[1]} remainder edges): scipy CSR {t['scipy'] * 1e6:.0f} "
+          f"us, BayesFilter.step {t['step'] * 1e6:.0f} us (numpy in and out, input checks), "
+          f"compiled update {t['core'] * 1e6:.0f} us, max |diff| {diff:.1e}")
+    return t["scipy"] / t["step"], t["scipy"] / t["core"]
 
 
 if __name__ == "__main__":
