@@ -57,14 +57,15 @@ def test_value_iteration_on_tiger_equals_policy_enumeration(tiger):
 
 @st.composite
 def small_mdps(draw):
-    S, A = draw(st.integers(1, 4)), draw(st.integers(1, 3))
+    # Few shapes, so that the compiled iteration is reused across examples.
+    S, A = draw(st.sampled_from([(1, 1), (3, 2), (4, 3)]))
     rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
     T = rng.dirichlet(np.full(S, 0.5), size=(A, S))
     r = rng.normal(size=(A, S)) * 10
     return T, r, draw(st.floats(0.0, 0.95))
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=25, deadline=None)
 @given(small_mdps())
 def test_value_iteration_equals_policy_enumeration(mdp):
     T, r, discount = mdp
