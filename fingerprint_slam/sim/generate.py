@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from fingerprint_slam.features.vision import letter_rgb
+from fingerprint_slam.fingerprint import HUE_LETTERS
 from fingerprint_slam.sim.world import (
     BUILTIN_WORLDS,
     FORMAT,
@@ -328,7 +329,7 @@ def random_world(seed: int, offices_per_side: int | None = None) -> World:
     rng = np.random.default_rng(seed)
     n = int(offices_per_side or rng.integers(2, 7))
     width = float(np.round(rng.uniform(1.8, 3.0), 2))
-    letters = "ABCDEFGHIJKLMNOP"
+    letters = HUE_LETTERS
     plan = _Plan(f"random-{seed}", f"Random office floor (seed {seed}).")
     rooms: dict[str, tuple[str, Rect]] = {}
     sides = []
