@@ -700,9 +700,16 @@ class _Slam:
         self.mode, self.old_streak, self.new_streak = _TRACKING, 0, 0
 
     def push_mapper(self, t: int) -> None:
-        """The mapper's turn: ``t`` joins the open place or opens the next one."""
-        if self.segmenter.push(self.fps[t]) and self.open:
-            self.commit()
+        """The mapper's turn: ``t`` joins the open place or opens the next one (with the
+        readings the segmenter held back while confirming the change)."""
+        opened = self.segmenter.push(self.fps[t])
+        if opened:
+            cut = len(self.open) - (opened - 1)
+            carried = self.open[cut:]
+            self.open = self.open[:cut]
+            if self.open:
+                self.commit()
+            self.open = carried
         self.open.append(t)
 
     def step(self, t: int, distance: float) -> None:

@@ -30,9 +30,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from bayesprog.errors import DomainError
-from fingerprint_slam.alignment import best_rotation, encode_references, global_alignment
+from fingerprint_slam.alignment import best_rotation, encode_references
 from fingerprint_slam.cost import CostModel
 from fingerprint_slam.fingerprint import Feature, Fingerprint, wrap_angle
+from fingerprint_slam.stability import correspondence
 from fingerprint_slam.topomap import MapEdge, MapNode, TopologicalMap, relative_pose
 
 __all__ = [
@@ -93,10 +94,10 @@ def mean_fingerprint(
     """The mean fingerprint of a node's members (thesis §6.3.2), its counts and medoid.
 
     Clustering: the medoid m = argmin_i Σ_j GA*(f_i, f_j) is the representative; every
-    other member is aligned to it at its best rotation and turned into its frame by the
-    heading offset of that alignment.  Feature k of m is re-observed by member j when the
-    alignment pairs it with a feature of the same symbol.  The mean fingerprint keeps m's
-    symbols with, for feature k,
+    other member is aligned to it at its best rotation and turned into its frame
+    (:func:`~fingerprint_slam.stability.correspondence`).  Feature k of m is re-observed by
+    member j when the alignment pairs it with a feature of the same symbol.  The mean
+    fingerprint keeps m's symbols with, for feature k,
 
     * bearing: the circular mean of the re-observed bearings (m's included), radians in
       m's frame;
@@ -128,22 +129,11 @@ def mean_fingerprint(
     for j, fp in enumerate(members):
         if j == medoid:
             continue
-        _, shift = best_rotation(fp, [ref], cost)
-        rolled = fp.roll(int(shift[0]))
-        pairs = [(a, b) for a, b in global_alignment(rolled, ref, cost,
-                                                     return_alignment=True).pairs
-                 if a is not None and b is not None]
-        if not pairs:
-            continue
-        # the heading offset of heading_offset(), from the pairs already at hand
-        offset = _circular_mean([ref.features[b].angle - rolled.features[a].angle
-                                 for a, b in pairs])
-        for a, b in pairs:
-            if rolled.features[a].symbol != ref.features[b].symbol:
-                continue
-            angles[b].append(rolled.features[a].angle + offset)
-            certainty[b] += rolled.features[a].uncertainty
-            counts[b] += 1
+        found = correspondence(ref, fp, cost)
+        for k, i in found.pairs:
+            angles[k].append(fp.features[i].angle + found.offset)
+            certainty[k] += fp.features[i].uncertainty
+            counts[k] += 1
     n = len(members)
     mean = Fingerprint(tuple(
         Feature(f.symbol, _circular_mean(angles[k]), min(1.0, certainty[k] / n), f.sensor)
@@ -209,15 +199,17 @@ class MappingConfig:
 class Segmenter:
     """The node-opening test of §6.3.1.2 run one fingerprint at a time (mutable state).
 
-    ``push(fp)`` returns True when ``fp`` opens a new node (the first fingerprint always
-    does).  ``last`` is the dissimilarity of the last fingerprint pushed.
+    ``push(fp)`` returns how many of the latest readings open a new node, ``fp`` included
+    (0: ``fp`` joins the open node).  With ``debounce`` d, the node opens when d readings
+    in a row exceed θ and starts at the first of them, so the answer is then d (1 for the
+    very first reading).  ``last`` is the dissimilarity of the last reading pushed.
     """
 
     def __init__(self, cost: CostModel, config: MappingConfig) -> None:
         self.cost, self.config = cost, config
         self.node: list[Fingerprint] = []
+        self.pending: list[Fingerprint] = []
         self.previous: Fingerprint | None = None
-        self.over = 0
         self.last = 0.0
 
     def dissimilarity(self, fp: Fingerprint) -> float:
@@ -229,24 +221,28 @@ class Segmenter:
         costs, _ = best_rotation(fp, refs, self.cost)
         return float(1.0 - 1.0 / (1.0 + costs.min()))
 
-    def push(self, fp: Fingerprint) -> bool:
+    def push(self, fp: Fingerprint) -> int:
         if not self.node:
             self.node, self.previous, self.last = [fp], fp, 0.0
-            return True
+            return 1
         self.last = self.dissimilarity(fp)
         self.previous = fp
-        self.over = self.over + 1 if self.last > self.config.theta else 0
-        if self.over >= self.config.debounce and len(self.node) >= self.config.min_members:
-            self.node, self.over = [fp], 0
-            return True
-        self.node.append(fp)
-        return False
+        if self.last <= self.config.theta:
+            self.node += [*self.pending, fp]
+            self.pending = []
+            return 0
+        self.pending.append(fp)
+        if (len(self.pending) >= self.config.debounce
+                and len(self.node) >= self.config.min_members):
+            opened, self.node, self.pending = len(self.pending), self.pending, []
+            return opened
+        return 0
 
     def restart(self, members: Sequence[Fingerprint]) -> None:
         """Continue as if ``members`` were the open node (after a loop closure)."""
         self.node = list(members)
+        self.pending = []
         self.previous = self.node[-1] if self.node else None
-        self.over = 0
 
 
 def segment_nodes(
@@ -254,8 +250,12 @@ def segment_nodes(
 ) -> np.ndarray:
     """The index of the first fingerprint of every node (0 first), by :class:`Segmenter`."""
     segmenter = Segmenter(cost, config)
-    return np.array([i for i, fp in enumerate(fingerprints) if segmenter.push(fp)],
-                    dtype=np.int64)
+    starts = []
+    for i, fp in enumerate(fingerprints):
+        opened = segmenter.push(fp)
+        if opened:
+            starts.append(i - opened + 1)
+    return np.array(starts, dtype=np.int64)
 
 
 def node_from_readings(

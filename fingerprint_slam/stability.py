@@ -62,9 +62,9 @@ def correspondence(mean: Fingerprint, observed: Fingerprint, cost: CostModel) ->
     """The re-observations of ``mean``'s features by ``observed`` (see the module doc).
 
     The observation is rolled to its best rotation against the mean and globally aligned
-    with it; the heading offset is the circular mean of the bearing differences over all
-    aligned pairs (matches and substitutions), as
-    :func:`~fingerprint_slam.alignment.heading_offset` defines it.
+    with it; the heading offset is the circular mean of the bearing differences over the
+    re-observations (over all aligned pairs, substitutions included, when there is none:
+    :func:`~fingerprint_slam.alignment.heading_offset`'s rule).
     """
     costs, shifts = best_rotation(observed, [mean], cost)
     shift = int(shifts[0])
@@ -73,13 +73,14 @@ def correspondence(mean: Fingerprint, observed: Fingerprint, cost: CostModel) ->
     aligned = [(a, b) for a, b in global_alignment(rolled, mean, cost,
                                                    return_alignment=True).pairs
                if a is not None and b is not None]
-    if aligned:
-        diffs = [mean.features[b].angle - rolled.features[a].angle for a, b in aligned]
+    same = [(a, b) for a, b in aligned if rolled.features[a].symbol == mean.features[b].symbol]
+    basis = same or aligned
+    if basis:
+        diffs = [mean.features[b].angle - rolled.features[a].angle for a, b in basis]
         offset = wrap_angle(math.atan2(sum(map(math.sin, diffs)), sum(map(math.cos, diffs))))
     else:
         offset = wrap_angle(mean.features[0].angle - rolled.features[0].angle)
-    pairs = tuple((b, (a + shift) % m) for a, b in aligned
-                  if rolled.features[a].symbol == mean.features[b].symbol)
+    pairs = tuple((b, (a + shift) % m) for a, b in same)
     seen_mean = {k for k, _ in pairs}
     seen_obs = {j for _, j in pairs}
     return Correspondence(

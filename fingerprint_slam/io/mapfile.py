@@ -123,7 +123,7 @@ def save_map(topomap: TopologicalMap, path: str | Path) -> Path:
     path = Path(path)
     try:
         text = json.dumps(map_to_dict(topomap), indent=1, allow_nan=False) + "\n"
-    except ValueError as error:  # a NaN or inf in meta
+    except (TypeError, ValueError) as error:  # a NaN, inf or non-JSON value in meta
         raise MapFileError(f"{path}: map {topomap.name!r} cannot be written: {error}") from None
     atomic_write_text(path, text)
     return path

@@ -1,0 +1,149 @@
+"""Localization on the map: calibration of β, entropy-gated map update, loop closing."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from bayesprog.errors import DomainError
+from fingerprint_slam.cost import CostModel
+from fingerprint_slam.fingerprint import Feature, Fingerprint
+from fingerprint_slam.localization import (
+    Localizer,
+    LocalizerConfig,
+    LoopConfig,
+    UpdateConfig,
+    calibrate_sharpness,
+    map_with_loops,
+    truth_nodes,
+    update_map,
+    update_node,
+)
+from fingerprint_slam.mapping import MappingConfig
+from fingerprint_slam.topomap import MapNode, TopologicalMap
+from tests.fingerprint_slam.slam.factories import chain_map, noisy_copy, random_fingerprint
+
+COST = CostModel.with_uncertainty()
+
+
+def test_calibrated_sharpness_maximises_the_log_score():
+    rng = np.random.default_rng(0)
+    truth = rng.integers(0, 6, 300)
+    costs = rng.uniform(2.0, 6.0, (300, 6))
+    costs[np.arange(300), truth] = rng.uniform(0.0, 3.0, 300)
+    beta = calibrate_sharpness(costs, truth)
+
+    def score(b):
+        log_os = -b * np.log1p(costs)
+        log_os -= log_os.max(axis=1, keepdims=True)
+        return np.mean(log_os[np.arange(300), truth] - np.log(np.exp(log_os).sum(axis=1)))
+
+    grid = np.linspace(0.1, 50, 50_000)
+    best = grid[np.argmax([score(b) for b in grid])]
+    assert beta == pytest.approx(best, abs=2e-3)
+
+
+def _node(features, views=3):
+    fp = Fingerprint(tuple(features))
+    return MapNode(0, fp, (fp,), (views,) * len(fp), views)
+
+
+def test_update_node_applies_the_rules_of_paper_001():
+    node = _node([Feature("c", -2.0, 0.9, "laser"), Feature("v", 0.0, 0.8, "camera"),
+                  Feature("E", 2.0, 0.22, "camera")])
+    seen = Fingerprint((Feature("c", -2.0, 0.7, "laser"), Feature("A", 1.0, 0.9, "camera")))
+    config = UpdateConfig(laser_weight=0.6, camera_weight=0.3, decay=0.05, delete_below=0.2)
+    new = update_node(node, seen, CostModel.plain(), config)
+    kinds = {f.symbol: f for f in new.mean.features}
+    # re-observed laser corner: averaged with weight 0.6; its vote counted
+    assert kinds["c"].uncertainty == pytest.approx(0.4 * 0.9 + 0.6 * 0.7)
+    # the expected edge was not seen: it loses the decay
+    assert kinds["v"].uncertainty == pytest.approx(0.75)
+    # the new colour enters as averaged with an absent feature; E fell under 0.2: deleted
+    assert kinds["A"].uncertainty == pytest.approx(0.3 * 0.9)
+    assert "E" not in kinds and str(new.mean) == "cvA"
+    assert new.views == 4 and new.counts == (4, 3, 1)
+    assert node.views == 3  # the old node is untouched
+
+
+def test_update_map_only_when_the_belief_is_confident():
+    topomap = chain_map(np.random.default_rng(1), n=3)
+    fp = noisy_copy(topomap.nodes[1].mean, np.random.default_rng(2))
+    same, node = update_map(topomap, np.full(3, 1 / 3), fp, COST, UpdateConfig(confident=0.5))
+    assert node is None and same is topomap
+    updated, node = update_map(topomap, np.array([0.01, 0.98, 0.01]), fp, COST,
+                               UpdateConfig(confident=0.5))
+    assert node == 1 and updated.nodes[1].views == topomap.nodes[1].views + 1
+    assert updated.nodes[0] == topomap.nodes[0]
+    with pytest.raises(DomainError, match="3 entries"):
+        update_map(topomap, np.ones(2) / 2, fp, COST)
+
+
+def test_localizer_with_an_updated_map_matches_a_fresh_one():
+    topomap = chain_map(np.random.default_rng(3), n=4)
+    fp = noisy_copy(topomap.nodes[2].mean, np.random.default_rng(4))
+    localizer = Localizer(topomap, COST, LocalizerConfig(sharpness=3.0))
+    updated, _ = update_map(topomap, np.array([0, 0, 1.0, 0]), fp, COST)
+    fast, fresh = localizer.with_map(updated), Localizer(updated, COST, localizer.config)
+    belief = np.array([0.1, 0.2, 0.3, 0.4])
+    np.testing.assert_allclose(fast.step(belief, 0.3, fp).belief,
+                               fresh.step(belief, 0.3, fp).belief, rtol=1e-12)
+
+
+def test_global_localization_converges_on_a_chain():
+    rng = np.random.default_rng(5)
+    topomap = chain_map(rng, n=6, members=8)
+    path = [k for k in range(6) for _ in range(8)]
+    fps = [noisy_copy(topomap.nodes[k].mean, rng, drop=0.15) for k in path]
+    run = Localizer(topomap, COST, LocalizerConfig(sharpness=4.0)).run([0.15] * len(fps), fps)
+    assert run.entropy[-1] < run.entropy[0]
+    assert np.mean(run.best[8:] == np.array(path[8:])) > 0.9
+
+
+def test_truth_is_the_node_of_the_nearest_mapping_reading():
+    topomap = chain_map(np.random.default_rng(6), n=3)
+    member_xy = np.array([[0, 0], [1, 0], [2, 0], [3, 0]], float)
+    member_node = np.array([0, 0, 2, 1])
+    got = truth_nodes(topomap, member_xy, member_node, np.array([[0.4, 0.2], [2.2, 0.1],
+                                                                  [9.0, 0.0]]))
+    assert got.tolist() == [0, 2, 1]
+
+
+def _ring_drive(seed: int, per: int = 10, laps: float = 1.6):
+    rng = np.random.default_rng(seed)
+    places = [random_fingerprint(rng, 14, 20) for _ in range(6)]
+    radius = 6 * per * 0.15 / (2 * math.pi)
+    fps, odo, truth = [], [], []
+    for t in range(int(6 * per * laps)):
+        k = (t // per) % 6
+        a = 2 * math.pi * t / (6 * per)
+        fps.append(noisy_copy(places[k], rng, drop=0.1, jitter=0.02))
+        odo.append((radius * math.cos(a), radius * math.sin(a), a + math.pi / 2))
+        truth.append(k)
+    return fps, np.array(odo), np.array(truth)
+
+
+def test_a_loop_is_detected_and_closed_without_duplicates():
+    fps, odo, truth = _ring_drive(1)
+    result = map_with_loops(fps, odo, COST, MappingConfig(theta=0.6),
+                            LocalizerConfig(sharpness=8.0), LoopConfig())
+    assert len(result.events) == 1
+    event = result.events[0]
+    assert 60 <= event.step <= 66 and truth[event.step] == 0
+    assert len(result.topomap) == 6
+    # every real place is one node and every node one real place
+    pairs = set(zip(truth.tolist(), result.assignment.tolist(), strict=True))
+    assert len(pairs) == 6
+    assert result.topomap.hops(result.assignment[0], result.assignment[55]) == 1  # ring closed
+    assert set(result.mode[event.step + 1 :]) == {2}  # following the map after the closure
+
+
+def test_no_loop_is_closed_on_a_drive_that_never_returns():
+    fps, odo, truth = _ring_drive(3, laps=0.95)
+    result = map_with_loops(fps, odo, COST, MappingConfig(theta=0.6),
+                            LocalizerConfig(sharpness=8.0), LoopConfig())
+    assert result.events == ()
+    assert len(set(result.assignment.tolist())) >= 6
+    assert isinstance(result.topomap, TopologicalMap)

@@ -1,0 +1,119 @@
+"""Automatic mapping (thesis §6.3.1.2): sampling, node opening, mean fingerprint, θ."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from bayesprog.errors import DomainError
+from fingerprint_slam.alignment import best_rotation
+from fingerprint_slam.cost import CostModel
+from fingerprint_slam.fingerprint import Feature, Fingerprint
+from fingerprint_slam.mapping import (
+    MappingConfig,
+    build_map,
+    calibrate_theta,
+    dissimilarities,
+    mean_fingerprint,
+    sample_indices,
+    segment_nodes,
+)
+from tests.fingerprint_slam.slam.factories import noisy_copy, random_fingerprint
+
+COST = CostModel.with_uncertainty()
+
+
+def test_sample_indices_every_delta_d_of_odometric_travel():
+    x = np.array([0.0, 0.05, 0.1, 0.16, 0.2, 0.31, 0.5, 0.52])
+    odometry = np.column_stack([x, np.zeros_like(x), np.zeros_like(x)])
+    # travelled since the last sample: 0.16 at index 3, 0.15 at 5, 0.19 at 6
+    assert sample_indices(odometry, 0.15).tolist() == [0, 3, 5, 6]
+    stamps = np.arange(8.0)
+    assert sample_indices(odometry, 10.0, stamps, delta_t=3.0).tolist() == [0, 3, 6]
+
+
+def test_dissimilarity_is_one_minus_the_matching_probability():
+    rng = np.random.default_rng(0)
+    fps = [random_fingerprint(rng) for _ in range(3)]
+    d = dissimilarities(fps, COST)
+    ga = best_rotation(fps[2], [fps[1]], COST)[0][0]
+    assert d[0] == 0.0 and d[2] == pytest.approx(1.0 - 1.0 / (1.0 + ga))
+
+
+def test_mean_fingerprint_counts_reobservations_in_the_medoid_frame():
+    base = Fingerprint((Feature("c", -2.0, 0.9, "laser"), Feature("v", -0.7, 0.8, "camera"),
+                        Feature("A", 0.4, 0.7, "camera"), Feature("n", 1.5, 0.9, "none"),
+                        Feature("E", 2.6, 0.6, "camera")))
+    no_a = Fingerprint(tuple(f for f in base.features if f.symbol != "A"))
+    members = [base, base.rotate(0.5), no_a, base.rotate(-1.0)]
+    mean, counts, medoid = mean_fingerprint(members, CostModel.plain())
+    assert medoid == 0 and str(mean) == "cvAnE"
+    assert counts == (4, 4, 3, 4, 4)
+    expected_u = [0.9, 0.8, 0.7 * 3 / 4, 0.9, 0.6]
+    np.testing.assert_allclose(mean.uncertainties, expected_u, rtol=1e-12)
+    np.testing.assert_allclose(mean.angles, base.angles, atol=1e-9)
+
+
+def test_one_member_is_its_own_mean():
+    fp = random_fingerprint(np.random.default_rng(1))
+    assert mean_fingerprint([fp], COST) == (fp, (1,) * len(fp), 0)
+    with pytest.raises(DomainError, match="at least one member"):
+        mean_fingerprint([], COST)
+
+
+def _three_places(rng, per=10):
+    places = [random_fingerprint(rng, 14, 20) for _ in range(3)]
+    fps = [noisy_copy(places[k], rng, drop=0.05, jitter=0.01) for k in range(3)
+           for _ in range(per)]
+    x = 0.15 * np.arange(len(fps))
+    odometry = np.column_stack([x, np.zeros_like(x), np.zeros_like(x)])
+    return fps, odometry
+
+
+def test_a_node_opens_where_the_place_changes():
+    fps, _ = _three_places(np.random.default_rng(2))
+    # with debounce 2 the change is confirmed on the second reading past θ and the node
+    # starts at the first
+    for debounce in (1, 2, 3):
+        config = MappingConfig(theta=0.55, debounce=debounce)
+        assert segment_nodes(fps, COST, config).tolist() == [0, 10, 20]
+
+
+def test_build_map_joins_consecutive_nodes_by_their_odometry():
+    fps, odometry = _three_places(np.random.default_rng(2))
+    topomap, assignment = build_map(fps, odometry, COST, MappingConfig(theta=0.55),
+                                    true_poses=odometry, labels=["a"] * 10 + ["b"] * 20)
+    assert len(topomap) == 3 and [len(n.members) for n in topomap.nodes] == [10, 10, 10]
+    assert assignment.tolist() == [0] * 10 + [1] * 10 + [2] * 10
+    assert [(e.source, e.target) for e in topomap.edges] == [(0, 1), (1, 2)]
+    # node poses are their mean positions: 0.675, 2.175, 3.675 m
+    assert topomap.edge(0, 1).dx == pytest.approx(1.5)
+    assert topomap.edge(0, 1).length >= 1.5 - 1e-9
+    assert [n.label for n in topomap.nodes] == ["a", "b", "b"]
+
+
+def test_calibrated_theta_is_the_median_of_the_thetas_giving_the_true_structure():
+    fps, _ = _three_places(np.random.default_rng(5), per=8)
+    stretch = fps[:16]  # two real places: one change
+    theta = calibrate_theta(stretch, 1, COST)
+    grid = np.round(np.arange(0.50, 0.951, 0.01), 2)
+    good = [t for t in grid if len(segment_nodes(stretch, COST, MappingConfig(theta=float(t))))
+            == 2]
+    assert good and theta == good[len(good) // 2]
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"theta": 1.0}, "theta"), ({"delta_d": 0.0}, "delta_d"), ({"reference": "x"}, "reference"),
+    ({"debounce": 0}, "debounce")])
+def test_bad_mapping_configs_are_refused(kwargs, message):
+    with pytest.raises(DomainError, match=message):
+        MappingConfig(**kwargs)
+
+
+def test_build_map_checks_its_inputs():
+    fp = random_fingerprint(np.random.default_rng(0))
+    with pytest.raises(DomainError, match=r"\(2, 3\) poses"):
+        build_map([fp, fp], np.zeros((3, 3)), COST)
+    assert math.isfinite(build_map([fp], np.zeros((1, 3)), COST)[0].nodes[0].pose[0])
