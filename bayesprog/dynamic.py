@@ -211,7 +211,31 @@ def _normalise(v: jax.Array) -> jax.Array:
     return _divide_or_keep(total > 0, v, total, v)
 
 
-_step = jax.jit(filter_step, static_argnames=("predict", "observe"))
+@partial(jax.jit, static_argnames=("predict", "observe"))
+def _joint_step(transition, observation, belief, action, encoded, *, predict: bool,
+                observe: bool):
+    """The unnormalised ``P(o | s', a) Σ_s P(s' | s, a) b(s)`` and the likelihood's scale.
+
+    :meth:`BayesFilter.step` normalises this on the host: the scalar checks and the
+    division of :func:`_condition` are five more XLA:CPU kernels, which for one call at
+    300 states cost more than the update itself (sunysb, measured under load: 190 µs of
+    CPU per call with them, 106 µs without).
+    """
+    predicted = transition.predict(belief, action) if predict else belief
+    if not observe:
+        return predicted, jnp.zeros((), predicted.dtype)
+    lik, log_scale = observation.likelihood(action, encoded)
+    return predicted * lik, log_scale
+
+
+def _condition_on_host(joint: np.ndarray, fallback) -> tuple[np.ndarray, int]:
+    """:func:`_condition` in numpy for one step: ``(joint / Σ joint, status)``."""
+    total = joint.sum()
+    if not np.isfinite(total):
+        return np.asarray(fallback), _NOT_FINITE
+    if total <= 0:
+        return np.asarray(fallback), _ZERO
+    return joint / total, _OK
 _scan = jax.jit(filter_scan, static_argnames=("observe_any", "keep_beliefs"))
 
 
@@ -397,18 +421,22 @@ class BayesFilter:
         ``action`` / ``observation`` are indices or names; ``action=None`` is an
         observation-only step (no move), ``observation=None`` a prediction-only step.
         Raises :class:`ZeroEvidenceError` when the observation is impossible.
+
+        One call costs tens of µs whatever the size of a small problem: XLA:CPU's
+        asynchronous dispatch dominates (``jax.config.update(
+        "jax_cpu_enable_async_dispatch", False)`` at start-up divides it by ~3); a
+        sequence is much cheaper per step through :meth:`run`.
         """
         b = self._check_belief(belief, "belief", self.num_states)
         a = self._action(action) if action is not None else 0
         if action is None and observation is not None:
             self._require_action_free_observation()
         encoded = self.observation.encode(observation) if observation is not None else None
-        posterior, _, status = _step(self.transition, self.observation, b, np.int32(a),
-                                     encoded, predict=action is not None,
-                                     observe=observation is not None)
-        posterior, status = jax.device_get((posterior, status))  # one transfer, not two
+        joint, _ = _joint_step(self.transition, self.observation, b, np.int32(a), encoded,
+                               predict=action is not None, observe=observation is not None)
+        posterior, status = _condition_on_host(np.asarray(joint), b)
         if status != _OK:
-            self._raise_bad_step(int(status), None, 0, action, observation)
+            self._raise_bad_step(status, None, 0, action, observation)
         return posterior
 
     def predict(self, belief, action) -> np.ndarray:
@@ -529,9 +557,9 @@ class BayesFilter:
         if b.shape != (n,):
             raise DomainError(f"{name} must be a vector of {n} probabilities, got shape "
                               f"{b.shape}")
-        if not np.all(np.isfinite(b)) or np.any(b < 0):
+        total = b.sum()  # non-finite if any entry is: one pass checks both
+        if not np.isfinite(total) or b.min() < 0:
             raise DomainError(f"{name} must be finite and non-negative")
-        total = b.sum()
         if abs(total - 1.0) > _BELIEF_TOLERANCE:
             raise DomainError(f"{name} sums to {total:.9g}, expected 1 (tolerance "
                               f"{_BELIEF_TOLERANCE:g})")

@@ -11,8 +11,9 @@ The sparse kind is what topological maps of whole buildings need: per action an 
 neighbour layout (ELL, ``K`` incoming slots per node, stored slot-major so that each slot is
 one contiguous 1-D gather) plus a sorted coordinate remainder for the few nodes whose
 in-degree exceeds ``K`` (summed with ``segment_sum``).  ``K`` is chosen at build time to
-minimise the work ``K·N + 4·remainder``.  Measured on this 2-core machine at 100,000 nodes
-with 4 neighbours (float64), one update with its normalisation takes ~0.25 ms on a lattice
+minimise the work of a step, ``K·N + 4·remainder`` plus a fixed cost for having a
+remainder at all.  Measured on this 2-core machine at 100,000 nodes with 4 neighbours
+(float64), one update with its normalisation takes ~0.25 ms on a lattice
 and ~0.4 ms on a random graph, against 0.3 ms and 1.0 ms for scipy's CSR mat-vec plus
 normalisation; a 2-D gather of the ELL block (``(W * b[src]).sum(1)``) was 3× slower and
 scatter-add ("push") 1.5× slower.
@@ -33,8 +34,11 @@ from bayesprog.errors import DataError, DomainError
 __all__ = ["DenseTransition", "SparseTransition", "Transition", "as_transition"]
 
 # Relative cost of one coordinate-remainder edge (gather + segment_sum) against one ELL
-# slot (a fused 1-D gather), measured at 100,000 nodes.
+# slot (a fused 1-D gather), measured at 100,000 nodes; and the fixed cost of having a
+# remainder at all (three more XLA:CPU kernels, ~5 µs each) in ELL slots (~0.4 ns each),
+# which keeps small maps such as sunysb (300 nodes) in a single fused loop.
 _COO_COST = 4.0
+_COO_KERNELS_COST = 30_000.0
 
 
 def _float_dtype() -> jnp.dtype:
@@ -122,6 +126,7 @@ class SparseTransition:
         *,
         normalize: bool = True,
         tolerance: float = 1e-6,
+        slots: int | None = None,
     ) -> SparseTransition:
         """Build from one ``(src, dst, weight)`` triple of 1-D arrays per action.
 
@@ -129,7 +134,8 @@ class SparseTransition:
         weights need only be non-negative; a node without out-edges (or whose out-weights
         are all zero) stays where it is (self-loop of probability 1).  Without
         ``normalize`` every node's out-weights must already sum to one within
-        ``tolerance``; repeated ``(src, dst)`` pairs are summed.
+        ``tolerance``; repeated ``(src, dst)`` pairs are summed.  ``slots`` fixes ``K``
+        (default: the cheapest, see the module docstring).
         """
         if num_states < 1:
             raise DomainError(f"a transition needs at least one state, got {num_states}")
@@ -139,7 +145,9 @@ class SparseTransition:
             _normalised_edges(num_states, a, *triple, normalize=normalize, tolerance=tolerance)
             for a, triple in enumerate(edges)
         ]
-        return cls._from_normalised(num_states, per_action)
+        if slots is not None and (not isinstance(slots, int) or slots < 1):
+            raise DomainError(f"slots must be a positive integer, got {slots!r}")
+        return cls._from_normalised(num_states, per_action, slots)
 
     @classmethod
     def from_scipy(cls, matrices, *, normalize: bool = True, tolerance: float = 1e-6):
@@ -160,12 +168,14 @@ class SparseTransition:
         return cls.from_edges(num_states, edges, normalize=normalize, tolerance=tolerance)
 
     @classmethod
-    def from_dense(cls, matrix, *, tolerance: float = 1e-6) -> SparseTransition:
+    def from_dense(cls, matrix, *, tolerance: float = 1e-6,
+                   slots: int | None = None) -> SparseTransition:
         """The non-zero entries of a dense ``T[a, s, s']`` (rows must sum to one)."""
         dense = DenseTransition.from_array(matrix, tolerance=tolerance)
         m = np.asarray(dense.matrix)
         edges = [(*np.nonzero(m[a]), m[a][np.nonzero(m[a])]) for a in range(m.shape[0])]
-        return cls.from_edges(m.shape[1], edges, normalize=False, tolerance=tolerance)
+        return cls.from_edges(m.shape[1], edges, normalize=False, tolerance=tolerance,
+                              slots=slots)
 
     @classmethod
     def from_networkx(
@@ -223,15 +233,17 @@ class SparseTransition:
         return cls.from_edges(len(order), edges, normalize=True)
 
     @classmethod
-    def _from_normalised(cls, n: int, per_action: list[tuple[np.ndarray, ...]]):
+    def _from_normalised(cls, n: int, per_action: list[tuple[np.ndarray, ...]],
+                         slots: int | None):
         in_degrees = [np.bincount(dst, minlength=n) for _, dst, _ in per_action]
         k_max = max(int(d.max()) for d in in_degrees)
         # Work of the update for each slot count K: K·N gathers plus the remainder.
-        costs = [
-            sum(k * n + _COO_COST * np.maximum(d - k, 0).sum() for d in in_degrees)
-            for k in range(1, k_max + 1)
-        ]
-        k = int(np.argmin(costs)) + 1
+        # The work of a step (one action's arrays), averaged over the actions.
+        costs = []
+        for k in range(1, k_max + 1):
+            rest = np.mean([np.maximum(d - k, 0).sum() for d in in_degrees])
+            costs.append(k * n + _COO_COST * rest + (_COO_KERNELS_COST if rest else 0.0))
+        k = int(np.argmin(costs)) + 1 if slots is None else min(slots, k_max)
         A = len(per_action)
         ell_src = np.broadcast_to(np.arange(n, dtype=np.int32), (A, k, n)).copy()
         ell_weight = np.zeros((A, k, n))

@@ -1,8 +1,9 @@
 """Benchmark: one Bayes-filter belief update, ours against pomdp_py and scipy.sparse.
 
-1. sunysb (300 states, ../shared/data/pomdp/sunysb.pomdp): ``BayesFilter.step`` (jitted,
-   compiled before timing; the public call with its input checks) against
-   ``pomdp_py.update_histogram_belief`` on the same arrays.  Target: >= 1000x faster.
+1. sunysb (300 states, ../shared/data/pomdp/sunysb.pomdp): one ``BayesFilter.step`` call
+   (jitted, compiled before timing; the public call with its input checks) and one update
+   inside ``BayesFilter.run`` over 1000 steps, against ``pomdp_py.update_histogram_belief``
+   on the same arrays.  Target: >= 1000x faster.
 2. A random sparse graph of 100,000 nodes with 4 out-neighbours per node (random targets,
    random weights, rows normalised) and a random observation table: ``step`` against
    scipy.sparse CSR ``x = Pᵀ b; x *= lik; x /= x.sum()``.  Target: no slower than scipy.
@@ -30,8 +31,11 @@ sys.path.insert(0, str(ROOT))
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 parser.add_argument("--x32", action="store_true", help="float32 (jax_enable_x64 off)")
 parser.add_argument("--repeats", type=int, default=7)
+parser.add_argument("--sync-dispatch", action="store_true",
+                    help="jax_cpu_enable_async_dispatch off (lower latency of one call)")
 args = parser.parse_args()
 jax.config.update("jax_enable_x64", not args.x32)
+jax.config.update("jax_cpu_enable_async_dispatch", not args.sync_dispatch)
 
 import pomdp_py  # noqa: E402
 
@@ -76,7 +80,7 @@ class ArrayObservationModel(pomdp_py.ObservationModel):
         return self.O[action][next_state][observation]
 
 
-def bench_sunysb() -> float:
+def bench_sunysb() -> tuple[float, float]:
     pomdp = read_pomdp(ROOT.parent / "shared" / "data" / "pomdp" / "sunysb.pomdp")
     f = BayesFilter.from_pomdp(pomdp)
     rng = np.random.default_rng(0)
@@ -90,15 +94,26 @@ def bench_sunysb() -> float:
     theirs = pomdp_py.update_histogram_belief(histogram, action, observation, om, tm)
     diff = max(abs(ours[s] - theirs[s]) for s in range(pomdp.num_states))
 
+    # A recorded sequence of 1000 updates through run (lax.scan), per update.
+    steps = 1000
+    actions = rng.integers(0, pomdp.num_actions, steps).tolist()
+    observations, b = [], belief
+    for a in actions:      # the most likely observation: always possible
+        o = int(np.argmax((b @ pomdp.T[a]) @ pomdp.O[a]))
+        b = f.step(b, a, o)
+        observations.append(o)
     t = median_seconds({
-        "ours": (lambda: f.step(belief, action=action, observation=observation), 1000),
+        "step": (lambda: f.step(belief, action=action, observation=observation), 1000),
+        "run": (lambda: f.run(actions, observations, belief=belief).final, 3),
         "pomdp_py": (lambda: pomdp_py.update_histogram_belief(histogram, action, observation,
                                                               om, tm), 3)})
+    per_update = t["run"] / steps
     kind = type(f.transition).__name__
     print(f"sunysb ({pomdp.num_states} states, {kind}): BayesFilter.step "
-          f"{t['ours'] * 1e6:.1f} us, pomdp_py.update_histogram_belief "
+          f"{t['step'] * 1e6:.1f} us per call, BayesFilter.run {per_update * 1e6:.1f} us per "
+          f"update ({steps} steps), pomdp_py.update_histogram_belief "
           f"{t['pomdp_py'] * 1e3:.2f} ms, max |diff| {diff:.1e}")
-    return t["pomdp_py"] / t["ours"]
+    return t["pomdp_py"] / t["step"], t["pomdp_py"] / per_update
 
 
 def bench_sparse_graph(n: int = 100_000, k: int = 4, observations: int = 8):
@@ -147,9 +162,13 @@ def bench_sparse_graph(n: int = 100_000, k: int = 4, observations: int = 8):
 
 if __name__ == "__main__":
     print(f"jax {jax.__version__}, {jax.devices()[0].platform}, "
-          f"{'float32' if args.x32 else 'float64'}, medians of {args.repeats} repeats")
-    sunysb = bench_sunysb()
+          f"{'float32' if args.x32 else 'float64'}, "
+          f"{'synchronous' if args.sync_dispatch else 'asynchronous'} dispatch, "
+          f"medians of {args.repeats} repeats")
+    sunysb_step, sunysb_run = bench_sunysb()
     step_ratio, core_ratio = bench_sparse_graph()
-    print(f"ratio sunysb pomdp_py / BayesFilter.step: {sunysb:.0f}x (target >= 1000x)")
+    print(f"ratio sunysb pomdp_py / BayesFilter.step: {sunysb_step:.0f}x (target >= 1000x)")
+    print(f"ratio sunysb pomdp_py / BayesFilter.run per update: {sunysb_run:.0f}x "
+          "(target >= 1000x)")
     print(f"ratio 100k graph scipy / BayesFilter.step: {step_ratio:.2f}x (target >= 1x)")
     print(f"ratio 100k graph scipy / compiled update: {core_ratio:.2f}x (target >= 1x)")

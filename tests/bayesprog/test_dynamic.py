@@ -111,8 +111,10 @@ def test_sparse_filter_and_smoother_equal_enumeration():
     T /= T.sum(axis=2, keepdims=True)
     O = rng.dirichlet(np.ones(Z), size=S)
     prior = rng.dirichlet(np.ones(S))
-    f = BayesFilter(SparseTransition.from_dense(T), TableObservation.from_array(O), prior=prior)
-    assert f.transition.slots < S
+    # Two slots: the nodes with more in-edges go through the remainder, in both directions.
+    f = BayesFilter(SparseTransition.from_dense(T, slots=2), TableObservation.from_array(O),
+                    prior=prior)
+    assert f.transition.slots == 2 and f.transition.coo_src.shape[1] > 0
     _check_against_enumeration(f, prior, T, O, [0, 1, None, 1, 0, 0], [2, None, 0, 1, None, 2])
 
 
@@ -334,7 +336,7 @@ def test_sparse_layout_equals_scipy(graph_kind):
     """Random graphs overflow the padded slots into the remainder; a star puts all of a
     hub's in-edges there."""
     rng = np.random.default_rng(8)
-    n = 2000
+    n = 20_000
     if graph_kind == "random":
         src = np.repeat(np.arange(n), 4)
         dst = rng.integers(0, n, size=src.size)
