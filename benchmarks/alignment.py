@@ -17,7 +17,6 @@ repeats; ratios are the last lines (numba with all its threads, 2 on the referen
 from __future__ import annotations
 
 import argparse
-import time
 
 import jax
 import numba
@@ -25,6 +24,7 @@ import numpy as np
 import parasail
 from Bio import Align
 from Bio.Align import substitution_matrices
+from timing import median_time
 
 from fingerprint_slam import CostModel, Fingerprint
 from fingerprint_slam.alignment import best_rotation, encode_references, top_k
@@ -34,15 +34,6 @@ LENGTH = 40
 N_REFERENCES = 2000
 BIOPYTHON_SUBSET = 100  # references; × 40 rotations = 4,000 alignments
 SCALE = 10  # parasail works in integers: costs × 10
-
-
-def median_time(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return float(np.median(times))
 
 
 def main() -> None:

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import jax
 import numpy as np
+from timing import median_time
 
 import bayesprog as bp
 
@@ -43,15 +44,6 @@ def forward_sample(program: bp.Program, rng: np.random.Generator, rows: int) -> 
         u = rng.random(rows) * cdf[-1]
         index[left.name] = np.minimum((cdf < u).sum(axis=0), left.size - 1)
     return {n: [program.variable(n).values[i] for i in index[n]] for n in index}
-
-
-def median_time(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return float(np.median(times))
 
 
 def main() -> None:
