@@ -26,7 +26,7 @@ transition and observation pytrees and are ``jit``-compiled at the boundary by
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import partial
 from typing import Any, NamedTuple
@@ -37,7 +37,13 @@ import numpy as np
 
 from bayesprog.errors import DomainError, ZeroEvidenceError
 from bayesprog.observations import LogLikelihoodObservation, ObservationModel, TableObservation
-from bayesprog.transitions import DenseTransition, SparseTransition, Transition, as_transition
+from bayesprog.transitions import (
+    GRAPH_ACTION,
+    DenseTransition,
+    SparseTransition,
+    Transition,
+    as_transition,
+)
 
 __all__ = [
     "BayesFilter",
@@ -610,8 +616,9 @@ def _graph_action_names(transition) -> tuple | None:
     import networkx as nx
 
     if isinstance(transition, nx.Graph):
-        return ("move",)
-    if isinstance(transition, dict) and all(isinstance(g, nx.Graph) for g in transition.values()):
+        return (GRAPH_ACTION,)
+    if isinstance(transition, Mapping) and all(isinstance(g, nx.Graph)
+                                               for g in transition.values()):
         return tuple(transition)
     return None
 

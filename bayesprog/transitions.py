@@ -33,6 +33,9 @@ from bayesprog.errors import DataError, DomainError
 
 __all__ = ["DenseTransition", "SparseTransition", "Transition", "as_transition"]
 
+# The name of the one action of a transition built from a single graph.
+GRAPH_ACTION = "move"
+
 # Relative cost of one coordinate-remainder edge (gather + segment_sum) against one ELL
 # slot (a fused 1-D gather), measured at 100,000 nodes; and the fixed cost of having a
 # remainder at all (three more XLA:CPU kernels, ~5 µs each) in ELL slots (~0.4 ns each),
@@ -187,9 +190,10 @@ class SparseTransition:
     ) -> SparseTransition:
         """``P(s' | s, a) = w(s, s') / Σ_t w(s, t)`` over the edges of a networkx graph.
 
-        ``graphs`` is one graph (a single action) or a mapping action -> graph (actions in
-        the mapping's order).  States are numbered as ``nodes`` (default: the first graph's
-        node order, ``list(graph.nodes)``); every graph must have exactly these nodes.  An
+        ``graphs`` is one graph (a single action, named ``"move"``) or a mapping action ->
+        graph (actions in the mapping's order).  States are numbered as ``nodes``
+        (default: the first graph's node order, ``list(graph.nodes)``); every graph must
+        have exactly these nodes.  An
         undirected edge is a move both ways; ``weight`` names the edge attribute (missing
         attributes count 1; ``None`` gives every edge weight 1).  A node without out-edges
         stays in place.
@@ -197,7 +201,7 @@ class SparseTransition:
         import networkx as nx
 
         if isinstance(graphs, nx.Graph):
-            graphs = {"move": graphs}
+            graphs = {GRAPH_ACTION: graphs}
         if not isinstance(graphs, Mapping) or not graphs:
             raise DomainError("from_networkx needs a networkx graph or a non-empty mapping "
                               "action -> graph")
