@@ -21,7 +21,7 @@ from bayesprog.decision import (
 from bayesprog.errors import DomainError
 from bayesprog.pomdp_format import read_pomdp
 from bayesprog.transitions import SparseTransition
-from tests.bayesprog.test_dynamic_pomdp_py import ArrayObservationModel, ArrayTransitionModel
+from tests.bayesprog.test_dynamic_oracle import ArrayObservationModel, ArrayTransitionModel
 from tests.conftest import shared_path
 
 

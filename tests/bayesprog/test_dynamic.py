@@ -188,14 +188,21 @@ def test_sparse_and_dense_filters_agree_on_hallway():
     np.testing.assert_allclose(d.final, b, rtol=0, atol=1e-12)
 
 
+def _lse(x, axis=None):
+    """log Σ exp(x) (scipy's logsumexp costs 0.2 ms a call: 10,000 steps need faster)."""
+    m = np.max(x, axis=axis, keepdims=True)
+    m = np.where(np.isfinite(m), m, 0)
+    return np.squeeze(np.log(np.sum(np.exp(x - m), axis=axis, keepdims=True)) + m, axis=axis)
+
+
 def _log_space_forward(pomdp, actions, observations):
     """An independent numpy forward recursion carried entirely in log space."""
     log_T, log_O = np.log(pomdp.T), np.log(pomdp.O)
     log_b = np.log(pomdp.start)
     total = 0.0
     for a, o in zip(actions, observations, strict=True):
-        log_b = logsumexp(log_b[:, None] + log_T[a], axis=0) + log_O[a, :, o]
-        z = logsumexp(log_b)
+        log_b = _lse(log_b[:, None] + log_T[a], axis=0) + log_O[a, :, o]
+        z = _lse(log_b)
         total += z
         log_b -= z
     return np.exp(log_b), total
@@ -205,7 +212,7 @@ def test_ten_thousand_steps_of_hallway2_stay_finite_and_normalised():
     pomdp = read_pomdp(shared_path("pomdp/hallway2.pomdp"))
     f = BayesFilter.from_pomdp(pomdp)
     rng = np.random.default_rng(4)
-    from tests.bayesprog.test_dynamic_pomdp_py import simulate
+    from tests.bayesprog.test_dynamic_oracle import simulate
 
     actions, observations = simulate(pomdp, rng, 1, 10_000)
     with np.errstate(divide="ignore"):
@@ -341,6 +348,7 @@ def test_sparse_layout_equals_scipy(graph_kind):
         src = np.repeat(np.arange(n), 4)
         dst = rng.integers(0, n, size=src.size)
     else:
+        n = 2000       # any size: the hub's n - 1 in-edges never fit the slots
         src, dst = np.arange(1, n), np.zeros(n - 1, dtype=int)
     w = rng.random(src.size) + 0.1
     M = sp.csr_matrix((w, (src, dst)), shape=(n, n))
@@ -422,7 +430,7 @@ def test_non_finite_likelihood_is_not_a_zero_evidence():
 
 def test_float32_without_x64():
     hallway = read_pomdp(shared_path("pomdp/hallway.pomdp"))
-    from tests.bayesprog.test_dynamic_pomdp_py import simulate
+    from tests.bayesprog.test_dynamic_oracle import simulate
 
     actions, observations = simulate(hallway, np.random.default_rng(9), 1, 100)
     expected = BayesFilter.from_pomdp(hallway).run(actions[0].tolist(),

@@ -9,9 +9,8 @@ histogram there).
 
 pomdp_py loops over states in Python (≈2-3 ms per hallway2 update, ~30 s of CPU for the
 30,000 updates), so the oracle runs in two spawned worker processes, all problems
-submitted at once when the module starts; the models given to it are exactly
-the parsed arrays, with its conventions: ``TransitionModel.probability(s', s, a)`` is
-``T[a, s, s']`` and ``ObservationModel.probability(o, s', a)`` is ``O[a, s', o]``.
+submitted at once when the module starts, through the light module
+:mod:`tests.bayesprog.test_dynamic_oracle` (no JAX to import in the workers).
 """
 
 from __future__ import annotations
@@ -20,66 +19,16 @@ import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
-import pomdp_py
 import pytest
 
 import bayesprog.dynamic as dynamic
 from bayesprog.dynamic import BayesFilter
 from bayesprog.errors import ZeroEvidenceError
 from bayesprog.pomdp_format import read_pomdp
+from tests.bayesprog.test_dynamic_oracle import pomdp_py_beliefs, simulate
 from tests.conftest import shared_path
 
 SEQUENCES, STEPS = 200, 50
-
-
-class ArrayTransitionModel(pomdp_py.TransitionModel):
-    """pomdp_py's T(s' | s, a) read from ``T[a, s, s']`` (states and actions as indices)."""
-
-    def __init__(self, T: np.ndarray) -> None:
-        self.T = T.tolist()
-
-    def probability(self, next_state, state, action):
-        return self.T[action][state][next_state]
-
-
-class ArrayObservationModel(pomdp_py.ObservationModel):
-    """pomdp_py's O(o | s', a) read from ``O[a, s', o]``."""
-
-    def __init__(self, O: np.ndarray) -> None:
-        self.O = O.tolist()
-
-    def probability(self, observation, next_state, action):
-        return self.O[action][next_state][observation]
-
-
-def pomdp_py_beliefs(T, O, start, actions, observations) -> np.ndarray:
-    """Beliefs ``(B, steps, S)`` from ``pomdp_py.update_histogram_belief``, step by step."""
-    tm, om = ArrayTransitionModel(T), ArrayObservationModel(O)
-    states = range(len(start))
-    out = np.empty((len(actions), len(actions[0]), len(start)))
-    for i, (acts, obs) in enumerate(zip(actions, observations, strict=True)):
-        belief = pomdp_py.Histogram({s: float(start[s]) for s in states})
-        for t, (a, o) in enumerate(zip(acts, obs, strict=True)):
-            belief = pomdp_py.update_histogram_belief(belief, int(a), int(o), om, tm)
-            out[i, t] = [belief[s] for s in states]
-    return out
-
-
-def simulate(pomdp, rng, sequences: int, steps: int):
-    """Random actions; states and observations sampled from T and O."""
-    S, A, Z = pomdp.num_states, pomdp.num_actions, pomdp.num_observations
-    cum_T, cum_O = np.cumsum(pomdp.T, axis=2), np.cumsum(pomdp.O, axis=2)
-    actions = rng.integers(0, A, size=(sequences, steps))
-    observations = np.empty((sequences, steps), dtype=np.int64)
-    state = np.minimum(np.searchsorted(np.cumsum(pomdp.start), rng.random(sequences)), S - 1)
-    for t in range(steps):
-        a = actions[:, t]
-        # Comparing against the row's total keeps the file's 1e-6 rounding out of the draw.
-        u = rng.random(sequences) * cum_T[a, state, -1]
-        state = np.minimum((cum_T[a, state] < u[:, None]).sum(axis=1), S - 1)
-        u = rng.random(sequences) * cum_O[a, state, -1]
-        observations[:, t] = np.minimum((cum_O[a, state] < u[:, None]).sum(axis=1), Z - 1)
-    return actions, observations
 
 
 ORACLE_PROBLEMS = ("tiger.95", "hallway", "hallway2")
