@@ -471,8 +471,12 @@ class BayesFilter:
         if int(first_bad) >= 0:
             t = int(first_bad)
             self._raise_bad_step(int(status), None, t, seq.actions[t], seq.observations[t])
-        return FilterResult(None if beliefs is None else np.asarray(beliefs),
-                            np.asarray(log_ev), np.asarray(ent), np.asarray(final))
+        T = len(seq.actions)
+        if beliefs is not None:
+            beliefs = np.asarray(beliefs)[:T]
+            final = beliefs[-1]
+        return FilterResult(beliefs, np.asarray(log_ev)[:T], np.asarray(ent)[:T],
+                            np.asarray(final))
 
     def run_batch(self, actions, observations=None, *, beliefs=None,
                   keep_beliefs: bool = True) -> FilterResult:
@@ -519,8 +523,12 @@ class BayesFilter:
             t = int(first_bad[i])
             self._raise_bad_step(int(status[i]), i, t, seqs[i].actions[t],
                                  seqs[i].observations[t])
-        return FilterResult(None if out_beliefs is None else np.asarray(out_beliefs),
-                            np.asarray(log_ev), np.asarray(ent), np.asarray(final))
+        T = len(seqs[0].actions)
+        if out_beliefs is not None:
+            out_beliefs = np.asarray(out_beliefs)[:, :T]
+            final = out_beliefs[:, -1]
+        return FilterResult(out_beliefs, np.asarray(log_ev)[:, :T], np.asarray(ent)[:, :T],
+                            np.asarray(final))
 
     def smooth(self, actions, observations=None, *, belief=None) -> SmootherResult:
         """Forward-backward smoothing of a recorded sequence (same conventions as :meth:`run`)."""
@@ -532,8 +540,9 @@ class BayesFilter:
         if int(first_bad) >= 0:
             t = int(first_bad)
             self._raise_bad_step(int(status), None, t, seq.actions[t], seq.observations[t])
-        return SmootherResult(np.asarray(smoothed), np.asarray(initial),
-                              float(np.sum(np.asarray(log_ev))))
+        T = len(seq.actions)
+        return SmootherResult(np.asarray(smoothed)[:T], np.asarray(initial),
+                              float(np.sum(np.asarray(log_ev)[:T])))
 
     # ----------------------------------------------------------------- helpers
 
@@ -595,8 +604,17 @@ class BayesFilter:
             stacked = jax.tree_util.tree_map(lambda *x: np.stack(x), *encoded)
         else:
             stacked = np.zeros(steps, np.int32)
-        return _Sequence((index, has_action, stacked, has_obs), observe_any, actions,
-                         observations)
+        # Pad with steps that do nothing (no move, no observation) to a bucketed length, so
+        # that sequences of nearby lengths share one compiled scan.
+        pad = _padded_length(steps) - steps
+
+        def padded(x):
+            return np.concatenate([x, np.repeat(x[-1:], pad, axis=0)])
+
+        arrays = (padded(index), np.concatenate([has_action, np.zeros(pad, bool)]),
+                  jax.tree_util.tree_map(padded, stacked),
+                  np.concatenate([has_obs, np.zeros(pad, bool)]))
+        return _Sequence(arrays, observe_any, actions, observations)
 
     def _raise_bad_step(self, status: int, sequence: int | None, t: int, action, observation):
         where = f"step {t}" if sequence is None else f"sequence {sequence}, step {t}"
@@ -623,8 +641,15 @@ def _graph_action_names(transition) -> tuple | None:
     return None
 
 
+def _padded_length(steps: int) -> int:
+    """The next power of two (at least 8) up to 1024 steps, then the next multiple of 1024."""
+    if steps <= 1024:
+        return max(8, 1 << (steps - 1).bit_length())
+    return -(-steps // 1024) * 1024
+
+
 class _Sequence(NamedTuple):
-    arrays: tuple  # (action indices, has_action, encoded observations, has_obs)
+    arrays: tuple  # (action indices, has_action, encoded observations, has_obs), padded
     observe_any: bool
     actions: list
     observations: list
