@@ -36,6 +36,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from bayesprog.errors import DomainError, ZeroEvidenceError
+from bayesprog.host_step import host_step_for
 from bayesprog.observations import LogLikelihoodObservation, ObservationModel, TableObservation
 from bayesprog.transitions import (
     GRAPH_ACTION,
@@ -333,6 +334,8 @@ class BayesFilter:
         object.__setattr__(self, "states", states)
         object.__setattr__(self, "actions", actions)
         object.__setattr__(self, "_action_index", {a: i for i, a in enumerate(actions)})
+        # host arrays for a single step from Python (None: the step stays compiled)
+        object.__setattr__(self, "_host", host_step_for(self.transition, self.observation))
 
     # ----------------------------------------------------------------- builders
 
@@ -428,19 +431,27 @@ class BayesFilter:
         observation-only step (no move), ``observation=None`` a prediction-only step.
         Raises :class:`ZeroEvidenceError` when the observation is impossible.
 
-        One call costs tens of µs whatever the size of a small problem: XLA:CPU's
-        asynchronous dispatch dominates (``jax.config.update(
-        "jax_cpu_enable_async_dispatch", False)`` at start-up divides it by ~3); a
-        sequence is much cheaper per step through :meth:`run`.
+        With table observations the step runs on the host (:mod:`bayesprog.host_step`): a
+        jitted call would cost XLA:CPU's dispatch, tens of µs, more than a small update.
+        With an engine program's observation term it is the compiled step; a sequence is
+        cheaper per step through :meth:`run` either way.
         """
         b = self._check_belief(belief, "belief", self.num_states)
         a = self._action(action) if action is not None else 0
         if action is None and observation is not None:
             self._require_action_free_observation()
         encoded = self.observation.encode(observation) if observation is not None else None
-        joint, _ = _joint_step(self.transition, self.observation, b, np.int32(a), encoded,
-                               predict=action is not None, observe=observation is not None)
-        posterior, status = _condition_on_host(np.asarray(joint), b)
+        if self._host is not None:
+            joint, total = self._host.joint(
+                np.asarray(b, dtype=np.float64), a if action is not None else None,
+                None if encoded is None else int(encoded))
+            status = _OK if np.isfinite(total) and total > 0 else (
+                _ZERO if np.isfinite(total) else _NOT_FINITE)
+            posterior = np.divide(joint, total, out=joint) if status == _OK else np.asarray(b)
+        else:
+            joint, _ = _joint_step(self.transition, self.observation, b, np.int32(a), encoded,
+                                   predict=action is not None, observe=observation is not None)
+            posterior, status = _condition_on_host(np.asarray(joint), b)
         if status != _OK:
             self._raise_bad_step(status, None, 0, action, observation)
         return posterior
