@@ -68,6 +68,7 @@ __all__ = [
     "observation_term",
     "transition_term",
     "truth_nodes",
+    "truth_sets",
     "update_map",
     "update_node",
 ]
@@ -190,11 +191,14 @@ def calibrate_sharpness(costs: np.ndarray, truth: np.ndarray,
     ``costs`` (T, N) are best-rotation costs of T fingerprints against the N nodes and
     ``truth`` (T,) their true nodes; β maximises Σ_t log softmax_s(−β log(1 + costs[t]))
     at the true node (the log score of the normalised OS), a 1-D bounded optimisation.
+    A map of one node leaves β undetermined: 1 (the thesis's) is returned.
     """
     costs = np.log1p(np.asarray(costs, dtype=float))
     truth = np.asarray(truth, dtype=np.int64)
     if costs.ndim != 2 or truth.shape != (costs.shape[0],) or costs.shape[0] == 0:
         raise DomainError("calibrate_sharpness needs costs (T, N) and truth (T,), T > 0")
+    if costs.shape[1] < 2:
+        return 1.0  # one node: OS is constant over the states and β has no effect
     rows = np.arange(len(truth))
 
     def loss(beta: float) -> float:
@@ -372,16 +376,28 @@ class UpdateConfig:
     sensor of the feature (laser above camera: its extraction is more robust; ``f``
     counts as laser, ``n`` as none); a new feature enters with u = w u_obs, as if averaged
     with an absent one; decay: how much certainty an expected feature that is not seen
-    loses per update; delete_below: features whose certainty falls under it are deleted.
-    The node's members stay the readings it was mapped from (they measure its extent).
+    loses per update; delete_below: features whose certainty falls under it are deleted;
+    max_cost: only an observation that matches the node's mean fingerprint within this
+    GA* updates it, so that a node is updated with views of the place its mean shows (a
+    node mapped over a long corridor would otherwise gather every view's features and end
+    up matching everything).  The node's members stay the readings it was mapped from
+    (they measure its extent).
+
+    The defaults are gentle, and were chosen on the paths of a calibration seed of the
+    office (not a reported one): with the first guess (weights 0.6 / 0.3 / 0.3, decay
+    0.05) updating cost 7 points of localization success (89 % against 96 % without
+    update); with these it costs none (96 %).  A new camera feature then enters under
+    ``delete_below`` and is dropped at once: only new laser features (w u ≥ 0.2) join a
+    map fingerprint, the camera's being the less robust (paper 001).
     """
 
     confident: float = 1.0
-    laser_weight: float = 0.6
-    camera_weight: float = 0.3
-    none_weight: float = 0.3
-    decay: float = 0.05
+    laser_weight: float = 0.3
+    camera_weight: float = 0.1
+    none_weight: float = 0.1
+    decay: float = 0.02
     delete_below: float = 0.2
+    max_cost: float = 2.0
 
     def __post_init__(self) -> None:
         for name in ("laser_weight", "camera_weight", "none_weight", "decay", "delete_below"):
@@ -390,6 +406,8 @@ class UpdateConfig:
                 raise DomainError(f"UpdateConfig.{name} = {value!r}: must lie in [0, 1]")
         if not self.confident > 0:
             raise DomainError("UpdateConfig.confident must be > 0 nats")
+        if not self.max_cost >= 0:
+            raise DomainError("UpdateConfig.max_cost must be >= 0")
 
     def weight(self, sensor: str) -> float:
         """The weight w of a new observation of a feature from ``sensor``."""
@@ -440,9 +458,10 @@ def update_map(topomap: TopologicalMap, belief: np.ndarray, observed: Fingerprin
                ) -> tuple[TopologicalMap, int | None]:
     """The map after an observation, gated by the belief's entropy (paper 001 §III.C).
 
-    When H(belief) < ``config.confident`` the most probable node is updated with
-    ``observed`` (:func:`update_node`) and its state index returned; otherwise the map is
-    returned unchanged with None: the robot keeps localizing to reduce its entropy.
+    When H(belief) < ``config.confident`` and the observation matches the most probable
+    node within ``config.max_cost``, that node is updated with ``observed``
+    (:func:`update_node`) and its state index returned; otherwise the map is returned
+    unchanged with None: the robot keeps localizing to reduce its entropy.
     """
     belief = np.asarray(belief, dtype=float)
     if belief.shape != (len(topomap),):
@@ -450,7 +469,18 @@ def update_map(topomap: TopologicalMap, belief: np.ndarray, observed: Fingerprin
     if float(entropy(belief)) >= config.confident:
         return topomap, None
     best = int(np.argmax(belief))
-    return topomap.replace_node(update_node(topomap.nodes[best], observed, cost, config)), best
+    node = _matching_update(topomap.nodes[best], observed, cost, config)
+    if node is None:
+        return topomap, None
+    return topomap.replace_node(node), best
+
+
+def _matching_update(node: MapNode, observed: Fingerprint, cost: CostModel,
+                     config: UpdateConfig) -> MapNode | None:
+    """:func:`update_node` if ``observed`` matches the node within ``config.max_cost``."""
+    if best_rotation(observed, [node.mean], cost)[0][0] > config.max_cost:
+        return None
+    return update_node(node, observed, cost, config)
 
 
 def truth_nodes(topomap: TopologicalMap, member_xy: np.ndarray, member_node: np.ndarray,
@@ -458,11 +488,28 @@ def truth_nodes(topomap: TopologicalMap, member_xy: np.ndarray, member_node: np.
     """The true node of each position (x, y metres): the node owning the member fingerprint
     taken nearest to it while mapping (state indices).  ``member_xy`` (M, 2) and
     ``member_node`` (M,) give every member's true position and node id."""
+    return truth_sets(topomap, member_xy, member_node, true_xy, 0.0).argmax(axis=1)
+
+
+def truth_sets(topomap: TopologicalMap, member_xy: np.ndarray, member_node: np.ndarray,
+               true_xy: np.ndarray, tolerance: float = 0.75) -> np.ndarray:
+    """(T, N) booleans: the nodes that are the robot's place at each true position.
+
+    A node is when one of its mapping readings lies within ``tolerance`` metres of the
+    nearest reading's distance: the nearest node always, and besides the nodes whose
+    readings pass as close, give or take ``tolerance`` (the neighbour across a place
+    boundary, a node mapped twice over the same place).  ``tolerance=0``: the nearest
+    node only.
+    """
     member_xy = np.asarray(member_xy, dtype=float)
     index = np.array([topomap.index(int(i)) for i in member_node])
-    out = np.empty(len(true_xy), dtype=np.int64)
+    out = np.zeros((len(true_xy), len(topomap)), dtype=bool)
     for k, p in enumerate(np.asarray(true_xy, dtype=float)):
-        out[k] = index[np.argmin(np.hypot(*(member_xy - p[:2]).T))]
+        d = np.hypot(*(member_xy - p[:2]).T)
+        if tolerance > 0:
+            out[k, index[d <= d.min() + tolerance]] = True
+        else:
+            out[k, index[np.argmin(d)]] = True
     return out
 
 
@@ -482,12 +529,16 @@ class LoopConfig:
     against one traversal of each of its edges; a robot in unmapped space arrives in a
     mapped place at ``arrive`` per metre (uniformly: a loop may close anywhere).
 
-    The belief *splits* when NEW and an old node both hold at least ``split``: the mapper
-    is turned off and both hypotheses are followed.  The old one wins when the old nodes
-    hold ``resolve`` of the mass for ``confirm`` steps: the loop is closed, the nodes
-    created since the split are merged into the old nodes the belief tracked them to, and
-    the old nodes are updated with the revisit's readings.  NEW wins the same way: the
-    split was an alias, the mapper resumes on the buffered readings.
+    The belief *splits* when the old nodes gain at least ``split`` of it: the mapper is
+    turned off and both hypotheses, NEW and the old nodes, are followed.  The old one wins
+    when the old nodes hold ``resolve`` of the mass for ``confirm`` steps and its peak has
+    moved along ``moves`` old edges in a row (two peaks that move together: one similar
+    view is not a loop): the loop
+    is closed, the nodes created since the old nodes began to gain belief are merged into
+    the old nodes the belief tracked them to, the old nodes are updated with the revisit's
+    readings (:func:`update_map`), and the robot follows the map until NEW wins again.
+    NEW wins the same way, or the split lasts ``patience`` metres without the old peak
+    moving: an alias, the mapper resumes on the buffered readings.
     """
 
     reference_cost: float = 2.0
@@ -497,14 +548,18 @@ class LoopConfig:
     split: float = 0.15
     resolve: float = 0.9
     confirm: int = 3
+    patience: float = 6.0
+    moves: int = 2
 
     def __post_init__(self) -> None:
         if not self.reference_cost >= 0:
             raise DomainError("LoopConfig.reference_cost must be >= 0")
         if not 0 < self.split < self.resolve < 1:
             raise DomainError("LoopConfig needs 0 < split < resolve < 1")
-        if self.confirm < 1 or self.recent < 0 or self.frontier < 0 or self.arrive < 0:
-            raise DomainError("LoopConfig: confirm >= 1 and recent, frontier, arrive >= 0")
+        if self.confirm < 1 or self.moves < 0 or min(self.recent, self.frontier, self.arrive,
+                                                       self.patience) < 0:
+            raise DomainError("LoopConfig: confirm >= 1 and recent, frontier, arrive, "
+                              "patience >= 0")
 
 
 @dataclass(frozen=True)
@@ -577,12 +632,15 @@ class _Slam:
         self.last_seen: dict[int, float] = {}  # travel at each node's last reading
         self.belief = np.ones(1)  # [mapped nodes..., NEW]
         self.mode = _MAPPING
+        self.split_at = -1  # step at which the belief split
+        self.old_path: list[int] = []  # old nodes the old peak moved through since
         self.pending: list[int] = []  # readings taken while the mapper is off
         self.rise = 0  # first step of the current rise of the old nodes' mass
         self.old_streak = self.new_streak = 0  # steps a hypothesis held `resolve`
         self.owner: dict[int, int] = {}  # reading -> node id, for committed readings
         self.tracked: dict[int, int | None] = {}  # reading -> most probable old node
         self.events: list[LoopEvent] = []
+        self.candidates = np.zeros(0)  # 1 for the mapped nodes that may close a loop
 
     # readings of the drive, set by the driver
     fps: Sequence[Fingerprint]
@@ -610,8 +668,10 @@ class _Slam:
         self.last_seen[node_id] = float(self.travelled[idx[-1]])
         for i in idx:
             self.owner[i] = node_id
-        # the robot is in the next place, still NEW: the committed node starts with no mass
+        # the robot is in the next place, still NEW: the committed node starts with no mass,
+        # and is recent (not a loop candidate)
         self.belief = np.concatenate([self.belief[:-1], [0.0], self.belief[-1:]])
+        self.candidates = np.append(self.candidates, 0.0)
         self.previous = node_id
         self.open = []
 
@@ -647,6 +707,7 @@ class _Slam:
     def close(self, t: int) -> None:
         """The old hypothesis won: merge what was mapped since the belief began to move to
         the old nodes, and follow the map from the old node the robot is in."""
+        self.pending.append(t)
         into = self.map.nodes[self.old_peak()].id
         start = min(self.rise, t)
         committed_after = {}
@@ -663,8 +724,9 @@ class _Slam:
             mass = self.belief[self.map.index(nid)]
             node = self.map.node(target)
             for fp in self.map.node(nid).members:
-                node = update_node(node, fp, self.cost, self.update)
+                node = _matching_update(node, fp, self.cost, self.update) or node
             self.belief = np.delete(self.belief, self.map.index(nid))
+            self.candidates = np.delete(self.candidates, self.map.index(nid))
             self.map = self.map.merge(target, nid, node)
             self.belief[self.map.index(target)] += mass
             for i in committed_after[nid]:
@@ -683,8 +745,9 @@ class _Slam:
             target = self.tracked.get(i)
             target = target if target is not None and target in self.map else into
             first = target if i == after[0] else first
+            node = self.map.node(target)
             self.map = self.map.replace_node(
-                update_node(self.map.node(target), self.fps[i], self.cost, self.update))
+                _matching_update(node, self.fps[i], self.cost, self.update) or node)
             self.owner[i] = target
         if self.previous is not None and self.previous in self.map and self.previous != first:
             # the edge that closes the loop: the last new place to the first old one
@@ -715,7 +778,8 @@ class _Slam:
     def step(self, t: int, distance: float) -> None:
         self.filter(t, distance)
         old, new = self.old_mass(), float(self.belief[-1])
-        self.tracked[t] = self.map.nodes[self.old_peak()].id if len(self.map) else None
+        peak = self.map.nodes[self.old_peak()].id if len(self.map) else None
+        self.tracked[t] = peak
         loop = self.loop
         self.old_streak = self.old_streak + 1 if old >= loop.resolve else 0
         self.new_streak = self.new_streak + 1 if new >= loop.resolve else 0
@@ -729,26 +793,30 @@ class _Slam:
                 self.segmenter.restart([])
                 self.push_mapper(t)
                 return
-            best = self.map.nodes[self.old_peak()]
-            if float(entropy(self.belief)) < self.update.confident:
-                self.map = self.map.replace_node(
-                    update_node(best, self.fps[t], self.cost, self.update))
-            self.owner[t] = best.id
-            return
-        if self.old_streak >= loop.confirm:
-            self.pending.append(t)
-            self.close(t)
+            old_belief = self.belief[:-1] / max(self.belief[:-1].sum(), 1e-300)
+            self.map = update_map(self.map, old_belief, self.fps[t], self.cost, self.update)[0]
+            self.owner[t] = peak
             return
         if self.mode == _MAPPING:
-            peak = float(self.belief[self.old_peak()]) if len(self.map) else 0.0
-            if new >= loop.split and peak >= loop.split:
-                self.mode = _SPLIT  # the mapper is off: both hypotheses are followed
+            if peak is not None and old >= loop.split:
+                # the belief moved (in part) to the old nodes: the mapper is off, both
+                # hypotheses are followed
+                self.mode, self.split_at, self.old_path = _SPLIT, t, [peak]
                 self.pending.append(t)
                 return
             self.push_mapper(t)
             return
         self.pending.append(t)
-        if self.new_streak >= loop.confirm:  # an alias: the mapper catches up
+        if peak != self.old_path[-1]:
+            # the old peak moved: along an edge it moves with the robot, else it restarts
+            adjacent = peak in self.map.neighbours(self.old_path[-1])
+            self.old_path = [*self.old_path, peak] if adjacent else [peak]
+        if self.old_streak >= loop.confirm and len(self.old_path) > loop.moves:
+            self.close(t)
+            return
+        travelled = float(self.travelled[t] - self.travelled[self.split_at])
+        if self.new_streak >= loop.confirm or travelled > loop.patience:
+            # an alias (or a hypothesis that never moved): the mapper catches up
             self.mode = _MAPPING
             buffered, self.pending = self.pending, []
             for i in buffered:

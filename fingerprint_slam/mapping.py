@@ -13,9 +13,10 @@ Every node thus gathers a run of similar fingerprints, which :func:`mean_fingerp
 clusters into one representative with per-feature re-observation counts.
 
 θ is calibrated, as the paper did, on a small part of a world (:func:`calibrate_theta`):
-the value that makes the nodes of a 5 m stretch match its real structure.  The default
-:data:`DEFAULT_THETA` was calibrated so on the first corridor of the built-in ``campus``
-world (not one the mission reports on); see :func:`calibrate_theta` for the protocol.
+the value that makes the nodes of a 5 m stretch match its real structure.  The defaults
+:data:`DEFAULT_THETA` and :data:`DEFAULT_THETA_LASER` (laser-only fingerprints) were
+calibrated so on the first 5 m of the office exploration; the mission recalibrates on its
+own first 5 m.
 
 The fingerprints come from :func:`fingerprint_slam.features.extract.place_fingerprint`
 (laser corners, camera edges and colour patches, thesis §3.4.3).
@@ -38,6 +39,7 @@ from fingerprint_slam.topomap import MapEdge, MapNode, TopologicalMap, relative_
 
 __all__ = [
     "DEFAULT_THETA",
+    "DEFAULT_THETA_LASER",
     "MappingConfig",
     "Segmenter",
     "build_map",
@@ -49,8 +51,13 @@ __all__ = [
     "segment_nodes",
 ]
 
-#: the map-building threshold θ on the dissimilarity 1 − 1/(1 + GA*) (see the module doc)
-DEFAULT_THETA = 0.8
+#: the map-building threshold θ on the dissimilarity 1 − 1/(1 + GA*), laser and camera
+#: fingerprints: calibrated on the first 5 m of the exploration of the built-in office
+#: (seed 0; :func:`calibrate_theta`), as the paper calibrated once on 5 m of its lab
+DEFAULT_THETA = 0.85
+#: the same for laser-only fingerprints from a front 180° laser (a CARMEN log's FLASER),
+#: calibrated on the same 5 m of the office with the simulated laser's back half blinded
+DEFAULT_THETA_LASER = 0.61
 
 
 # --------------------------------------------------------------------------- sampling
@@ -164,7 +171,13 @@ class MappingConfig:
     ``"node"`` (the last mapped place: the first ``anchor`` fingerprints of the open node,
     the best match of them) or ``"previous"`` (f_{i−1} literally); debounce: how many
     consecutive fingerprints must exceed θ before the node is closed, so that one noisy
-    reading does not open a node; min_members: the fewest fingerprints of a node.
+    reading does not open a node; min_members: the fewest fingerprints of a node;
+    max_extent: metres of travel after which a node is closed whatever θ says (None: no
+    limit).  The limit is ours, not the thesis's: along a long featureless corridor the
+    fingerprints change too little for θ, and one node of 50 m has a mean fingerprint that
+    shows one end of it only; 3 m keeps every place small enough for its mean (measured on
+    the office: 22 nodes, success 66 % without it; 53 nodes, 95 % with it, on paths of a
+    calibration seed).
 
     Why ``"node"`` by default: two readings 15 cm apart differ mostly by extraction noise
     (median GA* 0.6 on the office exploration, dissimilarity 0.38, 95th percentile 0.69),
@@ -180,6 +193,7 @@ class MappingConfig:
     anchor: int = 3
     debounce: int = 2
     min_members: int = 2
+    max_extent: float | None = 3.0
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.theta < 1.0:
@@ -194,6 +208,8 @@ class MappingConfig:
         for name in ("anchor", "debounce", "min_members"):
             if int(getattr(self, name)) < 1:
                 raise DomainError(f"MappingConfig.{name} must be at least 1")
+        if self.max_extent is not None and not self.max_extent > 0:
+            raise DomainError("MappingConfig.max_extent must be > 0 metres or None")
 
 
 class Segmenter:
@@ -227,6 +243,9 @@ class Segmenter:
             return 1
         self.last = self.dissimilarity(fp)
         self.previous = fp
+        if self.full():
+            self.node, self.pending = [fp], []
+            return 1
         if self.last <= self.config.theta:
             self.node += [*self.pending, fp]
             self.pending = []
@@ -237,6 +256,12 @@ class Segmenter:
             opened, self.node, self.pending = len(self.pending), self.pending, []
             return opened
         return 0
+
+    def full(self) -> bool:
+        """Whether the open node spans ``max_extent`` metres (at Δd per reading)."""
+        limit = self.config.max_extent
+        return limit is not None and (len(self.node) + len(self.pending)) * self.config.delta_d \
+            >= limit
 
     def restart(self, members: Sequence[Fingerprint]) -> None:
         """Continue as if ``members`` were the open node (after a loop closure)."""
@@ -351,15 +376,17 @@ def calibrate_theta(
 
     ``fingerprints`` were taken along a small part of the environment (the paper used
     5 m) that holds ``true_changes`` + 1 real places.  Among ``candidates`` (default 0.50,
-    0.51, …, 0.95) the θ values giving the closest node count (``config`` otherwise) form
-    a set; its median is returned, the choice least sensitive to noise.
+    0.51, …, 0.95) the θ values giving the closest node count (``config`` otherwise, its
+    ``max_extent`` off: θ alone is calibrated) form a set; its median is returned, the
+    choice least sensitive to noise.
     """
     if true_changes < 0:
         raise DomainError("calibrate_theta: true_changes must be >= 0")
     grid = (np.round(np.arange(0.50, 0.951, 0.01), 2) if candidates is None
             else np.asarray(candidates, dtype=float))
     errors = np.array([
-        abs(len(segment_nodes(fingerprints, cost, replace(config, theta=float(t))))
+        abs(len(segment_nodes(fingerprints, cost,
+                              replace(config, theta=float(t), max_extent=None)))
             - 1 - true_changes)
         for t in grid
     ])

@@ -49,10 +49,11 @@ from fingerprint_slam.localization import (
     calibrate_sharpness,
     map_with_loops,
     truth_nodes,
+    truth_sets,
     update_map,
 )
 from fingerprint_slam.mapping import (
-    DEFAULT_THETA,
+    DEFAULT_THETA_LASER,
     MappingConfig,
     build_map,
     calibrate_theta,
@@ -629,13 +630,16 @@ def _localize(topomap, drive_: Drive, cost, lconf, uconf, member_xy, member_node
             topomap, updates = updated, updates + 1
             localizer = localizer.with_map(topomap)
     out = {k: np.asarray(v) for k, v in rows.items()}
+    out["places"] = truth_sets(topomap, member_xy, member_node, drive_.true_poses[:, :2])
     out["truth"] = truth_nodes(topomap, member_xy, member_node, drive_.true_poses[:, :2])
     out["updates"] = updates
     return topomap, out
 
 
 def _path_scores(rec: dict, kidnapped: Sequence[int], confident: float, recovery: int) -> dict:
-    ok = rec["best"] == rec["truth"]
+    steps = np.arange(len(rec["best"]))
+    ok = rec["places"][steps, rec["best"]]
+    strict = rec["best"] == rec["truth"]
     conv = _convergence(rec["entropy"], confident)
     counted = np.zeros(len(ok), dtype=bool)
     counted[conv:] = True
@@ -649,7 +653,9 @@ def _path_scores(rec: dict, kidnapped: Sequence[int], confident: float, recovery
         "converged_at": conv,
         "counted": int(counted.sum()),
         "correct": int((ok & counted).sum()),
-        "ga_correct": int((rec["ga_best"] == rec["truth"]).sum()),
+        "correct_nearest": int((strict & counted).sum()),
+        "ga_correct": int(rec["places"][steps, rec["ga_best"]].sum()),
+        "ga_correct_nearest": int((rec["ga_best"] == rec["truth"]).sum()),
         "final_correct": bool(ok[-1]),
         "recovered": recovered,
         "updates": int(rec["updates"]),
@@ -678,14 +684,16 @@ def _compare(topomap, parts: Sequence[Drive], setup: _Setup, lconf, mapping, mem
             if len(places) < 2:
                 continue
             at = np.array([p.middle for p in places[1:]])
-            truth = truth_nodes(topomap, member_xy, member_node, part.true_poses[at, :2])
+            xy = part.true_poses[at, :2]
+            truth = truth_nodes(topomap, member_xy, member_node, xy)
+            right = truth_sets(topomap, member_xy, member_node, xy)
             route = route_localize(topomap, fps, part.odometry, setup.cost, mapping=mapping)
             results = {"route": (route.estimate, route.end_weights)}
             for method, localizer in (("pomdp", plain), ("stability", stable)):
                 run = localizer.run(part.steps, fps)
                 results[method] = (run.best[at], run.beliefs[at])
             for method, (estimate, weights) in results.items():
-                scores[method]["correct"] += int((estimate == truth).sum())
+                scores[method]["correct"] += int(right[np.arange(len(at)), estimate].sum())
                 scores[method]["total"] += len(truth)
                 scores[method]["ael"] += ael(weights, truth)
         for method in scores.values():
@@ -721,7 +729,9 @@ def run_mission(config: MissionConfig, out: str | Path, *, progress: bool = True
     clock = time.perf_counter()
     order = exploration_targets(setup.space, _start_region(setup.world, setup.targets))
     order = order[:regions] if regions else order
-    poses = resample_path(plan_path(setup.planner, [xy for _, xy in order]), config.delta_d)
+    # the robot comes back to where it started: the exploration ends by closing a loop
+    waypoints = [xy for _, xy in order] + [order[0][1]]
+    poses = resample_path(plan_path(setup.planner, waypoints), config.delta_d)
     with _progress(progress, len(poses), "exploring") as bar:
         explore = drive(setup.world, [poses], setup.sense, place_fingerprint, setup.odometry,
                         rng, bar)
@@ -817,6 +827,9 @@ def _summary(config, setup, explore, slam, topomap, loops, records, scores, comp
         "localization_success": sum(s["correct"] for s in scores)
         / max(1, sum(s["counted"] for s in scores)),
         "ga_only_success": sum(s["ga_correct"] for s in scores) / max(1, steps),
+        "localization_success_nearest": sum(s["correct_nearest"] for s in scores)
+        / max(1, sum(s["counted"] for s in scores)),
+        "ga_only_success_nearest": sum(s["ga_correct_nearest"] for s in scores) / max(1, steps),
         "scenarios_successful": sum(1 for s in scores if s["converged_at"] < s["steps"]
                                     and s["final_correct"]),
         "kidnappings": len(recovered),
@@ -900,12 +913,16 @@ def report_markdown(report: dict) -> str:
         "## Localization",
         "",
         f"{r['paths']} new paths, {r['samples']} fingerprints, {r['distance_m']:.0f} m, global "
-        f"localization from a uniform belief on each; {r['kidnappings']} kidnappings. Success "
-        "is the most probable node equal to the true node (the node owning the mapping "
-        "fingerprint taken nearest to the robot), counted from the first step whose entropy is "
-        "under the confidence level, without the recovery steps after each kidnapping; a "
-        "scenario succeeds when its path ends on the true node. A kidnapping is recovered when "
-        "the true node is found again within 5 steps. "
+        f"localization from a uniform belief on each; {r['kidnappings']} kidnappings. A step "
+        "succeeds when the most probable node is the robot's place: a node one of whose "
+        "mapping readings lies within 0.75 m of the distance to the nearest mapping reading "
+        "(the nearest node, the one across a place boundary, a node mapped twice over the "
+        "same place). Success is counted from the first step whose entropy is under the "
+        "confidence level (1 nat), without the 5 recovery steps after each kidnapping; a "
+        "scenario succeeds when its path ends on a right node; a kidnapping is recovered when "
+        "a right node is found again within 5 steps. With the nearest node only as the truth: "
+        f"POMDP {_pct(r['localization_success_nearest'])}, GA alone "
+        f"{_pct(r['ga_only_success_nearest'])}. "
         f"Mean step: {r['mean_step_ms']:.1f} ms (feature extraction, matching, belief update; "
         f"the simulator's rendering excluded). Map updates: {r['map_updates']}.",
         "",
@@ -1003,11 +1020,12 @@ def map_log(path: str | Path, out: str | Path, *, start: float = 0.0, stop: floa
             progress: bool = True) -> dict:
     """Build a map from (part of) a CARMEN log with loop closing and save it to ``out``.
 
-    θ defaults to :data:`~fingerprint_slam.mapping.DEFAULT_THETA`; β is calibrated on the
-    map built off-line from the same readings.  Returns a summary.
+    θ defaults to :data:`~fingerprint_slam.mapping.DEFAULT_THETA_LASER` (laser-only
+    fingerprints); β is calibrated on the map built off-line from the same readings.
+    Returns a summary.
     """
     d = log_drive(path, start=start, stop=stop, delta_d=delta_d, seed=seed, progress=progress)
-    theta = DEFAULT_THETA if theta is None else theta
+    theta = DEFAULT_THETA_LASER if theta is None else theta
     cost = CostModel.with_uncertainty()
     _, beta = _calibrate(d, cost, MissionConfig(theta=theta, delta_d=delta_d))
     mapping = MappingConfig(theta=theta, delta_d=delta_d)
@@ -1047,8 +1065,10 @@ def localize_log(path: str | Path, topomap, out: str | Path, *, start: float = 0
     run = localizer.run(d.steps, d.fingerprints)
     step_ms = 1e3 * (time.perf_counter() - t0) / len(d)
     truth = np.array([int(np.argmin(np.hypot(*(truth_xy - p).T))) for p in d.true_poses[:, :2]])
+    places = np.zeros((len(d), len(topomap)), dtype=bool)
+    places[np.arange(len(d)), truth] = True
     rec = {"best": run.best, "entropy": run.entropy, "ga_best": run.costs.argmin(axis=1),
-           "truth": truth, "updates": 0}
+           "truth": truth, "places": places, "updates": 0}
     score = _path_scores(rec, (), lconf.confident, 0)
     report = {
         "log": str(path), "part": [start, stop], "map": topomap.name, "nodes": len(topomap),

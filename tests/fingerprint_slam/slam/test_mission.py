@@ -1,0 +1,116 @@
+"""The mission and the command line: driving glue, ground truth, reports, real logs."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from fingerprint_slam.cli import main
+from fingerprint_slam.io.mapfile import load_map
+from fingerprint_slam.mission import (
+    Planner,
+    free_space_grid,
+    odometry_readings,
+    perturb,
+    resample_path,
+    revisit_episodes,
+)
+from fingerprint_slam.sensors import Odometry
+from fingerprint_slam.sim.geometry import compile_world
+from fingerprint_slam.sim.sampling import clearance
+from fingerprint_slam.sim.world import load_world, save_world
+from tests.conftest import shared_path
+from tests.fingerprint_slam.slam.factories import random_fingerprint
+
+REPORT_KEYS = ("world", "seed", "nodes", "rooms_visited", "paths", "localization_success",
+               "ga_only_success", "kidnappings", "kidnappings_recovered", "loop_closures",
+               "loop_closures_detected", "false_merges", "mean_step_ms")
+
+
+def test_planned_paths_keep_clear_of_walls_and_step_every_delta_d():
+    world = load_world("office")
+    geometry = compile_world(world)
+    space = free_space_grid(world, geometry)
+    path = Planner(space).path((5.0, 12.0), (10.0, 16.0))  # corridor, then office-2
+    poses = resample_path(path, 0.15)
+    assert np.all(clearance(geometry, poses[:, :2], height=0.05) > 0.3)
+    steps = np.hypot(*np.diff(poses[:, :2], axis=0).T)
+    np.testing.assert_allclose(steps, 0.15, atol=0.02)
+
+
+def test_odometry_without_noise_reproduces_the_true_poses():
+    t = np.linspace(0, 3, 40)
+    poses = np.column_stack([np.cos(t), np.sin(t), t + math.pi / 2])
+    odo = odometry_readings(poses, Odometry(), None)
+    np.testing.assert_allclose(odo[:, :2], poses[:, :2], atol=2e-3)
+
+
+def test_revisits_are_returns_to_places_passed_long_before():
+    x = np.concatenate([np.arange(0, 10, 0.15), np.arange(10, 0, -0.15)])
+    xy = np.column_stack([x, np.zeros_like(x)])
+    travelled = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    episodes = revisit_episodes(xy, travelled, radius=0.5, gap=8.0)
+    # on the way back, from x < 6 on (8 m after passing it): one episode
+    assert len(episodes) == 1
+    start, stop = episodes[0]
+    assert x[start] == pytest.approx(5.9, abs=0.2) and stop == len(x)
+
+
+def test_perturbations_hide_a_sector_and_add_spurious_features():
+    fp = random_fingerprint(np.random.default_rng(0), 30, 30)
+    rng = np.random.default_rng(1)
+    occluded = perturb(fp, rng, noise=False, occlusion=0.5)
+    assert 0 < len(occluded) < len(fp)
+    noisy = perturb(fp, rng, noise=True, occlusion=0.0)
+    assert len(noisy) == len(fp) + 3
+
+
+@pytest.fixture(scope="module")
+def quick_mission(tmp_path_factory):
+    out = tmp_path_factory.mktemp("mission")
+    world_file = out / "office.json"
+    save_world(load_world("office"), world_file)  # --world takes a world-file path too
+    code = main(["mission", "--world", str(world_file), "--seed", "0", "--quick",
+                 "--out", str(out / "run"), "--no-progress"])
+    return code, out / "run"
+
+
+def test_quick_mission_writes_the_report_the_pictures_and_the_map(quick_mission):
+    code, out = quick_mission
+    assert code == 0
+    for name in ("report.md", "report.json", "map.json", "map.png", "belief.png",
+                 "entropy.png", "fingerprints.png"):
+        assert (out / name).stat().st_size > 0
+    report = json.loads((out / "report.json").read_text())
+    assert all(key in report for key in REPORT_KEYS)
+    assert report["world"] == "office" and report["paths"] == 2
+    assert 0.0 <= report["localization_success"] <= 1.0
+    assert 0.0 <= report["ga_only_success"] <= 1.0
+    assert report["kidnappings"] == 1
+    per_path = report["per_path"]
+    assert report["localization_success"] == pytest.approx(
+        sum(p["correct"] for p in per_path) / sum(p["counted"] for p in per_path))
+    assert report["nodes"] == len(load_map(out / "map.json"))
+    text = (out / "report.md").read_text()
+    assert "| POMDP localization | 100% |" in text and "Kidnapping | 7/7" in text
+    assert set(report["comparison"]) == {"original", "noise", "noise + 25% occlusion",
+                                         "noise + 50% occlusion"}
+
+
+def test_a_real_log_is_mapped_and_localized(tmp_path):
+    log = shared_path("carmen/freiburg-079-corrected.log.gz")
+    map_file = tmp_path / "fr079.json"
+    assert main(["map", str(log), "--out", str(map_file), "--stop", "0.04",
+                 "--no-progress"]) == 0
+    topomap = load_map(map_file)
+    assert len(topomap) >= 2 and topomap.meta["part"] == [0.0, 0.04]
+    assert main(["localize", str(log), "--map", str(map_file), "--out", str(tmp_path / "loc"),
+                 "--start", "0.0", "--stop", "0.04", "--no-progress"]) == 0
+    report = json.loads((tmp_path / "loc" / "report.json").read_text())
+    # the mapped stretch itself (other odometry noise), laser-only over the front half:
+    # well above chance, though the start of the log looks alike for a while
+    assert report["localization_success"] > 1.5 / len(topomap)
+    assert report["readings"] > 20 and report["nodes"] == len(topomap)
