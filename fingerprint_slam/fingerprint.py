@@ -291,6 +291,25 @@ class Fingerprint:
     def __str__(self) -> str:
         return "".join(f.symbol for f in self.features)
 
+    def _repr_html_(self) -> str:
+        """The string as coloured cells in a notebook: hue letters in their hue, corners red,
+        edges blue, ``f`` purple, ``n`` grey; opacity follows the uncertainty; the bearing in
+        degrees shows on hover."""
+        fixed = {"c": "#d62728", "v": "#1f77b4", "f": "#9467bd", "n": "#bbbbbb"}
+        cells = []
+        for f in self.features:
+            if f.symbol in fixed:
+                colour = fixed[f.symbol]
+            else:
+                colour = f"hsl({math.degrees(hue_letter_angle(f.symbol)):.0f}, 75%, 50%)"
+            cells.append(
+                f'<span title="{math.degrees(f.angle):.1f}°, u = {f.uncertainty:.2f}, '
+                f'{f.sensor}" style="display:inline-block;width:1.3em;text-align:center;'
+                f"font-family:monospace;color:white;background:{colour};"
+                f'opacity:{0.35 + 0.65 * f.uncertainty:.2f}">{f.symbol}</span>'
+            )
+        return f"<div>Fingerprint ({len(self)} features)<br>{''.join(cells)}</div>"
+
     def __len__(self) -> int:
         return len(self.features)
 

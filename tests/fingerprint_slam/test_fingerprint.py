@@ -248,3 +248,11 @@ def test_roll_starts_the_string_at_the_given_feature():
     assert str(fp.roll(-1)) == "Acvfn"
     assert fp.roll(5) == fp
     assert fp.roll(2).angles[0] == fp.angles[2]
+
+
+def test_fingerprint_displays_as_coloured_cells_in_a_notebook():
+    fp = Fingerprint.from_string("cIfvn", uncertainties=[1.0, 0.6, 0.9, 0.7, 0.99])
+    html = fp._repr_html_()
+    assert html.count("<span") == 5
+    assert "Fingerprint (5 features)" in html
+    assert "u = 0.60" in html
