@@ -1,8 +1,8 @@
 """The registry of the thesis's Bayesian Programs, for ``fpslam programs`` and notebooks.
 
 Each entry names a program, the figure it follows and how to build an example of it with
-placeholder values (the real ones come from data): ``entry.build()`` returns a Program whose
-``decomposition_string()`` reads like the thesis.
+placeholder values (the real ones come from data or a map): ``entry.build()`` returns a
+Program whose ``decomposition_string()`` reads like the thesis.
 """
 
 from __future__ import annotations
@@ -54,6 +54,20 @@ def _doors() -> bp.Program:
     return structure(DOORS)
 
 
+def _pomdp_localization() -> bp.Program:
+    import jax.numpy as jnp
+
+    from programs.pomdp_localization import pomdp_localization
+
+    # the real terms come from a map (fingerprint_slam.localization.transition_term and
+    # observation_term); for the listing, a uniform move and an uninformative observation
+    nodes = ["node0", "node1", "node2"]
+    move = bp.Functional(lambda s, s_prev, d: jnp.full(jnp.broadcast_shapes(
+        jnp.shape(s), jnp.shape(s_prev)), -jnp.log(len(nodes))), name="uniform move")
+    flat = bp.Functional(lambda fp, s: jnp.zeros(jnp.shape(s)), name="uninformative")
+    return pomdp_localization(nodes, move, flat)
+
+
 def _sensor_fusion() -> bp.Program:
     from programs.sensor_fusion import sensor_fusion
 
@@ -71,6 +85,9 @@ _ENTRIES = (
                  _structures),
     ProgramEntry("doors", "thesis Fig. 5.7 (State = door types)",
                  "P(State | O1..O8): none, closed, open, partly open left/right per zone", _doors),
+    ProgramEntry("pomdp_localization", "paper 001 §III.B",
+                 "P(S | SE D Fp): the POMDP belief update over the nodes of a topological map",
+                 _pomdp_localization),
     ProgramEntry("sensor_fusion", "thesis Appendix A (Lebeltel)",
                  "P(Dir Prox | L1..L8): a light source from eight light sensors", _sensor_fusion),
 )

@@ -21,6 +21,7 @@ def test_programs_lists_every_decomposition(capsys) -> None:
     assert "P(Loc C VE CP) = P(Loc) P(C | Loc) P(VE | Loc) P(CP | Loc)" in out
     assert "P(Fp | Loc)" in out
     assert "P(Dir Prox L1 L2 L3 L4 L5 L6 L7 L8) = P(Dir) P(Prox)" in out
+    assert "P(SE D S_prev S Fp) = P(SE) P(D) P(S_prev | SE) P(S | S_prev D) P(Fp | S)" in out
 
 
 def test_experiment_writes_its_tables(tmp_path, capsys) -> None:
