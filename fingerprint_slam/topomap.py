@@ -216,6 +216,33 @@ class TopologicalMap:
     def __len__(self) -> int:
         return len(self.nodes)
 
+    def _repr_html_(self) -> str:
+        """A table of the map for notebooks: size, then each node's label, pose (metres,
+        degrees), views, degree and mean fingerprint (the first 40 nodes)."""
+        import html
+
+        degree: dict[int, int] = {}
+        for edge in self.edges:
+            degree[edge.source] = degree.get(edge.source, 0) + 1
+            degree[edge.target] = degree.get(edge.target, 0) + 1
+        length = sum(edge.length for edge in self.edges)
+        rows = []
+        for node in self.nodes[:40]:
+            x, y, theta = node.pose
+            rows.append(
+                f"<tr><td>{node.id}</td><td>{html.escape(str(node.label or ''))}</td>"
+                f"<td>({x:.2f}, {y:.2f}, {math.degrees(theta):.0f}°)</td><td>{node.views}</td>"
+                f"<td>{degree.get(node.id, 0)}</td>"
+                f"<td><code>{html.escape(str(node.mean))}</code></td></tr>"
+            )
+        more = f"<p>… and {len(self) - 40} more nodes</p>" if len(self) > 40 else ""
+        return (
+            f"<div><b>TopologicalMap {html.escape(self.name)}</b>: {len(self)} nodes, "
+            f"{len(self.edges)} edges, {length:.1f} m of edges"
+            "<table><tr><th>id</th><th>label</th><th>pose</th><th>views</th><th>degree</th>"
+            f"<th>mean fingerprint</th></tr>{''.join(rows)}</table>{more}</div>"
+        )
+
     @property
     def ids(self) -> tuple[int, ...]:
         """The node ids in state order."""
