@@ -46,6 +46,7 @@ from bayesprog.forms import (
 )
 from bayesprog.interop import from_pgmpy, read_bif, to_pgmpy
 from bayesprog.observations import LogLikelihoodObservation, TableObservation
+from bayesprog.plotting import plot_angle_mixture
 from bayesprog.pomdp_format import Pomdp, PomdpFormatError, parse_pomdp, read_pomdp
 from bayesprog.question import Question
 from bayesprog.transitions import DenseTransition, SparseTransition, as_transition
@@ -94,6 +95,7 @@ __all__ = [
     "min_entropy_action",
     "most_likely_state_action",
     "parse_pomdp",
+    "plot_angle_mixture",
     "qmdp_action",
     "qmdp_values",
     "read_bif",

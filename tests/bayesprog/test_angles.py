@@ -142,3 +142,20 @@ def test_bad_input_is_refused_with_a_reason() -> None:
         fit_mixture(np.array([0.1]), 0)
     with pytest.raises(ValueError, match="mask shape"):
         fit_mixture(np.zeros(3), 1, mask=np.ones(2, dtype=bool))
+
+
+def test_angle_mixture_plot_draws_the_density_per_degree() -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import bayesprog as bp
+
+    rng = np.random.default_rng(0)
+    x = _sample(rng, [0.6, 0.4], [170.0, -30.0], [6.0, 10.0], 400)
+    fit = fit_mixture(x, 2)
+    ax = bp.plot_angle_mixture(fit.weights, fit.means, fit.sigmas, samples=x)
+    total = ax.lines[-1]
+    degrees, density = total.get_xdata(), total.get_ydata()
+    # a density per degree integrates to one over the circle
+    assert float(np.sum(density[:-1] * np.diff(degrees))) == pytest.approx(1.0, abs=1e-3)
+    assert len(ax.lines) == 3  # two components and their mixture
