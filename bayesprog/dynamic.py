@@ -467,21 +467,48 @@ class BayesFilter:
     # ----------------------------------------------------------------- sequences
 
     def run(self, actions, observations=None, *, belief=None,
-            keep_beliefs: bool = True) -> FilterResult:
+            keep_beliefs: bool = True, progress: bool = False,
+            chunk: int = 1000) -> FilterResult:
         """The filter over ``T`` steps (``actions[t]`` then ``observations[t]``).
 
         ``None`` entries (or ``observations=None``) mark steps without action or
         observation.  Raises :class:`ZeroEvidenceError` naming the first impossible step.
+        With ``progress``, a long sequence runs as compiled scans of ``chunk`` steps, the
+        belief carried from one to the next, under a progress bar (the same answers).
         """
         b = self.prior if belief is None else self._check_belief(belief, "belief",
                                                                   self.num_states)
+        actions = list(actions)
+        observations = [None] * len(actions) if observations is None else list(observations)
+        if chunk < 1:
+            raise DomainError(f"chunk must be a positive number of steps, got {chunk}")
+        if not progress or len(actions) <= chunk or len(observations) != len(actions):
+            return self._run(actions, observations, b, keep_beliefs, offset=0)
+        from tqdm.auto import tqdm
+
+        parts = []
+        with tqdm(total=len(actions), desc="filter", unit="step", leave=False) as bar:
+            for start in range(0, len(actions), chunk):
+                stop = start + chunk
+                part = self._run(actions[start:stop], observations[start:stop], b,
+                                 keep_beliefs, offset=start)
+                b = part.final
+                parts.append(part)
+                bar.update(len(part.log_evidence))
+        beliefs = np.concatenate([p.beliefs for p in parts]) if keep_beliefs else None
+        return FilterResult(beliefs, np.concatenate([p.log_evidence for p in parts]),
+                            np.concatenate([p.entropy for p in parts]), parts[-1].final)
+
+    def _run(self, actions, observations, b, keep_beliefs: bool, offset: int) -> FilterResult:
+        """:meth:`run` of one compiled scan; errors name steps counted from ``offset``."""
         seq = self._encode_sequence(actions, observations)
         beliefs, log_ev, ent, final, first_bad, status = _scan(
             self.transition, self.observation, b, *seq.arrays,
             observe_any=seq.observe_any, keep_beliefs=keep_beliefs)
         if int(first_bad) >= 0:
             t = int(first_bad)
-            self._raise_bad_step(int(status), None, t, seq.actions[t], seq.observations[t])
+            self._raise_bad_step(int(status), None, offset + t, seq.actions[t],
+                                 seq.observations[t])
         T = len(seq.actions)
         if beliefs is not None:
             beliefs = np.asarray(beliefs)[:T]
