@@ -53,7 +53,7 @@ def _cmd_map(args: argparse.Namespace) -> int:
     from fingerprint_slam.mission import map_log
 
     summary = map_log(args.log, args.out, start=args.start, stop=args.stop, theta=args.theta,
-                      seed=args.seed, progress=not args.no_progress)
+                      seed=args.seed, loops=args.loops, progress=not args.no_progress)
     print(f"wrote {args.out}: {summary['nodes']} nodes, {summary['edges']} edges, "
           f"{summary['loops_closed']} loops closed, from {summary['readings']} fingerprints "
           f"over {summary['distance_m']} m")
@@ -150,14 +150,17 @@ def build_parser() -> argparse.ArgumentParser:
         "map",
         help="build a topological map from a real CARMEN log (laser-only fingerprints)",
         description="Read a CARMEN log, take a laser-only fingerprint every 15 cm of the "
-        "logged trajectory, build the map with loop closing and save it (JSON, versioned, "
-        "written atomically). The logged poses are kept in the nodes as ground truth.",
+        "logged trajectory, build the map off-line (or with loop closing, --loops) and save "
+        "it (JSON, versioned, written atomically). The logged poses are kept in the nodes as "
+        "ground truth.",
     )
     p.add_argument("log", metavar="LOG", help="the CARMEN log (plain or .gz)")
     p.add_argument("--out", required=True, metavar="MAP", help="the map file to write")
     _log_part(p)
     p.add_argument("--theta", type=float, default=None,
-                   help="map-building threshold θ (default: the calibrated default)")
+                   help="map-building threshold θ (default: the calibrated laser-only default)")
+    p.add_argument("--loops", action="store_true",
+                   help="map with loop closing by the localizer (default: off-line mapping)")
     p.add_argument("--seed", type=int, default=0, help="seed of the odometry noise (default 0)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_map)

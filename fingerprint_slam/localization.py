@@ -21,9 +21,14 @@ with, here,
   from 10⁻³⁰⁰.
 
 Both terms are those of :mod:`programs.pomdp_localization`, the declarative program;
-this module evaluates them fast (numba alignment, sparse transition, the engine's
+:class:`Localizer` evaluates them fast (numba alignment, sparse transition, the engine's
 :func:`bayesprog.dynamic.filter_step` / ``filter_scan``).  The entropy of the belief
 (nats) is reported at every step: low means confident, high means lost.
+
+The map update of paper 001 §III.C (:func:`update_map`, :class:`UpdateConfig`) changes
+the most probable node when the belief is confident, and returns a new map.  Loop closing
+(§III.D, :func:`map_with_loops`, :class:`LoopConfig`) runs this localizer alongside the
+mapper, with one more state for "the place being mapped now".
 """
 
 from __future__ import annotations
@@ -66,6 +71,7 @@ __all__ = [
     "node_motion",
     "observation_log_likelihood",
     "observation_term",
+    "relocalize",
     "transition_term",
     "truth_nodes",
     "truth_sets",
@@ -159,7 +165,7 @@ def observation_log_likelihood(costs: np.ndarray, sharpness: float = 1.0) -> np.
     return -float(sharpness) * np.log1p(np.asarray(costs, dtype=float))
 
 
-def transition_term(motion: NodeMotion):
+def transition_term(motion: NodeMotion) -> Functional:
     """P(S | S_prev D) of :mod:`programs.pomdp_localization` as a ``bp.Functional``:
     log T(s_prev, d, s), the dense matrix built in JAX from ``motion`` (small maps)."""
     n = motion.num_states
@@ -171,7 +177,8 @@ def transition_term(motion: NodeMotion):
     return Functional(log_transition, name="T(s_prev, d, s) over the map's edges")
 
 
-def observation_term(topomap: TopologicalMap, cost: CostModel, sharpness: float = 1.0):
+def observation_term(topomap: TopologicalMap, cost: CostModel,
+                     sharpness: float = 1.0) -> Functional:
     """P(Fp | S) of :mod:`programs.pomdp_localization` as a ``bp.Functional``:
     −β log(1 + GA*(fp, fp_s)) by the JAX alignment kernel; encode the fingerprint with
     :func:`fingerprint_slam.likelihood.fingerprint_encoder` and the same ``cost``."""
@@ -213,8 +220,43 @@ def _identity(params, encoded):
     return encoded
 
 
+def relocalize(posterior: jax.Array, loglik: jax.Array, log_evidence: jax.Array,
+               reset: float, mix: float) -> tuple[jax.Array, jax.Array]:
+    """Sensor resetting: the posterior mixed with the observation alone when lost.
+
+    The robot is lost when the best node explains the observation e^reset times better
+    than the predicted belief does, log max_s OS(o, s) − log P(o | past) > ``reset``
+    (a kidnapping, or a belief gone wrong); the posterior then becomes
+    (1 − mix) · posterior + mix · OS / Σ OS.  Returns (belief, lost).
+    """
+    top = jnp.max(loglik)
+    lost = (top - log_evidence) > reset
+    lik = jnp.exp(loglik - top)
+    mixed = (1.0 - mix) * posterior + mix * lik / jnp.sum(lik)
+    return jnp.where(lost, mixed, posterior), lost
+
+
+def _reset_step(motion, observation, belief, distance, loglik, reset, mix):
+    posterior, log_ev, status = filter_step(motion, observation, belief, distance, loglik)
+    posterior, lost = relocalize(posterior, loglik, log_ev, reset, mix)
+    return posterior, log_ev, status, lost
+
+
+def _reset_scan(motion, observation, belief, distances, loglik, reset, mix):
+    def body(b, x):
+        d, ll = x
+        posterior, log_ev, status, lost = _reset_step(motion, observation, b, d, ll, reset,
+                                                      mix)
+        return posterior, (posterior, log_ev, entropy(posterior), status, lost)
+
+    _, out = jax.lax.scan(body, belief, (distances, loglik))
+    return out
+
+
 _step = jax.jit(filter_step, static_argnames=("predict", "observe"))
 _scan = jax.jit(filter_scan, static_argnames=("observe_any", "keep_beliefs"))
+_step_reset = jax.jit(_reset_step)
+_scan_reset = jax.jit(_reset_scan)
 
 
 # --------------------------------------------------------------------------- the localizer
@@ -227,7 +269,8 @@ class LocalizerConfig:
     sharpness β of the observation function (1 in the thesis); kidnap mass κ of the
     transition; delta_d: metres per mapping step (sets ℓ_s); min_extent ℓ_min in metres;
     confident: the entropy (nats) under which the belief is trusted (map update, loop
-    closing, convergence).
+    closing, convergence); reset / reset_mix: sensor resetting (:func:`relocalize`) for
+    kidnappings, None for the plain POMDP.
     """
 
     sharpness: float = 1.0
@@ -235,6 +278,8 @@ class LocalizerConfig:
     delta_d: float = 0.15
     min_extent: float = 0.5
     confident: float = 1.0
+    reset: float | None = None
+    reset_mix: float = 0.5
 
     def __post_init__(self) -> None:
         if not self.sharpness > 0:
@@ -243,6 +288,10 @@ class LocalizerConfig:
             raise DomainError(f"LocalizerConfig.kidnap = {self.kidnap!r}: must lie in [0, 1)")
         if not self.confident > 0:
             raise DomainError("LocalizerConfig.confident must be > 0 nats")
+        if self.reset is not None and not self.reset > 0:
+            raise DomainError("LocalizerConfig.reset must be > 0 nats or None")
+        if not 0.0 < self.reset_mix <= 1.0:
+            raise DomainError("LocalizerConfig.reset_mix must lie in (0, 1]")
 
 
 class StepResult(NamedTuple):
@@ -327,10 +376,15 @@ class Localizer:
                  else self.costs(fingerprint))
         loglik = (np.zeros(self.num_states) if fingerprint is None
                   else observation_log_likelihood(costs, self.config.sharpness))
-        posterior, log_ev, status = _step(
-            self.motion, self._observation(), belief,
-            jnp.asarray(0.0 if distance is None else float(distance)), loglik,
-            predict=distance is not None, observe=fingerprint is not None)
+        d = jnp.asarray(0.0 if distance is None else float(distance))
+        c = self.config
+        if c.reset is not None and fingerprint is not None:
+            posterior, log_ev, status, _ = _step_reset(
+                self.motion, self._observation(), belief, d, loglik, c.reset, c.reset_mix)
+        else:
+            posterior, log_ev, status = _step(
+                self.motion, self._observation(), belief, d, loglik,
+                predict=distance is not None, observe=fingerprint is not None)
         if int(status) != 0:
             raise ZeroEvidenceError(
                 "localization step: the fingerprint has probability zero under the belief",
@@ -351,10 +405,17 @@ class Localizer:
         loglik = observation_log_likelihood(costs, self.config.sharpness)
         b0 = self.uniform() if belief is None else np.asarray(belief, dtype=float)
         steps = len(fingerprints)
-        beliefs, log_ev, ent, _, first_bad, _ = _scan(
-            self.motion, self._observation(), b0, jnp.asarray(np.asarray(distances, float)),
-            np.ones(steps, bool), loglik, np.ones(steps, bool),
-            observe_any=True, keep_beliefs=True)
+        distances = jnp.asarray(np.asarray(distances, float))
+        c = self.config
+        if c.reset is not None:
+            beliefs, log_ev, ent, status, _ = _scan_reset(
+                self.motion, self._observation(), b0, distances, loglik, c.reset, c.reset_mix)
+            bad = np.flatnonzero(np.asarray(status) != 0)
+            first_bad = bad[0] if bad.size else -1
+        else:
+            beliefs, log_ev, ent, _, first_bad, _ = _scan(
+                self.motion, self._observation(), b0, distances, np.ones(steps, bool), loglik,
+                np.ones(steps, bool), observe_any=True, keep_beliefs=True)
         if int(first_bad) >= 0:
             raise ZeroEvidenceError(f"localization step {int(first_bad)}: the fingerprint has "
                                     "probability zero under the belief", terms=("P(Fp | S)",))
@@ -533,7 +594,8 @@ class LoopConfig:
     turned off and both hypotheses, NEW and the old nodes, are followed.  The old one wins
     when the old nodes hold ``resolve`` of the mass for ``confirm`` steps and its peak has
     moved along ``moves`` old edges in a row (two peaks that move together: one similar
-    view is not a loop): the loop
+    view is not a loop), and the peak with its neighbours holds ``concentration`` of the
+    old nodes' belief (one place, not several look-alikes): the loop
     is closed, the nodes created since the old nodes began to gain belief are merged into
     the old nodes the belief tracked them to, the old nodes are updated with the revisit's
     readings (:func:`update_map`), and the robot follows the map until NEW wins again.
@@ -541,7 +603,7 @@ class LoopConfig:
     moving: an alias, the mapper resumes on the buffered readings.
     """
 
-    reference_cost: float = 2.0
+    reference_cost: float = 1.5
     recent: float = 2.0
     frontier: float = 1.0
     arrive: float = 0.02
@@ -550,12 +612,15 @@ class LoopConfig:
     confirm: int = 3
     patience: float = 6.0
     moves: int = 2
+    concentration: float = 0.9
 
     def __post_init__(self) -> None:
         if not self.reference_cost >= 0:
             raise DomainError("LoopConfig.reference_cost must be >= 0")
         if not 0 < self.split < self.resolve < 1:
             raise DomainError("LoopConfig needs 0 < split < resolve < 1")
+        if not 0 <= self.concentration <= 1:
+            raise DomainError("LoopConfig.concentration must lie in [0, 1]")
         if self.confirm < 1 or self.moves < 0 or min(self.recent, self.frontier, self.arrive,
                                                        self.patience) < 0:
             raise DomainError("LoopConfig: confirm >= 1 and recent, frontier, arrive, "
@@ -620,9 +685,14 @@ def _slam_transition(topomap: TopologicalMap, extent: np.ndarray, distance: floa
 class _Slam:
     """The state of mapping with loop closing (mutable; used by :func:`map_with_loops`)."""
 
-    def __init__(self, cost, mapping, localizer, loop, update, name):
+    def __init__(self, cost, mapping, localizer, loop, update, name, fingerprints, odometry,
+                 true_poses, labels):
         self.cost, self.mapping, self.loc, self.loop, self.update = (
             cost, mapping, localizer, loop, update)
+        self.fps, self.odometry = fingerprints, odometry
+        self.travelled = np.concatenate(
+            [[0.0], np.cumsum(np.hypot(*np.diff(odometry[:, :2], axis=0).T))])
+        self.true_poses, self.labels = true_poses, labels
         self.map = TopologicalMap((), (), name, {"theta": mapping.theta,
                                                  "delta_d": mapping.delta_d})
         self.segmenter = Segmenter(cost, mapping)
@@ -641,13 +711,6 @@ class _Slam:
         self.tracked: dict[int, int | None] = {}  # reading -> most probable old node
         self.events: list[LoopEvent] = []
         self.candidates = np.zeros(0)  # 1 for the mapped nodes that may close a loop
-
-    # readings of the drive, set by the driver
-    fps: Sequence[Fingerprint]
-    odometry: np.ndarray
-    travelled: np.ndarray
-    true_poses: np.ndarray | None
-    labels: Sequence[str | None] | None
 
     def commit(self) -> None:
         """Make the open place a node joined to the previous one."""
@@ -700,6 +763,11 @@ class _Slam:
 
     def old_mass(self) -> float:
         return float(self.belief[:-1] @ self.candidates) if len(self.map) else 0.0
+
+    def concentrated(self, peak: int) -> float:
+        """The share of the old nodes' belief held by ``peak`` and its neighbours."""
+        near = [self.map.index(n) for n in (peak, *self.map.neighbours(peak))]
+        return float(self.belief[near].sum()) / max(self.old_mass(), 1e-300)
 
     def old_peak(self) -> int:
         return int(np.argmax(self.belief[:-1] * self.candidates))
@@ -811,7 +879,8 @@ class _Slam:
             # the old peak moved: along an edge it moves with the robot, else it restarts
             adjacent = peak in self.map.neighbours(self.old_path[-1])
             self.old_path = [*self.old_path, peak] if adjacent else [peak]
-        if self.old_streak >= loop.confirm and len(self.old_path) > loop.moves:
+        if (self.old_streak >= loop.confirm and len(self.old_path) > loop.moves
+                and self.concentrated(peak) >= loop.concentration):
             self.close(t)
             return
         travelled = float(self.travelled[t] - self.travelled[self.split_at])
@@ -850,12 +919,9 @@ def map_with_loops(
     if not fingerprints or odometry.shape != (len(fingerprints), 3):
         raise DomainError(f"map_with_loops needs (T, 3) odometric poses for T > 0 "
                           f"fingerprints, got {len(fingerprints)} and {odometry.shape}")
-    slam = _Slam(cost, mapping or MappingConfig(), localizer, loop, update, name)
-    slam.fps, slam.odometry = fingerprints, odometry
-    slam.travelled = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(odometry[:, :2],
-                                                                        axis=0).T))])
-    slam.true_poses = None if true_poses is None else np.asarray(true_poses, dtype=float)
-    slam.labels = labels
+    slam = _Slam(cost, mapping or MappingConfig(), localizer, loop, update, name, fingerprints,
+                 odometry, None if true_poses is None else np.asarray(true_poses, dtype=float),
+                 labels)
     steps = len(fingerprints)
     mode, new_mass, ent = np.zeros(steps, np.int8), np.zeros(steps), np.zeros(steps)
     for t in range(steps):

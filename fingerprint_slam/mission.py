@@ -1,5 +1,11 @@
 """A whole simulated mission: explore, build the map, localize on new paths, report.
 
+:func:`run_mission` explores a world, maps it with loop closing, localizes globally on new
+paths with kidnappings while updating the map, compares the POMDP with the stability mode
+and the route-consistency localizer, and writes the report (Table 1 of paper 001 side by
+side), the map file and the pictures.  :func:`map_log` and :func:`localize_log` do the
+mapping and the localization for a real CARMEN log.
+
 Driving (the glue between the simulator and the SLAM modules):
 
 * :func:`free_space_grid` rasterises a world's free floor (cells at least ``margin`` metres
@@ -76,14 +82,29 @@ from fingerprint_slam.sim.world import World, load_world
 from fingerprint_slam.stability import long_term_map
 
 __all__ = [
+    "CONDITIONS",
+    "PAPER_TABLE_1",
+    "RESET",
     "Drive",
     "FreeSpace",
+    "MissionConfig",
+    "Planner",
     "drive",
     "exploration_targets",
     "free_space_grid",
+    "localize_log",
+    "log_drive",
+    "map_log",
     "odometry_readings",
+    "perturb",
     "plan_path",
+    "region_graph",
+    "region_targets",
+    "report_markdown",
     "resample_path",
+    "revisit_episodes",
+    "run_mission",
+    "score_loops",
 ]
 
 
@@ -521,6 +542,11 @@ class MissionConfig:
         return paths, float(length), min(kidnap, paths), regions
 
 
+#: sensor resetting of the mission's localizer (nats, :func:`~fingerprint_slam.localization.
+#: relocalize`): on kidnappings spliced into the paths of a calibration seed of the office it
+#: kept 6/6 recoveries and gave the best success of 3, 5, 8 and none (91.0 % against 90.7 %)
+RESET = 3.0
+
 #: Table 1 of paper 001 (indoor localization with POMDP)
 PAPER_TABLE_1 = {
     "fingerprints": "1024 samples",
@@ -738,7 +764,7 @@ def run_mission(config: MissionConfig, out: str | Path, *, progress: bool = True
     timings["explore_s"] = time.perf_counter() - clock
     theta, beta = _calibrate(explore, setup.cost, config)
     mapping = MappingConfig(theta=theta, delta_d=config.delta_d)
-    lconf = LocalizerConfig(sharpness=beta, delta_d=config.delta_d)
+    lconf = LocalizerConfig(sharpness=beta, delta_d=config.delta_d, reset=RESET)
     uconf = UpdateConfig(confident=lconf.confident)
     clock = time.perf_counter()
     with _progress(progress, len(explore), "mapping") as bar:
@@ -1017,12 +1043,15 @@ def log_drive(path: str | Path, *, start: float = 0.0, stop: float = 1.0,
 
 def map_log(path: str | Path, out: str | Path, *, start: float = 0.0, stop: float = 1.0,
             theta: float | None = None, delta_d: float = 0.15, seed: int = 0,
-            progress: bool = True) -> dict:
-    """Build a map from (part of) a CARMEN log with loop closing and save it to ``out``.
+            loops: bool = False, progress: bool = True) -> dict:
+    """Build a map from (part of) a CARMEN log and save it to ``out``.
 
-    θ defaults to :data:`~fingerprint_slam.mapping.DEFAULT_THETA_LASER` (laser-only
-    fingerprints); β is calibrated on the map built off-line from the same readings.
-    Returns a summary.
+    Off-line mapping by default, as the paper built its maps; ``loops=True`` runs the
+    mapping with loop closing (:func:`~fingerprint_slam.localization.map_with_loops`),
+    which on the laser-only fingerprints of Freiburg 079 merged look-alike places (200 m
+    of the log's first half into 8 nodes).  θ defaults to
+    :data:`~fingerprint_slam.mapping.DEFAULT_THETA_LASER`; β is calibrated on the map
+    built off-line from the same readings.  Returns a summary.
     """
     d = log_drive(path, start=start, stop=stop, delta_d=delta_d, seed=seed, progress=progress)
     theta = DEFAULT_THETA_LASER if theta is None else theta
@@ -1030,16 +1059,22 @@ def map_log(path: str | Path, out: str | Path, *, start: float = 0.0, stop: floa
     _, beta = _calibrate(d, cost, MissionConfig(theta=theta, delta_d=delta_d))
     mapping = MappingConfig(theta=theta, delta_d=delta_d)
     lconf = LocalizerConfig(sharpness=beta, delta_d=delta_d)
-    with _progress(progress, len(d), "mapping") as bar:
-        slam = map_with_loops(d.fingerprints, d.odometry, cost, mapping, lconf, LoopConfig(),
-                              UpdateConfig(confident=lconf.confident), true_poses=d.true_poses,
-                              name=Path(path).name, progress=bar)
-    topomap = slam.topomap.with_meta(source=str(path), part=[start, stop], theta=theta,
-                                     sharpness=beta, delta_d=delta_d)
+    closed = 0
+    if loops:
+        with _progress(progress, len(d), "mapping") as bar:
+            slam = map_with_loops(d.fingerprints, d.odometry, cost, mapping, lconf, LoopConfig(),
+                                  UpdateConfig(confident=lconf.confident),
+                                  true_poses=d.true_poses, name=Path(path).name, progress=bar)
+        topomap, closed = slam.topomap, len(slam.events)
+    else:
+        topomap, _ = build_map(d.fingerprints, d.odometry, cost, mapping,
+                               true_poses=d.true_poses, name=Path(path).name)
+    topomap = topomap.with_meta(source=str(path), part=[start, stop], theta=theta,
+                                sharpness=beta, delta_d=delta_d, loops=loops)
     save_map(topomap, out)
     return {"log": str(path), "part": [start, stop], "readings": len(d),
             "distance_m": round(float(d.travelled[-1]), 2), "nodes": len(topomap),
-            "edges": len(topomap.edges), "loops_closed": len(slam.events), "theta": theta,
+            "edges": len(topomap.edges), "loops_closed": closed, "theta": theta,
             "sharpness": beta, "map": str(out)}
 
 
@@ -1055,7 +1090,8 @@ def localize_log(path: str | Path, topomap, out: str | Path, *, start: float = 0
     out.mkdir(parents=True, exist_ok=True)
     meta = topomap.meta
     delta_d = float(meta.get("delta_d", 0.15))
-    lconf = LocalizerConfig(sharpness=float(meta.get("sharpness", 1.0)), delta_d=delta_d)
+    lconf = LocalizerConfig(sharpness=float(meta.get("sharpness", 1.0)), delta_d=delta_d,
+                            reset=RESET)
     d = log_drive(path, start=start, stop=stop, delta_d=delta_d, seed=seed, progress=progress)
     truth_xy = topomap.true_poses()[:, :2]
     if np.isnan(truth_xy).any():

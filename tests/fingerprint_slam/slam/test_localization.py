@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -17,6 +18,7 @@ from fingerprint_slam.localization import (
     UpdateConfig,
     calibrate_sharpness,
     map_with_loops,
+    relocalize,
     truth_nodes,
     update_map,
     update_node,
@@ -100,6 +102,31 @@ def test_global_localization_converges_on_a_chain():
     run = Localizer(topomap, COST, LocalizerConfig(sharpness=4.0)).run([0.15] * len(fps), fps)
     assert run.entropy[-1] < run.entropy[0]
     assert np.mean(run.best[8:] == np.array(path[8:])) > 0.9
+
+
+def test_a_lost_robot_resets_its_belief_towards_the_observation():
+    posterior = np.array([0.97, 0.01, 0.01, 0.01])
+    loglik = np.log(np.array([0.01, 0.02, 1.0, 0.05]))
+    # P(o | past) = Σ prior · OS; with this prior ≈ the posterior's evidence
+    log_ev = np.log(posterior @ np.exp(loglik))
+    belief, lost = relocalize(posterior, loglik, log_ev, reset=2.0, mix=0.5)
+    assert bool(lost)
+    lik = np.exp(loglik)
+    np.testing.assert_allclose(belief, 0.5 * posterior + 0.5 * lik / lik.sum(), rtol=1e-12)
+    same, lost = relocalize(posterior, loglik, log_ev, reset=10.0, mix=0.5)
+    assert not bool(lost) and np.array_equal(np.asarray(same), posterior)
+
+
+def test_sensor_resetting_recovers_from_a_kidnapping_on_a_chain():
+    rng = np.random.default_rng(8)
+    topomap = chain_map(rng, n=6, members=8)
+    path = [0] * 12 + [4] * 8  # carried from node 0 to node 4 without moving
+    fps = [noisy_copy(topomap.nodes[k].mean, rng, drop=0.1) for k in path]
+    config = LocalizerConfig(sharpness=4.0, kidnap=1e-6, reset=3.0)
+    run = Localizer(topomap, COST, config).run([0.15] * len(fps), fps)
+    assert run.best[11] == 0 and run.best[14] == 4  # found two steps after the kidnapping
+    plain = Localizer(topomap, COST, replace(config, reset=None)).run([0.15] * len(fps), fps)
+    assert plain.best[14] == 0 and plain.best[-1] == 4  # without it, later
 
 
 def test_truth_is_the_node_of_the_nearest_mapping_reading():
