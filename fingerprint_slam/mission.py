@@ -98,13 +98,13 @@ __all__ = [
     "odometry_readings",
     "perturb",
     "plan_path",
-    "region_graph",
     "region_targets",
     "report_markdown",
     "resample_path",
     "revisit_episodes",
     "run_mission",
     "score_loops",
+    "touching_regions",
 ]
 
 
@@ -271,7 +271,7 @@ def region_targets(space: FreeSpace) -> dict[str, tuple[float, float]]:
     return out
 
 
-def region_graph(space: FreeSpace) -> dict[str, set[str]]:
+def touching_regions(space: FreeSpace) -> dict[str, set[str]]:
     """Which regions touch through free floor (4-neighbour cells of different regions)."""
     adj: dict[str, set[str]] = {}
     lab = np.where(space.free, space.label, -1)
@@ -287,7 +287,7 @@ def exploration_targets(space: FreeSpace, start: str) -> list[tuple[str, tuple[f
     """The regions reachable from region ``start`` in depth-first order (nearest unvisited
     neighbour first), each with its centre of free space (metres)."""
     targets = region_targets(space)
-    adj = region_graph(space)
+    adj = touching_regions(space)
     if start not in targets:
         raise DomainError(f"region {start!r} has no free floor to start from")
     order: list[str] = []

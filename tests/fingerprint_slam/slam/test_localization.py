@@ -174,5 +174,9 @@ def test_no_loop_is_closed_on_a_drive_that_never_returns():
     result = map_with_loops(fps, odo, COST, MappingConfig(theta=0.6),
                             LocalizerConfig(sharpness=8.0), LoopConfig())
     assert result.events == ()
-    assert len(set(result.assignment.tolist())) >= 6
     assert isinstance(result.topomap, TopologicalMap)
+    # one node per place, and no node holding readings of two places
+    nodes = set(result.assignment.tolist())
+    assert len(nodes) >= 6
+    assert all(len({int(p) for p, a in zip(truth, result.assignment, strict=True) if a == n}) == 1
+               for n in nodes)
