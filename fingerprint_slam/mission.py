@@ -14,9 +14,10 @@ Driving (the glue between the simulator and the SLAM modules):
   clearance, which keeps the robot on the mid-line of corridors and doorways (the
   behaviour of thesis §5.3) and smooths it; :func:`resample_path` cuts it into steps of
   Δd metres with headings along the way;
-* :func:`exploration_targets` orders the regions depth first from the start (the
-  exploration strategy of §6.3.1.1: corridors first, every room whose door is open entered
-  at its centre of free space, §5.4);
+* :func:`exploration_targets` orders the regions depth first from the start with
+  backtracking (the exploration strategy of §6.3.1.1: every room whose door is open
+  entered at its centre of free space, §5.4; every passage driven, so that the rings of
+  corridors are closed);
 * :func:`drive` turns true poses into noisy odometry (eq. 2.2–2.3) and sensor readings,
   and those into fingerprints.
 """
@@ -284,22 +285,35 @@ def touching_regions(space: FreeSpace) -> dict[str, set[str]]:
 
 
 def exploration_targets(space: FreeSpace, start: str) -> list[tuple[str, tuple[float, float]]]:
-    """The regions reachable from region ``start`` in depth-first order (nearest unvisited
-    neighbour first), each with its centre of free space (metres)."""
+    """The regions to drive to, in order, from region ``start``: depth first with
+    backtracking (§6.3.1.1), every passage between two touching regions driven once out
+    and once back, nearest neighbour first; each with its centre of free space (metres).
+
+    A passage into a region already visited (a corridor that closes a ring) is driven into
+    and backed out of: the robot closes the loop and backtracks, as the thesis's
+    depth-first exploration does.  A region appears once per arrival.
+    """
     targets = region_targets(space)
     adj = touching_regions(space)
     if start not in targets:
         raise DomainError(f"region {start!r} has no free floor to start from")
-    order: list[str] = []
+    order = [start]
+    seen, driven = {start}, set()
 
     def visit(name: str) -> None:
-        order.append(name)
         here = np.asarray(targets[name])
         nxt = sorted((n for n in adj.get(name, ()) if n in targets),
                      key=lambda n: float(np.hypot(*(np.asarray(targets[n]) - here))))
         for n in nxt:
-            if n not in order:
+            passage = frozenset((name, n))
+            if passage in driven:
+                continue
+            driven.add(passage)
+            order.append(n)
+            if n not in seen:
+                seen.add(n)
                 visit(n)
+            order.append(name)
 
     visit(start)
     return [(name, targets[name]) for name in order]
@@ -426,11 +440,13 @@ def _moved(odometry_poses: np.ndarray, start: np.ndarray) -> np.ndarray:
 
 
 def revisit_episodes(true_xy: np.ndarray, travelled: np.ndarray, radius: float = 1.0,
-                     gap: float = 8.0, min_length: float = 1.0) -> list[tuple[int, int]]:
+                     gap: float = 8.0, min_length: float = 3.0) -> list[tuple[int, int]]:
     """The ground-truth loop closures of a drive: maximal runs of steps (start, stop) where
     the robot is within ``radius`` metres of a place it passed more than ``gap`` metres of
     travel earlier, runs closer than 1 m of travel joined, those shorter than
-    ``min_length`` metres dropped."""
+    ``min_length`` metres dropped: a loop is closed on a topological map by following the
+    robot along old nodes (two places or more, 3 m), and a junction crossed for a metre
+    holds nothing to follow."""
     true_xy = np.asarray(true_xy, dtype=float)
     flags = np.zeros(len(true_xy), dtype=bool)
     for t in range(len(true_xy)):
@@ -754,9 +770,15 @@ def run_mission(config: MissionConfig, out: str | Path, *, progress: bool = True
     # 1. exploration and mapping with loop closing
     clock = time.perf_counter()
     order = exploration_targets(setup.space, _start_region(setup.world, setup.targets))
-    order = order[:regions] if regions else order
+    if regions:
+        distinct = list(dict.fromkeys(name for name, _ in order))
+        if len(distinct) > regions:
+            order = order[: next(k for k, (name, _) in enumerate(order)
+                                 if name == distinct[regions])]
     # the robot comes back to where it started: the exploration ends by closing a loop
-    waypoints = [xy for _, xy in order] + [order[0][1]]
+    waypoints = [xy for _, xy in order]
+    if order[-1][0] != order[0][0]:
+        waypoints.append(order[0][1])
     poses = resample_path(plan_path(setup.planner, waypoints), config.delta_d)
     with _progress(progress, len(poses), "exploring") as bar:
         explore = drive(setup.world, [poses], setup.sense, place_fingerprint, setup.odometry,

@@ -2,7 +2,9 @@
 
 The oracle is written from the paper's formula alone: T(s, d, s') from the map's edge list
 in plain numpy, OS(o, s') = (1 / (1 + GA))^β with GA the best over rotations of Biopython's
-global alignment (plain costs: match 0, mismatch 1, gap 0.6), and the belief update
+global alignment (plain costs: match 0, mismatch 1, gap 0.6) against the node's mean and
+each of the readings it was mapped from (all of them: the test nodes have fewer members
+than the localizer's exemplars), and the belief update
 SE'(s') ∝ OS(o, s') Σ_s T(s, d, s') SE(s), also by ``pomdp_py.update_histogram_belief``.
 The engine's exact answer to P(S | SE D Fp) of the declarative program and the fast
 filter of ``fingerprint_slam.localization`` must both agree with it.
@@ -85,11 +87,12 @@ class ArrayObservation(pomdp_py.ObservationModel):
         return float(self.os[next_state])
 
 
-@pytest.fixture(scope="module")
-def setting():
+@pytest.fixture(scope="module", params=[8, 0], ids=["exemplars", "mean-only"])
+def setting(request):
     rng = np.random.default_rng(7)
     topomap = chain_map(rng, n=5, members=3, loop=True)
-    config = LocalizerConfig(sharpness=2.0, kidnap=0.02, delta_d=0.15, min_extent=0.3)
+    config = LocalizerConfig(sharpness=2.0, kidnap=0.02, delta_d=0.15, min_extent=0.3,
+                             exemplars=request.param)
     observed = noisy_copy(topomap.nodes[2].mean, rng, drop=0.2)
     belief = rng.dirichlet(np.ones(5))
     return topomap, config, observed, belief
@@ -97,7 +100,10 @@ def setting():
 
 def oracle_update(topomap, config, observed, belief, distance):
     T = oracle_transition(topomap, distance, config.kidnap, config.delta_d, config.min_extent)
-    ga = np.array([biopython_best_rotation(str(observed), str(m)) for m in topomap.means])
+    views = [[node.mean, *(node.members if config.exemplars else ())] for node in topomap.nodes]
+    assert all(len(v) - 1 <= config.exemplars for v in views)
+    ga = np.array([min(biopython_best_rotation(str(observed), str(f)) for f in v)
+                   for v in views])
     os = (1.0 / (1.0 + ga)) ** config.sharpness
     post = os * (belief @ T)
     return post / post.sum(), T, os
@@ -108,7 +114,8 @@ def test_program_question_matches_the_brute_force_update(setting):
     expected, _, _ = oracle_update(topomap, config, observed, belief, 0.4)
     motion = node_motion(topomap, config.delta_d, config.kidnap, config.min_extent)
     program = pomdp_localization(topomap.ids, transition_term(motion),
-                                 observation_term(topomap, COST, config.sharpness),
+                                 observation_term(topomap, COST, config.sharpness,
+                                                  config.exemplars),
                                  fingerprint_encoder(COST))
     assert program.decomposition_string() == (
         "P(SE D S_prev S Fp) = P(SE) P(D) P(S_prev | SE) P(S | S_prev D) P(Fp | S)")

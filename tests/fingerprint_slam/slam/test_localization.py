@@ -9,15 +9,18 @@ import numpy as np
 import pytest
 
 from bayesprog.errors import DomainError
+from fingerprint_slam.alignment import best_rotation
 from fingerprint_slam.cost import CostModel
 from fingerprint_slam.fingerprint import Feature, Fingerprint
 from fingerprint_slam.localization import (
     Localizer,
     LocalizerConfig,
     LoopConfig,
+    NodeViews,
     UpdateConfig,
     calibrate_sharpness,
     map_with_loops,
+    node_views,
     relocalize,
     truth_nodes,
     update_map,
@@ -180,3 +183,32 @@ def test_no_loop_is_closed_on_a_drive_that_never_returns():
     assert len(nodes) >= 6
     assert all(len({int(p) for p, a in zip(truth, result.assignment, strict=True) if a == n}) == 1
                for n in nodes)
+
+
+def test_a_look_alike_far_away_in_odometry_is_not_a_loop():
+    # the second lap sees the same places, but dead reckoning puts it 30 m away: a twin
+    # ring elsewhere in the building, which only the odometric gate tells apart
+    fps, odo, _ = _ring_drive(1)
+    odo = odo.copy()
+    odo[60:, 0] += 30.0
+    config = (MappingConfig(theta=0.6), LocalizerConfig(sharpness=8.0))
+    assert map_with_loops(fps, odo, COST, *config, LoopConfig()).events == ()
+    assert len(map_with_loops(fps, odo, COST, *config, LoopConfig(gate=None)).events) == 1
+
+
+def test_node_costs_are_the_best_over_the_mean_and_the_exemplars():
+    rng = np.random.default_rng(11)
+    topomap = chain_map(rng, n=4, members=6)
+    observed = noisy_copy(topomap.nodes[1].members[4], rng)
+    for exemplars in (0, 2, 6, 20):
+        views = NodeViews.of(topomap, COST, exemplars)
+        fps, owner = node_views(topomap, exemplars)
+        expected = []
+        for k, node in enumerate(topomap.nodes):
+            picked = [f for f, o in zip(fps, owner, strict=True) if o == k]
+            assert len(picked) == min(exemplars, len(node.members))
+            assert all(any(f is m for m in node.members) for f in picked)
+            expected.append(best_rotation(observed, [node.mean, *picked], COST)[0].min())
+        np.testing.assert_allclose(views.costs(observed, COST), expected, rtol=1e-12)
+    with pytest.raises(DomainError, match="exemplars"):
+        LocalizerConfig(exemplars=-1)

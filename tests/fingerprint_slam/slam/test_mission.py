@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 
@@ -12,11 +13,13 @@ from fingerprint_slam.cli import main
 from fingerprint_slam.io.mapfile import load_map
 from fingerprint_slam.mission import (
     Planner,
+    exploration_targets,
     free_space_grid,
     odometry_readings,
     perturb,
     resample_path,
     revisit_episodes,
+    touching_regions,
 )
 from fingerprint_slam.sensors import Odometry
 from fingerprint_slam.sim.geometry import compile_world
@@ -39,6 +42,22 @@ def test_planned_paths_keep_clear_of_walls_and_step_every_delta_d():
     assert np.all(clearance(geometry, poses[:, :2], height=0.05) > 0.3)
     steps = np.hypot(*np.diff(poses[:, :2], axis=0).T)
     np.testing.assert_allclose(steps, 0.15, atol=0.02)
+
+
+def test_exploration_drives_every_passage_out_and_back_depth_first():
+    world = load_world("office")
+    space = free_space_grid(world, compile_world(world))
+    order = [name for name, _ in exploration_targets(space, "corridor-a-west")]
+    assert order[0] == order[-1] == "corridor-a-west"
+    moves = list(itertools.pairwise(order))
+    adj = touching_regions(space)
+    assert all(b in adj[a] for a, b in moves)  # one passage at a time
+    passages = {frozenset(p) for p in moves}
+    assert passages == {frozenset((a, b)) for a in adj for b in adj[a]}
+    assert all(moves.count((a, b)) == 1 and moves.count((b, a)) == 1
+               for a, b in map(tuple, passages))
+    # the offices whose door is open are entered
+    assert {"office-2", "office-6", "office-8"} <= set(order)
 
 
 def test_odometry_without_noise_reproduces_the_true_poses():
