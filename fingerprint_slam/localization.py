@@ -690,7 +690,7 @@ class LoopConfig:
     resolve: float = 0.9
     confirm: int = 3
     patience: float = 6.0
-    moves: int = 2
+    moves: int = 1
     hops: int = 3
     concentration: float = 0.9
     gate: float | None = 1.5
@@ -961,7 +961,7 @@ class _Slam:
     def push_mapper(self, t: int) -> None:
         """The mapper's turn: ``t`` joins the open place or opens the next one (with the
         readings the segmenter held back while confirming the change)."""
-        opened = self.segmenter.push(self.fps[t])
+        opened = self.segmenter.push(self.fps[t], self.odometry[t, :2])
         if opened:
             cut = len(self.open) - (opened - 1)
             carried = self.open[cut:]

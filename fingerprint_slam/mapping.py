@@ -172,12 +172,14 @@ class MappingConfig:
     the best match of them) or ``"previous"`` (f_{i−1} literally); debounce: how many
     consecutive fingerprints must exceed θ before the node is closed, so that one noisy
     reading does not open a node; min_members: the fewest fingerprints of a node;
-    max_extent: metres of travel after which a node is closed whatever θ says (None: no
-    limit).  The limit is ours, not the thesis's: along a long featureless corridor the
-    fingerprints change too little for θ, and one node of 50 m has a mean fingerprint that
-    shows one end of it only; 3 m keeps every place small enough for its mean (measured on
-    the office: 22 nodes, success 66 % without it; 53 nodes, 95 % with it, on paths of a
-    calibration seed).
+    max_extent: metres from the node's first reading (odometric positions; metres of
+    travel when no positions are given) beyond which a node is closed whatever θ says
+    (None: no limit).  The limit is ours, not the thesis's: along a long featureless
+    corridor the fingerprints change too little for θ, and one node of 50 m has a mean
+    fingerprint that shows one end of it only; 3 m keeps every place small enough for its
+    mean (measured on the office: 22 nodes, success 66 % without it; 53 nodes, 95 % with
+    it, on paths of a calibration seed).  Measured in space, a room the robot enters,
+    crosses to its centre and leaves is one node (in travel, 2 or 3 nodes per office).
 
     Why ``"node"`` by default: two readings 15 cm apart differ mostly by extraction noise
     (median GA* 0.6 on the office exploration, dissimilarity 0.38, 95th percentile 0.69),
@@ -227,6 +229,8 @@ class Segmenter:
         self.pending: list[Fingerprint] = []
         self.previous: Fingerprint | None = None
         self.last = 0.0
+        self.origin: tuple[float, float] | None = None  # where the open node began
+        self.pending_origin: tuple[float, float] | None = None
 
     def dissimilarity(self, fp: Fingerprint) -> float:
         """1 − P(fp | reference) against the reference of the open node (see MappingConfig)."""
@@ -237,47 +241,62 @@ class Segmenter:
         costs, _ = best_rotation(fp, refs, self.cost)
         return float(1.0 - 1.0 / (1.0 + costs.min()))
 
-    def push(self, fp: Fingerprint) -> int:
+    def push(self, fp: Fingerprint, position: Sequence[float] | None = None) -> int:
+        """Push the next reading (and its odometric position (x, y) metres, which lets
+        ``max_extent`` measure the place in space rather than in travel)."""
+        xy = None if position is None else (float(position[0]), float(position[1]))
         if not self.node:
-            self.node, self.previous, self.last = [fp], fp, 0.0
+            self.node, self.previous, self.last, self.origin = [fp], fp, 0.0, xy
             return 1
         self.last = self.dissimilarity(fp)
         self.previous = fp
-        if self.full():
-            self.node, self.pending = [fp], []
+        if self.full(xy):
+            self.node, self.pending, self.origin = [fp], [], xy
             return 1
         if self.last <= self.config.theta:
             self.node += [*self.pending, fp]
             self.pending = []
             return 0
+        if not self.pending:
+            self.pending_origin = xy
         self.pending.append(fp)
         if (len(self.pending) >= self.config.debounce
                 and len(self.node) >= self.config.min_members):
             opened, self.node, self.pending = len(self.pending), self.pending, []
+            self.origin = self.pending_origin
             return opened
         return 0
 
-    def full(self) -> bool:
-        """Whether the open node spans ``max_extent`` metres (at Δd per reading)."""
+    def full(self, position: tuple[float, float] | None = None) -> bool:
+        """Whether the open node spans ``max_extent`` metres: from its first reading to
+        ``position`` when both positions are known, else in travel (Δd per reading)."""
         limit = self.config.max_extent
-        return limit is not None and (len(self.node) + len(self.pending)) * self.config.delta_d \
-            >= limit
+        if limit is None:
+            return False
+        if position is not None and self.origin is not None:
+            return math.dist(position, self.origin) >= limit
+        return (len(self.node) + len(self.pending)) * self.config.delta_d >= limit
 
-    def restart(self, members: Sequence[Fingerprint]) -> None:
-        """Continue as if ``members`` were the open node (after a loop closure)."""
+    def restart(self, members: Sequence[Fingerprint],
+                origin: Sequence[float] | None = None) -> None:
+        """Continue as if ``members`` were the open node, the first of them taken at
+        ``origin`` (x, y metres; after a loop closure)."""
         self.node = list(members)
         self.pending = []
         self.previous = self.node[-1] if self.node else None
+        self.origin = None if origin is None else (float(origin[0]), float(origin[1]))
 
 
 def segment_nodes(
-    fingerprints: Sequence[Fingerprint], cost: CostModel, config: MappingConfig = MappingConfig()
+    fingerprints: Sequence[Fingerprint], cost: CostModel, config: MappingConfig = MappingConfig(),
+    odometry: np.ndarray | None = None,
 ) -> np.ndarray:
-    """The index of the first fingerprint of every node (0 first), by :class:`Segmenter`."""
+    """The index of the first fingerprint of every node (0 first), by :class:`Segmenter`;
+    with ``odometry`` ((T, 3) poses) ``max_extent`` is measured in space."""
     segmenter = Segmenter(cost, config)
     starts = []
     for i, fp in enumerate(fingerprints):
-        opened = segmenter.push(fp)
+        opened = segmenter.push(fp, None if odometry is None else odometry[i, :2])
         if opened:
             starts.append(i - opened + 1)
     return np.array(starts, dtype=np.int64)
@@ -338,7 +357,7 @@ def build_map(
                           f"shape {odometry.shape}")
     if true_poses is not None:
         true_poses = np.asarray(true_poses, dtype=float)
-    starts = segment_nodes(fingerprints, cost, config)
+    starts = segment_nodes(fingerprints, cost, config, odometry)
     stops = np.append(starts[1:], len(fingerprints))
     travelled = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(odometry[:, :2], axis=0).T))])
     topomap = TopologicalMap((), (), name, {"theta": config.theta, "delta_d": config.delta_d})

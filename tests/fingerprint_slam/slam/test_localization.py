@@ -162,8 +162,8 @@ def test_a_loop_is_detected_and_closed_without_duplicates():
     assert len(result.events) == 1
     event = result.events[0]
     # the old nodes gain the belief on the return to place 0 (step 60); the loop is closed
-    # once the old peak has moved along two edges with the robot, in place 2
-    assert 60 <= event.start <= 63 and truth[event.step] == 2 and event.step <= 86
+    # once the old peak has moved along an edge with the robot, in place 1
+    assert 60 <= event.start <= 63 and truth[event.step] == 1 and event.step <= 76
     assert len(result.topomap) == 6
     # every real place is one node and every node one real place
     pairs = set(zip(truth.tolist(), result.assignment.tolist(), strict=True))

@@ -117,3 +117,18 @@ def test_build_map_checks_its_inputs():
     with pytest.raises(DomainError, match=r"\(2, 3\) poses"):
         build_map([fp, fp], np.zeros((3, 3)), COST)
     assert math.isfinite(build_map([fp], np.zeros((1, 3)), COST)[0].nodes[0].pose[0])
+
+
+def test_max_extent_measures_a_place_in_space_when_positions_are_known():
+    # one place seen for 40 readings (6 m of travel): in and out of a 3 m deep room stays
+    # one node, the same readings along a straight 6 m corridor are cut every 3 m
+    rng = np.random.default_rng(5)
+    place = random_fingerprint(rng, 12, 16)
+    fps = [noisy_copy(place, rng, drop=0.05, jitter=0.01) for _ in range(40)]
+    config = MappingConfig(theta=0.95, max_extent=3.0)
+    depth = 0.15 * np.concatenate([np.arange(20), np.arange(20)[::-1]])
+    room = np.column_stack([depth, np.zeros(40), np.zeros(40)])
+    corridor = np.column_stack([0.15 * np.arange(40), np.zeros(40), np.zeros(40)])
+    assert segment_nodes(fps, COST, config, room).tolist() == [0]
+    assert segment_nodes(fps, COST, config, corridor).tolist() == [0, 20]
+    assert segment_nodes(fps, COST, config).tolist() == [0, 20]  # travel without positions
