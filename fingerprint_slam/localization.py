@@ -730,7 +730,9 @@ class SlamResult(NamedTuple):
 
     ``topomap``: the final map; ``assignment`` (T,): the node id each reading ended in;
     ``events``: the closed loops; ``mode`` (T,): 0 mapping, 1 split (mapper off), 2 in a
-    mapped place; ``new_mass`` (T,): the belief of NEW; ``entropy`` (T,) nats.
+    mapped place; ``new_mass`` (T,): the belief of NEW; ``entropy`` (T,) nats;
+    ``snapshots``: (step, map after that step) for the steps asked for (the map as it
+    grows).
     """
 
     topomap: TopologicalMap
@@ -739,6 +741,7 @@ class SlamResult(NamedTuple):
     mode: np.ndarray
     new_mass: np.ndarray
     entropy: np.ndarray
+    snapshots: tuple[tuple[int, TopologicalMap], ...] = ()
 
 
 _MAPPING, _SPLIT, _TRACKING = 0, 1, 2
@@ -1034,6 +1037,7 @@ def map_with_loops(
     labels: Sequence[str | None] | None = None,
     name: str = "map",
     progress=None,
+    snapshots: Sequence[int] = (),
 ) -> SlamResult:
     """Topological SLAM over a drive: automatic mapping (§6.3.1.2) with the POMDP running
     alongside, which closes loops (see :class:`LoopConfig`) and updates revisited nodes.
@@ -1041,7 +1045,8 @@ def map_with_loops(
     ``fingerprints[t]`` was taken at odometric pose ``odometry[t]`` (x, y metres, θ
     radians), sampled every Δd; ``mapping`` is a
     :class:`~fingerprint_slam.mapping.MappingConfig` (default: its defaults); ground truth
-    (``true_poses``, ``labels``) is only carried into the nodes for evaluation.
+    (``true_poses``, ``labels``) is only carried into the nodes for evaluation;
+    ``snapshots`` lists steps after which the map is kept (committed nodes only).
     """
     fingerprints = list(fingerprints)
     odometry = np.asarray(odometry, dtype=float)
@@ -1053,15 +1058,19 @@ def map_with_loops(
                  labels)
     steps = len(fingerprints)
     mode, new_mass, ent = np.zeros(steps, np.int8), np.zeros(steps), np.zeros(steps)
+    keep, kept = {int(k) for k in snapshots}, []
     for t in range(steps):
         distance = float(slam.travelled[t] - slam.travelled[t - 1]) if t else 0.0
         slam.step(t, distance)
         mode[t], new_mass[t] = slam.mode, slam.belief[-1]
         ent[t] = float(entropy(slam.belief))
+        if t in keep:
+            kept.append((t, slam.map))
         if progress is not None:
             progress.update(1)
     slam.open += slam.pending
     if slam.open:
         slam.commit()
     assignment = np.array([slam.owner[t] for t in range(steps)], dtype=np.int64)
-    return SlamResult(slam.map, assignment, tuple(slam.events), mode, new_mass, ent)
+    return SlamResult(slam.map, assignment, tuple(slam.events), mode, new_mass, ent,
+                      tuple(kept))
