@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 __all__ = ["build_parser", "main"]
 
@@ -52,6 +53,7 @@ def _cmd_mission(args: argparse.Namespace) -> int:
 def _cmd_map(args: argparse.Namespace) -> int:
     from fingerprint_slam.mission import map_log
 
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     summary = map_log(args.log, args.out, start=args.start, stop=args.stop, theta=args.theta,
                       seed=args.seed, loops=args.loops, progress=not args.no_progress)
     print(f"wrote {args.out}: {summary['nodes']} nodes, {summary['edges']} edges, "

@@ -337,6 +337,9 @@ class LocalizerConfig:
     it is matched by besides its mean (:func:`node_views`; 0: the mean only, the
     thesis's).  On the office mission (seed 0) 8 exemplars against 0 raised the success
     after convergence from 89.8 % to 97.2 % and the kidnappings recovered from 3/7 to 7/7.
+    max_views bounds the alignments of one step, means included: a large map gets fewer
+    exemplars per node (:meth:`exemplars_for`; a 1,000-node map 4, which keeps a step
+    under 40 ms on two cores).
     """
 
     sharpness: float = 1.0
@@ -347,10 +350,17 @@ class LocalizerConfig:
     reset: float | None = None
     reset_mix: float = 0.5
     exemplars: int = 8
+    max_views: int = 5000
+
+    def exemplars_for(self, nodes: int) -> int:
+        """Exemplars per node on a map of ``nodes`` nodes within ``max_views``."""
+        return min(self.exemplars, max(0, (self.max_views - nodes) // max(nodes, 1)))
 
     def __post_init__(self) -> None:
         if not self.exemplars >= 0:
             raise DomainError(f"LocalizerConfig.exemplars = {self.exemplars!r}: must be >= 0")
+        if not self.max_views >= 1:
+            raise DomainError(f"LocalizerConfig.max_views = {self.max_views!r}: must be >= 1")
         if not self.sharpness > 0:
             raise DomainError(f"LocalizerConfig.sharpness = {self.sharpness!r}: must be > 0")
         if not 0.0 <= self.kidnap < 1.0:
@@ -400,8 +410,8 @@ class Localizer:
         c = self.config
         object.__setattr__(self, "motion", node_motion(self.topomap, c.delta_d, c.kidnap,
                                                        c.min_extent))
-        object.__setattr__(self, "references", NodeViews.of(self.topomap, self.cost,
-                                                            c.exemplars))
+        object.__setattr__(self, "references", NodeViews.of(
+            self.topomap, self.cost, c.exemplars_for(len(self.topomap))))
 
     @property
     def num_states(self) -> int:
@@ -850,7 +860,8 @@ class _Slam:
         """The map's encoded views: exemplars re-encoded when nodes come or go, means at
         every step (tracking updates them)."""
         if self._views is None or self._views_ids != self.map.ids:
-            self._views = NodeViews.of(self.map, self.cost, self.loc.exemplars)
+            self._views = NodeViews.of(self.map, self.cost,
+                                       self.loc.exemplars_for(len(self.map)))
             self._views_ids = self.map.ids
         else:
             self._views = self._views.with_means(self.map, self.cost)
