@@ -3,17 +3,18 @@
 A step is what the robot does with each new reading (acceptance: at most 40 ms on the
 2-core CPU): the fingerprint from a 360° laser scan and a 720 × 60 panorama (corners,
 vertical edges, colour patches), its best-rotation global alignment with uncertainty
-against the mean fingerprints of all 1,000 nodes, and the POMDP belief update over the
-nodes (sparse transition along the map's edges, kidnap mass, entropy).  The map's mean
+against the views of all 1,000 nodes (each node's mean fingerprint and its exemplars: 4
+members per node at this size, ``LocalizerConfig.max_views``), and the POMDP belief update
+over the nodes (sparse transition along the map's edges, kidnap mass, entropy).  The map's mean
 fingerprints are real ones: the readings of a drive through the built-in office world (and
 their turned copies up to 1,000); its edges join consecutive readings plus random
 shortcuts, four neighbours per node on average.
 
 The reference does the same step with Biopython's PairwiseAligner for the matching
 (plain costs: Biopython has no per-feature weights; every rotation of the observation
-against every node, which is the same number of alignments) and a dense numpy belief
-update; its best-rotation costs are checked against our kernel's with the same plain
-costs first.  Medians of repeats; the ratios are the last lines.
+against every view of every node, the best view per node, which is the same number of
+alignments) and a dense numpy belief update; its best-rotation costs are checked against
+our kernel's with the same plain costs first.  Medians of repeats; the ratios are the last lines.
 
     python benchmarks/slam.py [--repeats 7]
 """
@@ -30,7 +31,7 @@ from Bio.Align import substitution_matrices
 from fingerprint_slam import CostModel, place_fingerprint
 from fingerprint_slam.alignment import best_rotation
 from fingerprint_slam.fingerprint import SYMBOLS
-from fingerprint_slam.localization import Localizer, LocalizerConfig, node_motion
+from fingerprint_slam.localization import Localizer, LocalizerConfig, node_motion, node_views
 from fingerprint_slam.mission import (
     Planner,
     free_space_grid,
@@ -119,9 +120,18 @@ def main() -> None:
     matrix = substitution_matrices.Array(alphabet=alphabet, dims=2, data=-plain.matrix())
     aligner = Align.PairwiseAligner(mode="global", substitution_matrix=matrix,
                                     open_gap_score=-0.6, extend_gap_score=-0.6)
-    references = [str(m) for m in topomap.means]
-    ours_plain = best_rotation(observed, topomap.means, plain)[0]
-    peer = biopython_best_rotation(aligner, str(observed), references)
+    exemplars, owner = node_views(topomap, localizer.config.exemplars_for(NODES))
+    views = [*topomap.means, *exemplars]
+    owner = np.concatenate([np.arange(NODES), owner])
+    references = [str(v) for v in views]
+
+    def per_node(costs):
+        best = np.full(NODES, np.inf)
+        np.minimum.at(best, owner, costs)
+        return best
+
+    ours_plain = per_node(best_rotation(observed, views, plain)[0])
+    peer = per_node(biopython_best_rotation(aligner, str(observed), references))
     if not np.allclose(peer, ours_plain, atol=1e-9):
         raise SystemExit("Biopython and our kernel disagree on the best-rotation costs")
     dense = node_motion(topomap, 0.15, 0.01).matrix(0.15)
@@ -134,15 +144,17 @@ def main() -> None:
 
     def reference_step():
         fp = place_fingerprint(scan, image)
-        return numpy_update(biopython_best_rotation(aligner, str(fp), references))
+        return numpy_update(per_node(biopython_best_rotation(aligner, str(fp), references)))
 
-    peer_match_ms = median_ms(lambda: biopython_best_rotation(aligner, str(observed), references),
-                              max(1, args.repeats // 2))
+    peer_match_ms = median_ms(
+        lambda: per_node(biopython_best_rotation(aligner, str(observed), references)),
+        max(1, args.repeats // 2))
     peer_update_ms = median_ms(lambda: numpy_update(ours_plain), args.repeats)
     peer_step_ms = median_ms(reference_step, max(1, args.repeats // 2))
 
-    print(f"map: {NODES} nodes, {len(topomap.edges)} edges; observed fingerprint of "
-          f"{len(observed)} features, mean length {np.mean([len(m) for m in topomap.means]):.1f}")
+    print(f"map: {NODES} nodes, {len(topomap.edges)} edges, {len(views)} views; observed "
+          f"fingerprint of {len(observed)} features, mean length "
+          f"{np.mean([len(m) for m in topomap.means]):.1f}")
     print(f"fingerprint extraction (scan + panorama): {extract_ms:8.2f} ms")
     print(f"matching, ours (numba, uncertainty costs): {match_ms:8.2f} ms")
     print(f"belief update, ours (sparse, JAX):        {update_ms:8.2f} ms")

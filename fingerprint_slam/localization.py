@@ -929,7 +929,7 @@ class _Slam:
         for nid in new_ids:
             votes = [self.tracked[i] for i in committed_after[nid]
                      if self.tracked.get(i) is not None and self.tracked[i] not in new_ids]
-            merged.append((nid, max(set(votes), key=votes.count) if votes else into))
+            merged.append((nid, max(dict.fromkeys(votes), key=votes.count) if votes else into))
         for nid, target in merged:
             mass = self.belief[self.map.index(nid)]
             node = self.map.node(target)

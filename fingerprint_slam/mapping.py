@@ -323,7 +323,8 @@ def node_from_readings(
     label = None
     if labels is not None:
         named = [lab for lab in labels if lab is not None]
-        label = max(set(named), key=named.count) if named else None
+        # ties go to the label seen first (a set would order them by string hash)
+        label = max(dict.fromkeys(named), key=named.count) if named else None
     node = MapNode(node_id, mean, tuple(fps), counts, len(fps), pose, true_pose, label)
     return node, medoid
 

@@ -1004,7 +1004,7 @@ def report_markdown(report: dict) -> str:
         "## Loop closing",
         "",
         f"{r['loop_closures']} revisits in the exploration (ground truth: the robot back "
-        "within 1 m of a place passed more than 8 m of travel earlier, for at least 1 m); "
+        "within 1 m of a place passed more than 8 m of travel earlier, for at least 3 m); "
         f"{r['loop_closures_detected']} detected, {r['loops_closed']} loops closed, "
         f"{r['false_merges']} false merges (closed into a node whose readings lie more than "
         "2 m from the robot).",
