@@ -667,7 +667,7 @@ def _localize(topomap, drive_: Drive, cost, lconf, uconf, member_xy, member_node
         rows["entropy"].append(res.entropy)
         rows["ga_best"].append(int(np.argmin(res.costs)))
         rows["beliefs"].append(belief)
-        updated, node = update_map(topomap, belief, fp, cost, uconf)
+        updated, node = update_map(topomap, belief, fp, cost, uconf, res.costs)
         if node is not None:
             topomap, updates = updated, updates + 1
             localizer = localizer.with_map(topomap)

@@ -86,6 +86,22 @@ def test_update_map_only_when_the_belief_is_confident():
         update_map(topomap, np.ones(2) / 2, fp, COST)
 
 
+def test_update_map_only_when_the_observation_agrees_with_the_belief():
+    topomap = chain_map(np.random.default_rng(1), n=3)
+    fp = noisy_copy(topomap.nodes[1].mean, np.random.default_rng(2))
+    confident, config = np.array([0.01, 0.98, 0.01]), UpdateConfig(confident=0.5)
+    costs = Localizer(topomap, COST).costs(fp)
+    assert int(np.argmin(costs)) == 1
+    assert update_map(topomap, confident, fp, COST, config, costs)[1] == 1
+    # the belief says node 1, the observation matches another node best: no update
+    disagreeing = costs.copy()
+    disagreeing[1] = costs.max() + 1.0
+    same, node = update_map(topomap, confident, fp, COST, config, disagreeing)
+    assert node is None and same is topomap
+    with pytest.raises(DomainError, match="costs must have 3 entries"):
+        update_map(topomap, confident, fp, COST, config, costs[:2])
+
+
 def test_localizer_with_an_updated_map_matches_a_fresh_one():
     topomap = chain_map(np.random.default_rng(3), n=4)
     fp = noisy_copy(topomap.nodes[2].mean, np.random.default_rng(4))
