@@ -174,8 +174,9 @@ def node_views(topomap: TopologicalMap, exemplars: int) -> tuple[list[Fingerprin
     readings it was mapped from (its members), spread evenly along its run; with the state
     index of each.  Matching a place by its best view: a node is a run of up to 3 m of
     readings, and the readings at one end of it match the mean (the medoid's frame) less
-    well than the next node's (on the office's localization drives, seed 0, nearest mean
-    87.5 % right, best of the mean and 8 members 94.5 %)."""
+    well than the next node's (on the office's localization drives, seed 0, the best mean
+    is the right place for 87.5 % of the readings, the best of 5 members per node for
+    93.2 %, the best of all members for 94.5 %)."""
     if exemplars < 0:
         raise DomainError(f"exemplars = {exemplars!r}: must be >= 0")
     views: list[Fingerprint] = []
@@ -233,12 +234,12 @@ def transition_term(motion: NodeMotion) -> Functional:
 
 
 def observation_term(topomap: TopologicalMap, cost: CostModel,
-                     sharpness: float = 1.0, exemplars: int = 0) -> Functional:
+                     sharpness: float = 1.0, exemplars: int = 8) -> Functional:
     """P(Fp | S) of :mod:`programs.pomdp_localization` as a ``bp.Functional``:
     −β log(1 + GA*(fp, s)) by the JAX alignment kernel, GA*(fp, s) the best over the node's
-    mean and ``exemplars`` members (:func:`node_views`; 0: the mean only, the thesis's);
-    encode the fingerprint with :func:`fingerprint_slam.likelihood.fingerprint_encoder` and
-    the same ``cost``."""
+    mean and ``exemplars`` members (:func:`node_views`; the :class:`Localizer`'s default;
+    0: the mean only, the thesis's); encode the fingerprint with
+    :func:`fingerprint_slam.likelihood.fingerprint_encoder` and the same ``cost``."""
     views, owner = node_views(topomap, exemplars)
     n = len(topomap)
     base = alignment_log_likelihood([*topomap.means, *views], cost)
@@ -685,9 +686,11 @@ class LoopConfig:
     mapped place at ``arrive`` per metre, in one whose odometric position agrees with the
     robot's dead-reckoned one: weighted by exp(−d² / 2σ²), σ = ``gate`` + ``drift`` × the
     metres travelled since the node was last seen (``gate`` None: uniformly, a loop may
-    close anywhere, as in paper 001).  The gate is ours: on the office exploration two
-    parallel corridors 19 m apart look alike and the ungated filter merged one into the
-    other, while the dead-reckoning error stays under 2 m over 270 m of travel.
+    close anywhere, as in paper 001).  The same weight multiplies an old node's
+    likelihood (the dead-reckoned position is an observation too) and spreads the kidnap
+    mass κ.  The gate is ours: on the office exploration two parallel corridors 19 m apart
+    look alike and the ungated filter merged one into the other, while the dead-reckoning
+    error stays under 2 m over 270 m of travel.
 
     The belief *splits* when the old nodes gain at least ``split`` of it: the mapper is
     turned off and both hypotheses, NEW and the old nodes, are followed.  The old one wins
