@@ -957,9 +957,12 @@ class _Slam:
                 self.owner[i] = target
             if self.previous == nid:
                 self.previous = target
-        # readings of the open place from before the loop began are a place of their own
-        before = [i for i in self.open if i < start]
-        after = [i for i in (*self.open, *self.pending) if i >= start]
+        # readings from before the loop began (the open place's, and those held while the
+        # belief was split, if the old nodes' mass fell back and rose again) are a place
+        # of their own
+        held = sorted({*self.open, *self.pending})
+        before = [i for i in held if i < start]
+        after = [i for i in held if i >= start]
         if before:
             self.open = before
             self.commit()

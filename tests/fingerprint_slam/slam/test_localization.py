@@ -171,6 +171,23 @@ def _ring_drive(seed: int, per: int = 10, laps: float = 1.6):
     return fps, np.array(odo), np.array(truth)
 
 
+def test_every_reading_ends_in_a_node_when_a_split_falls_back_and_rises_again():
+    # a noisy ring (30 % of the features dropped) on which the old nodes' mass fell back
+    # during a split and rose again: the readings held meanwhile once lost their node
+    rng = np.random.default_rng(7)
+    places = [random_fingerprint(rng, 8, 12) for _ in range(6)]
+    fps, odo = [], []
+    for t in range(150):
+        a = 2 * math.pi * t / 60
+        fps.append(noisy_copy(places[(t // 10) % 6], rng, drop=0.3, jitter=0.05))
+        odo.append((60 * 0.15 / (2 * math.pi) * math.cos(a),
+                    60 * 0.15 / (2 * math.pi) * math.sin(a), a + math.pi / 2))
+    result = map_with_loops(fps, np.array(odo), COST, MappingConfig(theta=0.6),
+                            LocalizerConfig(sharpness=4.0), LoopConfig())
+    assert len(result.assignment) == 150
+    assert set(result.assignment.tolist()) <= set(result.topomap.ids)
+
+
 def test_a_loop_is_detected_and_closed_without_duplicates():
     fps, odo, truth = _ring_drive(1)
     result = map_with_loops(fps, odo, COST, MappingConfig(theta=0.6),
