@@ -1071,7 +1071,7 @@ def map_log(path: str | Path, out: str | Path, *, start: float = 0.0, stop: floa
     Off-line mapping by default, as the paper built its maps; ``loops=True`` runs the
     mapping with loop closing (:func:`~fingerprint_slam.localization.map_with_loops`),
     which on the laser-only fingerprints of Freiburg 079 merged look-alike places (200 m
-    of the log's first half into 8 nodes).  θ defaults to
+    of the log's first half into 16 nodes, 4 loops closed).  θ defaults to
     :data:`~fingerprint_slam.mapping.DEFAULT_THETA_LASER`; β is calibrated on the map
     built off-line from the same readings.  Returns a summary.
     """
