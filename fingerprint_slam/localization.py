@@ -422,10 +422,9 @@ class Localizer:
         """The localizer of an updated map with the same nodes, members and edges in the
         same order (after :func:`update_map`): the transition's edge layout and the encoded
         exemplars are reused, the node extents and the encoded means are rebuilt."""
-        same_members = all(a.members is b.members or a.members == b.members
-                           for a, b in zip(topomap.nodes, self.topomap.nodes, strict=False))
         if (topomap.ids != self.topomap.ids or topomap.edges != self.topomap.edges
-                or not same_members):
+                or any(a.members is not b.members and a.members != b.members
+                       for a, b in zip(topomap.nodes, self.topomap.nodes, strict=True))):
             return Localizer(topomap, self.cost, self.config)
         new = object.__new__(Localizer)
         c = self.config

@@ -111,6 +111,11 @@ def test_localizer_with_an_updated_map_matches_a_fresh_one():
     belief = np.array([0.1, 0.2, 0.3, 0.4])
     np.testing.assert_allclose(fast.step(belief, 0.3, fp).belief,
                                fresh.step(belief, 0.3, fp).belief, rtol=1e-12)
+    # a node with other members: its exemplars are re-encoded, not reused
+    moved = updated.replace_node(replace(updated.nodes[2], members=(fp,) * 3))
+    np.testing.assert_allclose(localizer.with_map(moved).costs(fp),
+                               Localizer(moved, COST, localizer.config).costs(fp), rtol=1e-12)
+    assert localizer.with_map(moved).costs(fp)[2] == 0.0
 
 
 def test_global_localization_converges_on_a_chain():
