@@ -234,12 +234,15 @@ def transition_term(motion: NodeMotion) -> Functional:
 
 
 def observation_term(topomap: TopologicalMap, cost: CostModel,
-                     sharpness: float = 1.0, exemplars: int = 8) -> Functional:
+                     sharpness: float = 1.0, exemplars: int | None = None) -> Functional:
     """P(Fp | S) of :mod:`programs.pomdp_localization` as a ``bp.Functional``:
     −β log(1 + GA*(fp, s)) by the JAX alignment kernel, GA*(fp, s) the best over the node's
-    mean and ``exemplars`` members (:func:`node_views`; the :class:`Localizer`'s default;
-    0: the mean only, the thesis's); encode the fingerprint with
+    mean and ``exemplars`` members (:func:`node_views`; None: as many as a default
+    :class:`Localizer` uses on this map, so that both give the same answer; 0: the mean
+    only, the thesis's); encode the fingerprint with
     :func:`fingerprint_slam.likelihood.fingerprint_encoder` and the same ``cost``."""
+    if exemplars is None:
+        exemplars = LocalizerConfig().exemplars_for(len(topomap))
     views, owner = node_views(topomap, exemplars)
     n = len(topomap)
     base = alignment_log_likelihood([*topomap.means, *views], cost)

@@ -610,7 +610,11 @@ def _start_region(world: World, targets) -> str:
 
 def _calibrate(explore: Drive, cost: CostModel, config: MissionConfig) -> tuple[float, float]:
     """θ on the first ``calibration_length`` metres (its real places from the region labels)
-    and β on the exploration's own off-line map (in-sample: no test path is used)."""
+    and β on the exploration's own off-line map (in-sample: no test path is used).
+
+    β is fitted on the costs against the nodes' means alone: against the exemplars too,
+    every reading would find itself among its node's views at cost 0 and β would run to
+    its bound, while the test paths pass 0–0.3 m beside the mapping readings."""
     mapping = MappingConfig(delta_d=config.delta_d)
     theta = config.theta
     if theta is None:

@@ -13,6 +13,7 @@ filter of ``fingerprint_slam.localization`` must both agree with it.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pomdp_py
@@ -121,6 +122,18 @@ def test_program_question_matches_the_brute_force_update(setting):
         "P(SE D S_prev S Fp) = P(SE) P(D) P(S_prev | SE) P(S | S_prev D) P(Fp | S)")
     answer = program.ask("S", known=["SE", "D", "Fp"])({"SE": belief, "D": 0.4, "Fp": observed})
     np.testing.assert_allclose(answer.probs, expected, rtol=1e-9, atol=1e-12)
+
+
+def test_default_observation_term_answers_as_the_default_localizer(setting):
+    topomap, config, observed, belief = setting
+    config = replace(config, exemplars=LocalizerConfig().exemplars)
+    motion = node_motion(topomap, config.delta_d, config.kidnap, config.min_extent)
+    program = pomdp_localization(topomap.ids, transition_term(motion),
+                                 observation_term(topomap, COST, config.sharpness),
+                                 fingerprint_encoder(COST))
+    answer = program.ask("S", known=["SE", "D", "Fp"])({"SE": belief, "D": 0.4, "Fp": observed})
+    fast = Localizer(topomap, COST, config).step(belief, 0.4, observed)
+    np.testing.assert_allclose(answer.probs, fast.belief, rtol=1e-9, atol=1e-12)
 
 
 @pytest.mark.parametrize("distance", [0.0, 0.15, 0.4, 3.0])
