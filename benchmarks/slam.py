@@ -5,7 +5,9 @@ A step is what the robot does with each new reading (acceptance: at most 40 ms o
 vertical edges, colour patches), its best-rotation global alignment with uncertainty
 against the views of all 1,000 nodes (each node's mean fingerprint and its exemplars: 4
 members per node at this size, ``LocalizerConfig.max_views``), and the POMDP belief update
-over the nodes (sparse transition along the map's edges, kidnap mass, entropy).  The map's mean
+with the mission's motion model (``mission.MOTION``: every node's stay in 4 phases and the
+neighbour it was entered from, so 8 states per edge; sparse transition, kidnap mass,
+entropy of the node belief).  The map's mean
 fingerprints are real ones: the readings of a drive through the built-in office world (and
 their turned copies up to 1,000); its edges join consecutive readings plus random
 shortcuts, four neighbours per node on average.
@@ -13,7 +15,9 @@ shortcuts, four neighbours per node on average.
 The reference does the same step with Biopython's PairwiseAligner for the matching
 (plain costs: Biopython has no per-feature weights; every rotation of the observation
 against every view of every node, the best view per node, which is the same number of
-alignments) and a dense numpy belief update; its best-rotation costs are checked against
+alignments) and a dense numpy belief update over the nodes (the thesis's one state per
+node: a dense matrix over the mission's 16,000 motion states would not fit in memory); its
+best-rotation costs are checked against
 our kernel's with the same plain costs first.  Medians of repeats; the ratios are the last lines.
 
     python benchmarks/slam.py [--repeats 7]
@@ -33,6 +37,7 @@ from fingerprint_slam.alignment import best_rotation
 from fingerprint_slam.fingerprint import SYMBOLS
 from fingerprint_slam.localization import Localizer, LocalizerConfig, node_motion, node_views
 from fingerprint_slam.mission import (
+    MOTION,
     Planner,
     free_space_grid,
     plan_path,
@@ -99,7 +104,7 @@ def main() -> None:
     fingerprints = [place_fingerprint(scan, image) for scan, image in readings]
     topomap = thousand_node_map(fingerprints, rng)
     cost = CostModel.with_uncertainty()
-    localizer = Localizer(topomap, cost, LocalizerConfig(sharpness=8.0))
+    localizer = Localizer(topomap, cost, LocalizerConfig(sharpness=8.0, **MOTION))
     scan, image = readings[READINGS // 3]
     observed = place_fingerprint(scan, image)
     belief = localizer.uniform()
@@ -136,8 +141,10 @@ def main() -> None:
         raise SystemExit("Biopython and our kernel disagree on the best-rotation costs")
     dense = node_motion(topomap, 0.15, 0.01).matrix(0.15)
 
+    node_belief = np.full(NODES, 1.0 / NODES)
+
     def numpy_update(costs):
-        predicted = belief @ dense
+        predicted = node_belief @ dense
         posterior = predicted * (1.0 + costs) ** -8.0
         posterior /= posterior.sum()
         return posterior, -np.sum(posterior * np.log(posterior))
@@ -152,7 +159,8 @@ def main() -> None:
     peer_update_ms = median_ms(lambda: numpy_update(ours_plain), args.repeats)
     peer_step_ms = median_ms(reference_step, max(1, args.repeats // 2))
 
-    print(f"map: {NODES} nodes, {len(topomap.edges)} edges, {len(views)} views; observed "
+    print(f"map: {NODES} nodes, {len(topomap.edges)} edges, {len(views)} views, "
+          f"{localizer.num_states} motion states; observed "
           f"fingerprint of {len(observed)} features, mean length "
           f"{np.mean([len(m) for m in topomap.means]):.1f}")
     print(f"fingerprint extraction (scan + panorama): {extract_ms:8.2f} ms")

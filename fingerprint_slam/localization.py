@@ -20,7 +20,9 @@ with, here,
   the edge was travelled; with probability κ (the *kidnap mass*) it is anywhere
   (uniform).  κ keeps every node possible, which is what lets the belief recover from a
   kidnapping within a few steps instead of after the true node's mass has climbed back
-  from 10⁻³⁰⁰.
+  from 10⁻³⁰⁰.  With ``LocalizerConfig.phases`` and ``directed`` (what the mission uses)
+  a state is a node, the neighbour it was entered from and the phase of the stay: the
+  robot crosses a node before it leaves, and goes on rather than back.
 
 Both terms are those of :mod:`programs.pomdp_localization`, the declarative program;
 :class:`Localizer` evaluates them fast (numba alignment, sparse transition, the engine's
@@ -55,7 +57,7 @@ from fingerprint_slam.alignment import EncodedReferences, best_rotation, encode_
 from fingerprint_slam.cost import CostModel, EncodedFingerprint
 from fingerprint_slam.fingerprint import Feature, Fingerprint, wrap_angle
 from fingerprint_slam.likelihood import alignment_log_likelihood
-from fingerprint_slam.mapping import MappingConfig, Segmenter, node_from_readings
+from fingerprint_slam.mapping import MappingConfig, Segmenter, join_places, node_from_readings
 from fingerprint_slam.stability import correspondence
 from fingerprint_slam.topomap import MapEdge, MapNode, TopologicalMap, relative_pose
 
@@ -90,18 +92,24 @@ __all__ = [
 @jax.tree_util.register_dataclass
 @dataclass(frozen=True)
 class NodeMotion:
-    """The transition term P(S_t | S_{t−1}, D_t) over the nodes of a map (a JAX pytree).
+    """The transition term P(X_t | X_{t−1}, D_t) over the motion states of a map (a pytree).
 
-    ``moves`` holds W(s, s'), the probability of going to neighbour s' when leaving s
-    (rows sum to one; a node without neighbours stays); ``extent`` ℓ_s in metres;
-    ``kidnap`` κ.  With p_s(d) = 1 − exp(−d / ℓ_s):
+    A motion state x is a node (the thesis's POMDP), or with :func:`node_motion`'s
+    ``phases`` and ``directed`` a node, the neighbour the robot entered it from and the
+    phase of its stay.  ``node`` holds each state's node index; ``moves`` W(x, x'), where
+    the robot goes when it leaves x (rows sum to one; a state without a way out stays);
+    ``extent`` ℓ_x in metres; ``arrival`` a(x), where a kidnapped robot lands (1/N per node,
+    shared by its states); ``kidnap`` κ.  States are ordered by node, then by the index of
+    the neighbour entered from, then by phase.  With p_x(d) = 1 − exp(−d / ℓ_x):
 
-        T(s, d, s') = (1 − κ) [(1 − p_s(d)) 1[s' = s] + p_s(d) W(s, s')] + κ / N
+        T(x, d, x') = (1 − κ) [(1 − p_x(d)) 1[x' = x] + p_x(d) W(x, x')] + κ a(x')
     """
 
     moves: SparseTransition
     extent: jax.Array
     kidnap: jax.Array
+    node: jax.Array
+    arrival: jax.Array
 
     @property
     def num_states(self) -> int:
@@ -115,46 +123,93 @@ class NodeMotion:
         return 1.0 - jnp.exp(-jnp.abs(distance) / self.extent)
 
     def predict(self, belief: jax.Array, distance: jax.Array) -> jax.Array:
-        """Σ_s belief[s] T(s, distance, s') for every s' (distance in metres)."""
+        """Σ_x belief[x] T(x, distance, x') for every x' (distance in metres)."""
         leave = self._leave(distance) * belief
         moved = belief - leave + self.moves.predict(leave, 0)
-        return (1.0 - self.kidnap) * moved + self.kidnap * jnp.sum(belief) / belief.shape[0]
+        return (1.0 - self.kidnap) * moved + self.kidnap * jnp.sum(belief) * self.arrival
 
     def pullback(self, values: jax.Array, distance: jax.Array) -> jax.Array:
-        """Σ_{s'} T(s, distance, s') values[s'] for every s."""
+        """Σ_{x'} T(x, distance, x') values[x'] for every x."""
         p = self._leave(distance)
         moved = (1.0 - p) * values + p * self.moves.pullback(values, 0)
-        return (1.0 - self.kidnap) * moved + self.kidnap * jnp.mean(values)
+        return (1.0 - self.kidnap) * moved + self.kidnap * jnp.sum(self.arrival * values)
 
     def matrix(self, distance: float) -> np.ndarray:
-        """T(s, distance, s') as a dense (N, N) array (for checks on small maps)."""
+        """T(x, distance, x') as a dense (S, S) array (for checks on small maps)."""
         n = self.num_states
         return np.stack([np.asarray(self.predict(jnp.eye(n)[s], jnp.asarray(distance)))
                          for s in range(n)])
 
+    def node_belief(self, belief: np.ndarray) -> np.ndarray:
+        """P(node) from a belief over the motion states: (..., S) to (..., N)."""
+        belief = np.asarray(belief, dtype=float)
+        node = np.asarray(self.node)
+        out = np.zeros((*belief.shape[:-1], int(node.max()) + 1))
+        np.add.at(out, (..., node), belief)
+        return out
+
 
 def node_motion(
     topomap: TopologicalMap, delta_d: float = 0.15, kidnap: float = 0.01,
-    min_extent: float = 0.5,
+    min_extent: float = 0.5, phases: int = 1, directed: bool = False, u_turn: float = 0.05,
 ) -> NodeMotion:
-    """The :class:`NodeMotion` of a map: ℓ_s = max(min_extent, members(s) · delta_d) metres,
-    W(s, ·) ∝ the traversal counts of s's edges, kidnap mass κ = ``kidnap``."""
+    """The :class:`NodeMotion` of a map.
+
+    ℓ_s = max(min_extent, members(s) · delta_d) metres; leaving s, the robot goes to a
+    neighbour s' with W(s, s') ∝ the traversal counts of the edge; kidnap mass κ.
+
+    ``phases`` k > 1 splits a node's stay into k phases of ℓ_s / k metres each (an Erlang
+    stay of mean ℓ_s): the robot leaves a node after crossing it rather than with the same
+    chance at every step, which keeps the belief from lagging a place behind in look-alike
+    corridors.  ``directed``: a state also holds the neighbour the robot came from, and it
+    goes on to another neighbour, back only with probability ``u_turn`` (a dead end sends
+    it back).  The defaults are the thesis's POMDP: one state per node.
+    """
     if not 0.0 <= kidnap < 1.0:
         raise DomainError(f"kidnap mass {kidnap!r} must lie in [0, 1)")
     if len(topomap) == 0:
         raise DomainError(f"map {topomap.name!r} has no nodes to localize in")
+    if isinstance(phases, bool) or not isinstance(phases, int) or phases < 1:
+        raise DomainError(f"phases = {phases!r}: must be an integer >= 1")
+    if not 0.0 <= u_turn <= 1.0:
+        raise DomainError(f"u_turn = {u_turn!r}: must lie in [0, 1]")
     n = len(topomap)
-    src, dst, w = [], [], []
+    weight = [dict() for _ in range(n)]
     for e in topomap.edges:
         a, b = topomap.index(e.source), topomap.index(e.target)
-        src += [a, b]
-        dst += [b, a]
-        w += [e.traversals, e.traversals]
+        weight[a][b] = weight[a].get(b, 0) + e.traversals
+        weight[b][a] = weight[b].get(a, 0) + e.traversals
+    # heads: (node, the neighbour it was entered from, −1 for any)
+    heads = [(s, p) for s in range(n)
+             for p in (sorted(weight[s]) if directed and weight[s] else [-1])]
+    first = {}
+    for h, (s, p) in enumerate(heads):
+        first.setdefault(s, {})[p] = h * phases
+    src, dst, w = [], [], []
+    for h, (s, came) in enumerate(heads):
+        x = h * phases
+        src += range(x, x + phases - 1)
+        dst += range(x + 1, x + phases)
+        w += [1.0] * (phases - 1)
+        out = {t: float(c) for t, c in weight[s].items()}
+        if came >= 0 and len(out) > 1:
+            total = sum(c for t, c in out.items() if t != came)
+            out = {t: u_turn if t == came else (1.0 - u_turn) * c / total
+                   for t, c in out.items()}
+        for t, c in out.items():
+            if c > 0:
+                src.append(x + phases - 1)
+                dst.append(first[t][s] if directed else first[t][-1])
+                w.append(c)
+    states = len(heads) * phases
     moves = SparseTransition.from_edges(
-        n, [(np.array(src, np.int64), np.array(dst, np.int64), np.array(w, float))])
+        states, [(np.array(src, np.int64), np.array(dst, np.int64), np.array(w, float))])
+    node = np.repeat([s for s, _ in heads], phases)
+    per_node = np.bincount(node, minlength=n)
     dtype = jnp.result_type(float)
-    return NodeMotion(moves, jnp.asarray(node_extents(topomap, delta_d, min_extent), dtype),
-                      jnp.asarray(kidnap, dtype))
+    extent = node_extents(topomap, delta_d, min_extent)[node] / phases
+    return NodeMotion(moves, jnp.asarray(extent, dtype), jnp.asarray(kidnap, dtype),
+                      jnp.asarray(node), jnp.asarray(1.0 / (n * per_node[node]), dtype))
 
 
 def node_extents(topomap: TopologicalMap, delta_d: float, min_extent: float) -> np.ndarray:
@@ -234,13 +289,16 @@ def transition_term(motion: NodeMotion) -> Functional:
 
 
 def observation_term(topomap: TopologicalMap, cost: CostModel,
-                     sharpness: float = 1.0, exemplars: int | None = None) -> Functional:
+                     sharpness: float = 1.0, exemplars: int | None = None,
+                     states: np.ndarray | jax.Array | None = None) -> Functional:
     """P(Fp | S) of :mod:`programs.pomdp_localization` as a ``bp.Functional``:
     −β log(1 + GA*(fp, s)) by the JAX alignment kernel, GA*(fp, s) the best over the node's
     mean and ``exemplars`` members (:func:`node_views`; None: as many as a default
     :class:`Localizer` uses on this map, so that both give the same answer; 0: the mean
     only, the thesis's); encode the fingerprint with
-    :func:`fingerprint_slam.likelihood.fingerprint_encoder` and the same ``cost``."""
+    :func:`fingerprint_slam.likelihood.fingerprint_encoder` and the same ``cost``.
+    ``states``: the node of every value of S when S ranges over motion states
+    (:attr:`NodeMotion.node`) rather than nodes."""
     if exemplars is None:
         exemplars = LocalizerConfig().exemplars_for(len(topomap))
     views, owner = node_views(topomap, exemplars)
@@ -249,11 +307,12 @@ def observation_term(topomap: TopologicalMap, cost: CostModel,
     owner = jnp.asarray(np.concatenate([np.arange(n), owner]))
     everything = jnp.arange(n + len(views))
     beta = float(sharpness)
+    node_of = jnp.arange(n) if states is None else jnp.asarray(states)
 
     def log_os(encoded, s):
         per_view = base(encoded, everything)
         best = jax.ops.segment_max(per_view, owner, num_segments=n)
-        return beta * best[jnp.asarray(s)]
+        return beta * best[node_of[jnp.asarray(s)]]
 
     return Functional(log_os, name=f"(1 / (1 + GA*))^{beta:g}")
 
@@ -288,24 +347,29 @@ def _identity(params, encoded):
 
 
 def relocalize(posterior: jax.Array, loglik: jax.Array, log_evidence: jax.Array,
-               reset: float, mix: float) -> tuple[jax.Array, jax.Array]:
+               reset: float, mix: float, prior: jax.Array | None = None
+               ) -> tuple[jax.Array, jax.Array]:
     """Sensor resetting: the posterior mixed with the observation alone when lost.
 
-    The robot is lost when the best node explains the observation e^reset times better
-    than the predicted belief does, log max_s OS(o, s) − log P(o | past) > ``reset``
+    The robot is lost when the best state explains the observation e^reset times better
+    than the predicted belief does, log max_x OS(o, x) − log P(o | past) > ``reset``
     (a kidnapping, or a belief gone wrong); the posterior then becomes
-    (1 − mix) · posterior + mix · OS / Σ OS.  Returns (belief, lost).
+    (1 − mix) · posterior + mix · OS · a / Σ OS · a, a = ``prior`` (uniform when None; a
+    :class:`NodeMotion`'s ``arrival``, so that every node weighs the same however many
+    states it has).  Returns (belief, lost).
     """
     top = jnp.max(loglik)
     lost = (top - log_evidence) > reset
     lik = jnp.exp(loglik - top)
+    if prior is not None:
+        lik = lik * prior
     mixed = (1.0 - mix) * posterior + mix * lik / jnp.sum(lik)
     return jnp.where(lost, mixed, posterior), lost
 
 
 def _reset_step(motion, observation, belief, distance, loglik, reset, mix):
     posterior, log_ev, status = filter_step(motion, observation, belief, distance, loglik)
-    posterior, lost = relocalize(posterior, loglik, log_ev, reset, mix)
+    posterior, lost = relocalize(posterior, loglik, log_ev, reset, mix, motion.arrival)
     return posterior, log_ev, status, lost
 
 
@@ -343,7 +407,8 @@ class LocalizerConfig:
     after convergence from 89.8 % to 97.2 % and the kidnappings recovered from 3/7 to 7/7.
     max_views bounds the alignments of one step, means included: a large map gets fewer
     exemplars per node (:meth:`exemplars_for`; a 1,000-node map 4, which keeps a step
-    under 40 ms on two cores).
+    under 40 ms on two cores).  phases, directed, u_turn: the motion states of
+    :func:`node_motion` (1, False: one state per node, the thesis's POMDP).
     """
 
     sharpness: float = 1.0
@@ -355,6 +420,9 @@ class LocalizerConfig:
     reset_mix: float = 0.5
     exemplars: int = 8
     max_views: int = 5000
+    phases: int = 1
+    directed: bool = False
+    u_turn: float = 0.05
 
     def exemplars_for(self, nodes: int) -> int:
         """Exemplars per node on a map of ``nodes`` nodes within ``max_views``."""
@@ -365,6 +433,11 @@ class LocalizerConfig:
             raise DomainError(f"LocalizerConfig.exemplars = {self.exemplars!r}: must be >= 0")
         if not self.max_views >= 1:
             raise DomainError(f"LocalizerConfig.max_views = {self.max_views!r}: must be >= 1")
+        if isinstance(self.phases, bool) or not isinstance(self.phases, int) or self.phases < 1:
+            raise DomainError(f"LocalizerConfig.phases = {self.phases!r}: must be an integer "
+                              ">= 1")
+        if not 0.0 <= self.u_turn <= 1.0:
+            raise DomainError(f"LocalizerConfig.u_turn = {self.u_turn!r}: must lie in [0, 1]")
         if not self.sharpness > 0:
             raise DomainError(f"LocalizerConfig.sharpness = {self.sharpness!r}: must be > 0")
         if not 0.0 <= self.kidnap < 1.0:
@@ -379,30 +452,36 @@ class LocalizerConfig:
 
 class StepResult(NamedTuple):
     """One belief update: the posterior over nodes, its entropy (nats), the most probable
-    node's state index, the best-rotation costs against every node and log P(o | past)."""
+    node's index, the best-rotation costs against every node, log P(o | past) and the
+    posterior over the motion states (the belief itself when a state is a node), which the
+    next step starts from."""
 
     belief: np.ndarray
     entropy: float
     best: int
     costs: np.ndarray
     log_evidence: float
+    state: np.ndarray
 
 
 class RunResult(NamedTuple):
-    """A localization run of T steps: beliefs (T, N), entropies (T,) nats, argmax state
-    indices (T,), best-rotation costs (T, N), log evidence (T,)."""
+    """A localization run of T steps: beliefs over nodes (T, N), their entropies (T,) nats,
+    argmax node indices (T,), best-rotation costs (T, N), log evidence (T,) and the last
+    posterior over the motion states (S,)."""
 
     beliefs: np.ndarray
     entropy: np.ndarray
     best: np.ndarray
     costs: np.ndarray
     log_evidence: np.ndarray
+    state: np.ndarray
 
 
 @dataclass(frozen=True, eq=False)
 class Localizer:
     """POMDP localization on ``topomap`` (see the module doc); beliefs are numpy vectors
-    over the map's nodes in state order, passed in and returned (no hidden state)."""
+    over the motion states (:class:`NodeMotion`; the map's nodes in order by default),
+    passed in and returned (no hidden state); results give them over nodes too."""
 
     topomap: TopologicalMap
     cost: CostModel
@@ -412,14 +491,15 @@ class Localizer:
 
     def __post_init__(self) -> None:
         c = self.config
-        object.__setattr__(self, "motion", node_motion(self.topomap, c.delta_d, c.kidnap,
-                                                       c.min_extent))
+        object.__setattr__(self, "motion", node_motion(
+            self.topomap, c.delta_d, c.kidnap, c.min_extent, c.phases, c.directed, c.u_turn))
         object.__setattr__(self, "references", NodeViews.of(
             self.topomap, self.cost, c.exemplars_for(len(self.topomap))))
 
     @property
     def num_states(self) -> int:
-        return len(self.topomap)
+        """Motion states of the belief (the nodes, unless ``phases`` or ``directed``)."""
+        return self.motion.num_states
 
     def with_map(self, topomap: TopologicalMap) -> Localizer:
         """The localizer of an updated map with the same nodes, members and edges in the
@@ -431,8 +511,8 @@ class Localizer:
             return Localizer(topomap, self.cost, self.config)
         new = object.__new__(Localizer)
         c = self.config
-        extent = jnp.asarray(node_extents(topomap, c.delta_d, c.min_extent),
-                             self.motion.extent.dtype)
+        extent = node_extents(topomap, c.delta_d, c.min_extent)[np.asarray(self.motion.node)]
+        extent = jnp.asarray(extent / c.phases, self.motion.extent.dtype)
         for name, value in (("topomap", topomap), ("cost", self.cost), ("config", c),
                             ("motion", replace(self.motion, extent=extent)),
                             ("references", self.references.with_means(topomap, self.cost))):
@@ -440,8 +520,9 @@ class Localizer:
         return new
 
     def uniform(self) -> np.ndarray:
-        """The belief of global localization: every node equally likely."""
-        return np.full(self.num_states, 1.0 / self.num_states)
+        """The belief of global localization: every node equally likely (over the motion
+        states, each node's share split among its states)."""
+        return np.asarray(self.motion.arrival, dtype=float)
 
     def costs(self, fingerprint: Fingerprint) -> np.ndarray:
         """GA*(o, s) at the best rotation of o and the best view of s (its mean or one of
@@ -457,11 +538,12 @@ class Localizer:
         step without motion, ``fingerprint`` None one without observation."""
         belief = np.asarray(belief, dtype=float)
         if belief.shape != (self.num_states,):
-            raise DomainError(f"belief must have {self.num_states} entries, got {belief.shape}")
-        costs = (np.full(self.num_states, np.nan) if fingerprint is None
-                 else self.costs(fingerprint))
-        loglik = (np.zeros(self.num_states) if fingerprint is None
-                  else observation_log_likelihood(costs, self.config.sharpness))
+            raise DomainError(f"belief must have {self.num_states} entries (the motion "
+                              f"states), got {belief.shape}")
+        n = len(self.topomap)
+        costs = np.full(n, np.nan) if fingerprint is None else self.costs(fingerprint)
+        loglik = (np.zeros(self.num_states) if fingerprint is None else
+                  observation_log_likelihood(costs, self.config.sharpness)[self._node])
         d = jnp.asarray(0.0 if distance is None else float(distance))
         c = self.config
         if c.reset is not None and fingerprint is not None:
@@ -475,9 +557,14 @@ class Localizer:
             raise ZeroEvidenceError(
                 "localization step: the fingerprint has probability zero under the belief",
                 terms=("P(Fp | S)",))
-        posterior = np.asarray(posterior)
-        return StepResult(posterior, float(entropy(posterior)), int(np.argmax(posterior)),
-                          costs, float(log_ev))
+        state = np.asarray(posterior)
+        nodes = self.motion.node_belief(state)
+        return StepResult(nodes, float(entropy(nodes)), int(np.argmax(nodes)), costs,
+                          float(log_ev), state)
+
+    @property
+    def _node(self) -> np.ndarray:
+        return np.asarray(self.motion.node)
 
     def run(self, distances: Sequence[float], fingerprints: Sequence[Fingerprint],
             belief: np.ndarray | None = None) -> RunResult:
@@ -488,26 +575,27 @@ class Localizer:
             raise DomainError(f"run needs one distance per fingerprint, got {len(distances)} "
                               f"and {len(fingerprints)}")
         costs = np.stack([self.costs(fp) for fp in fingerprints])
-        loglik = observation_log_likelihood(costs, self.config.sharpness)
+        loglik = observation_log_likelihood(costs, self.config.sharpness)[:, self._node]
         b0 = self.uniform() if belief is None else np.asarray(belief, dtype=float)
         steps = len(fingerprints)
         distances = jnp.asarray(np.asarray(distances, float))
         c = self.config
         if c.reset is not None:
-            beliefs, log_ev, ent, status, _ = _scan_reset(
+            beliefs, log_ev, _, status, _ = _scan_reset(
                 self.motion, self._observation(), b0, distances, loglik, c.reset, c.reset_mix)
             bad = np.flatnonzero(np.asarray(status) != 0)
             first_bad = bad[0] if bad.size else -1
         else:
-            beliefs, log_ev, ent, _, first_bad, _ = _scan(
+            beliefs, log_ev, _, _, first_bad, _ = _scan(
                 self.motion, self._observation(), b0, distances, np.ones(steps, bool), loglik,
                 np.ones(steps, bool), observe_any=True, keep_beliefs=True)
         if int(first_bad) >= 0:
             raise ZeroEvidenceError(f"localization step {int(first_bad)}: the fingerprint has "
                                     "probability zero under the belief", terms=("P(Fp | S)",))
-        beliefs = np.asarray(beliefs)
-        return RunResult(beliefs, np.asarray(ent), beliefs.argmax(axis=1), costs,
-                         np.asarray(log_ev))
+        states = np.asarray(beliefs)
+        beliefs = self.motion.node_belief(states)
+        return RunResult(beliefs, np.asarray(entropy(beliefs)), beliefs.argmax(axis=1), costs,
+                         np.asarray(log_ev), states[-1])
 
 
 # --------------------------------------------------------------------------- map update
@@ -706,6 +794,12 @@ class LoopConfig:
     the map until NEW wins again.
     NEW wins the same way, or the split lasts ``patience`` metres without the old peak
     moving: an alias, the mapper resumes on the buffered readings.
+
+    At the end, nodes whose readings come within ``join`` metres of each other in the
+    odometric frame, or follow each other, are joined by an edge
+    (:func:`~fingerprint_slam.mapping.join_places`; None: not).  On the office mission
+    (seed 0) a radius of 0.5–1 m joined the dead-end copies of the central crossing to it,
+    1.5 m joined places that are not adjacent and cost 16 steps of localization.
     """
 
     reference_cost: float = 1.5
@@ -721,8 +815,11 @@ class LoopConfig:
     concentration: float = 0.9
     gate: float | None = 1.5
     drift: float = 0.03
+    join: float | None = 0.75
 
     def __post_init__(self) -> None:
+        if self.join is not None and not self.join >= 0:
+            raise DomainError(f"LoopConfig.join = {self.join!r}: must be >= 0 metres or None")
         if not self.reference_cost >= 0:
             raise DomainError("LoopConfig.reference_cost must be >= 0")
         if not 0 < self.split < self.resolve < 1:
@@ -1102,5 +1199,7 @@ def map_with_loops(
     if slam.open:
         slam.commit()
     assignment = np.array([slam.owner[t] for t in range(steps)], dtype=np.int64)
+    if loop.join is not None:
+        slam.map = join_places(slam.map, assignment, odometry, loop.join)
     return SlamResult(slam.map, assignment, tuple(slam.events), mode, new_mass, ent,
                       tuple(kept))

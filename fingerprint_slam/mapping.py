@@ -24,11 +24,13 @@ The fingerprints come from :func:`fingerprint_slam.features.extract.place_finger
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from bayesprog.errors import DomainError
 from fingerprint_slam.alignment import best_rotation, encode_references
@@ -45,6 +47,7 @@ __all__ = [
     "build_map",
     "calibrate_theta",
     "dissimilarities",
+    "join_places",
     "mean_fingerprint",
     "node_from_readings",
     "sample_indices",
@@ -380,6 +383,36 @@ def build_map(
             topomap = topomap.add_edge(MapEdge(last.id, node.id, dx, dy, dtheta, length))
         previous = (node, at)
     return topomap, assignment
+
+
+def join_places(topomap: TopologicalMap, assignment: np.ndarray, odometry: np.ndarray,
+                radius: float = 0.75) -> TopologicalMap:
+    """The map with an edge between every two nodes that the drive shows adjacent and no
+    edge joins yet: two consecutive readings of theirs (a move the mapper did not record),
+    or two readings within ``radius`` metres of each other in the map's odometric frame.
+
+    The second case is one place mapped twice: a crossing entered from another corridor
+    and backed out of is a revisit too short to close a loop, and is left as a dead-end
+    copy of the crossing, which a robot driving through it could never leave towards the
+    rest of the crossing.  ``assignment[t]`` is the node id of reading t, taken at
+    ``odometry[t]`` (x, y metres, ...).  A new edge holds the displacement between the two
+    node poses, its straight length, one traversal.
+    """
+    assignment = np.asarray(assignment, dtype=np.int64)
+    xy = np.asarray(odometry, dtype=float)[:, :2]
+    if xy.shape[0] != assignment.shape[0]:
+        raise DomainError(f"join_places: {len(assignment)} node ids for {len(xy)} readings")
+    if not radius >= 0:
+        raise DomainError(f"join_places: radius {radius!r} must be >= 0 metres")
+    pairs = {(int(a), int(b)) for a, b in itertools.pairwise(assignment)}
+    if radius > 0:
+        pairs |= {(int(assignment[i]), int(assignment[j]))
+                  for i, j in cKDTree(xy).query_pairs(radius)}
+    for a, b in sorted({(min(p), max(p)) for p in pairs if p[0] != p[1]}):
+        if topomap.edge(a, b) is None:
+            dx, dy, dtheta = relative_pose(topomap.node(a).pose, topomap.node(b).pose)
+            topomap = topomap.add_edge(MapEdge(a, b, dx, dy, dtheta, math.hypot(dx, dy)))
+    return topomap
 
 
 # --------------------------------------------------------------------------- calibration

@@ -17,7 +17,8 @@ Driving (the glue between the simulator and the SLAM modules):
 * :func:`exploration_targets` orders the regions depth first from the start with
   backtracking (the exploration strategy of §6.3.1.1: every room whose door is open
   entered at its centre of free space, §5.4; every passage driven, so that the rings of
-  corridors are closed);
+  corridors are closed); :func:`exploration_route` turns it into waypoints, crossing a
+  wide hall again from passage to passage rather than through its centre;
 * :func:`drive` turns true poses into noisy odometry (eq. 2.2–2.3) and sensor readings,
   and those into fingerprints.
 """
@@ -91,12 +92,14 @@ __all__ = [
     "MissionConfig",
     "Planner",
     "drive",
+    "exploration_route",
     "exploration_targets",
     "free_space_grid",
     "localize_log",
     "log_drive",
     "map_log",
     "odometry_readings",
+    "passage_points",
     "perturb",
     "plan_path",
     "region_targets",
@@ -272,22 +275,34 @@ def region_targets(space: FreeSpace) -> dict[str, tuple[float, float]]:
     return out
 
 
+def passage_points(space: FreeSpace) -> dict[frozenset[str], tuple[float, float]]:
+    """The middle of the passage between every two regions that touch through free floor:
+    the mean of the points on the boundary between their 4-neighbour free cells (metres)."""
+    points: dict[frozenset[str], list[np.ndarray]] = {}
+    lab = np.where(space.free, space.label, -1)
+    for a, b, (di, dj) in ((lab[:, :-1], lab[:, 1:], (0, 1)), (lab[:-1, :], lab[1:, :], (1, 0))):
+        ok = (a >= 0) & (b >= 0) & (a != b)
+        rows, cols = np.nonzero(ok)
+        mid = space.xy(rows + di / 2, cols + dj / 2)
+        for i, j, xy in zip(a[ok].tolist(), b[ok].tolist(), mid, strict=True):
+            points.setdefault(frozenset((space.labels[i], space.labels[j])), []).append(xy)
+    return {key: tuple(float(v) for v in np.mean(xy, axis=0)) for key, xy in points.items()}
+
+
 def touching_regions(space: FreeSpace) -> dict[str, set[str]]:
     """Which regions touch through free floor (4-neighbour cells of different regions)."""
     adj: dict[str, set[str]] = {}
-    lab = np.where(space.free, space.label, -1)
-    for a, b in ((lab[:, :-1], lab[:, 1:]), (lab[:-1, :], lab[1:, :])):
-        ok = (a >= 0) & (b >= 0) & (a != b)
-        for i, j in set(zip(a[ok].tolist(), b[ok].tolist(), strict=True)):
-            adj.setdefault(space.labels[i], set()).add(space.labels[j])
-            adj.setdefault(space.labels[j], set()).add(space.labels[i])
+    for a, b in passage_points(space):
+        adj.setdefault(a, set()).add(b)
+        adj.setdefault(b, set()).add(a)
     return adj
 
 
 def exploration_targets(space: FreeSpace, start: str) -> list[tuple[str, tuple[float, float]]]:
     """The regions to drive to, in order, from region ``start``: depth first with
     backtracking (§6.3.1.1), every passage between two touching regions driven once out
-    and once back, nearest neighbour first; each with its centre of free space (metres).
+    and once back, nearest neighbour first (by name among equally near ones: the symmetric
+    world has such ties); each with its centre of free space (metres).
 
     A passage into a region already visited (a corridor that closes a ring) is driven into
     and backed out of: the robot closes the loop and backtracks, as the thesis's
@@ -303,7 +318,7 @@ def exploration_targets(space: FreeSpace, start: str) -> list[tuple[str, tuple[f
     def visit(name: str) -> None:
         here = np.asarray(targets[name])
         nxt = sorted((n for n in adj.get(name, ()) if n in targets),
-                     key=lambda n: float(np.hypot(*(np.asarray(targets[n]) - here))))
+                     key=lambda n: (float(np.hypot(*(np.asarray(targets[n]) - here))), n))
         for n in nxt:
             passage = frozenset((name, n))
             if passage in driven:
@@ -317,6 +332,43 @@ def exploration_targets(space: FreeSpace, start: str) -> list[tuple[str, tuple[f
 
     visit(start)
     return [(name, targets[name]) for name in order]
+
+
+def exploration_route(space: FreeSpace, start: str, regions: int | None = None,
+                      wide: float = 2.0) -> tuple[list[str], list[tuple[float, float]]]:
+    """The exploration drive: the regions of :func:`exploration_targets` from ``start``
+    (up to the first arrival in the ``regions + 1``-th distinct one, None: all) and the
+    waypoints (metres) through them, back to the start at the end.
+
+    A region is driven to its centre of free space, except a wide one (its clearance
+    reaches ``wide`` metres: a hall, not a corridor) crossed again from one neighbour to
+    another: that crossing goes from passage to passage (:func:`passage_points`), the
+    direct way later paths take.  Through its centre only, the office's 10 m wide east hall
+    left a path along its west side 1.5–2.8 m from every mapping reading.
+    """
+    order = exploration_targets(space, start)
+    if regions is not None:
+        distinct = list(dict.fromkeys(name for name, _ in order))
+        if len(distinct) > regions:
+            order = order[: next(k for k, (name, _) in enumerate(order)
+                                 if name == distinct[regions])]
+    names = [name for name, _ in order]
+    clearance = {name: float(space.clearance[space.free & (space.label == k)].max(initial=0.0))
+                 for k, name in enumerate(space.labels)}
+    passages = passage_points(space)
+    waypoints: list[tuple[float, float]] = []
+    for k, (name, centre) in enumerate(order):
+        before, after = names[k - 1] if k else None, names[k + 1] if k + 1 < len(names) else None
+        if (name in names[:k] and after is not None and before != after
+                and clearance[name] >= wide):
+            waypoints += [passages[frozenset((before, name))], passages[frozenset((name, after))]]
+        else:
+            waypoints.append(centre)
+    # the robot comes back to where it started: the exploration ends by closing a loop
+    if names[-1] != names[0]:
+        names.append(names[0])
+        waypoints.append(order[0][1])
+    return names, waypoints
 
 
 # --------------------------------------------------------------------------- odometry
@@ -563,6 +615,13 @@ class MissionConfig:
 #: kept 6/6 recoveries and gave the best success of 3, 5, 8 and none (91.0 % against 90.7 %)
 RESET = 3.0
 
+#: the motion states of the mission's localizer (:func:`~fingerprint_slam.localization.
+#: node_motion`): a node's stay in 4 phases and the neighbour it was entered from.  On the
+#: office mission (seed 0) the thesis's one state per node lagged a place behind in the
+#: look-alike corridors: 18 wrong steps after convergence, against 1 with these (and 0
+#: with the crossing's copies joined, :class:`~fingerprint_slam.localization.LoopConfig`)
+MOTION = {"phases": 4, "directed": True}
+
 #: Table 1 of paper 001 (indoor localization with POMDP)
 PAPER_TABLE_1 = {
     "fingerprints": "1024 samples",
@@ -666,12 +725,12 @@ def _localize(topomap, drive_: Drive, cost, lconf, uconf, member_xy, member_node
         t0 = time.perf_counter()
         res = localizer.step(belief, float(steps[t]) if t else None, fp)
         rows["ms"].append(1e3 * (time.perf_counter() - t0))
-        belief = res.belief
+        belief = res.state
         rows["best"].append(res.best)
         rows["entropy"].append(res.entropy)
         rows["ga_best"].append(int(np.argmin(res.costs)))
-        rows["beliefs"].append(belief)
-        updated, node = update_map(topomap, belief, fp, cost, uconf, res.costs)
+        rows["beliefs"].append(res.belief)
+        updated, node = update_map(topomap, res.belief, fp, cost, uconf, res.costs)
         if node is not None:
             topomap, updates = updated, updates + 1
             localizer = localizer.with_map(topomap)
@@ -773,16 +832,8 @@ def run_mission(config: MissionConfig, out: str | Path, *, progress: bool = True
 
     # 1. exploration and mapping with loop closing
     clock = time.perf_counter()
-    order = exploration_targets(setup.space, _start_region(setup.world, setup.targets))
-    if regions:
-        distinct = list(dict.fromkeys(name for name, _ in order))
-        if len(distinct) > regions:
-            order = order[: next(k for k, (name, _) in enumerate(order)
-                                 if name == distinct[regions])]
-    # the robot comes back to where it started: the exploration ends by closing a loop
-    waypoints = [xy for _, xy in order]
-    if order[-1][0] != order[0][0]:
-        waypoints.append(order[0][1])
+    _, waypoints = exploration_route(setup.space, _start_region(setup.world, setup.targets),
+                                     regions or None)
     poses = resample_path(plan_path(setup.planner, waypoints), config.delta_d)
     with _progress(progress, len(poses), "exploring") as bar:
         explore = drive(setup.world, [poses], setup.sense, place_fingerprint, setup.odometry,
@@ -790,7 +841,7 @@ def run_mission(config: MissionConfig, out: str | Path, *, progress: bool = True
     timings["explore_s"] = time.perf_counter() - clock
     theta, beta = _calibrate(explore, setup.cost, config)
     mapping = MappingConfig(theta=theta, delta_d=config.delta_d)
-    lconf = LocalizerConfig(sharpness=beta, delta_d=config.delta_d, reset=RESET)
+    lconf = LocalizerConfig(sharpness=beta, delta_d=config.delta_d, reset=RESET, **MOTION)
     uconf = UpdateConfig(confident=lconf.confident)
     clock = time.perf_counter()
     with _progress(progress, len(explore), "mapping") as bar:
@@ -965,7 +1016,9 @@ def report_markdown(report: dict) -> str:
         "## Localization",
         "",
         f"{r['paths']} new paths, {r['samples']} fingerprints, {r['distance_m']:.0f} m, global "
-        f"localization from a uniform belief on each; {r['kidnappings']} kidnappings. A step "
+        f"localization from a uniform belief on each; {r['kidnappings']} kidnappings. The "
+        f"belief is over {MOTION['phases']} phases of the stay in each node and the neighbour "
+        "it was entered from (`mission.MOTION`), reported over the nodes. A step "
         "succeeds when the most probable node is the robot's place: a node one of whose "
         "mapping readings lies within 0.75 m of the distance to the nearest mapping reading "
         "(the nearest node, the one across a place boundary, a node mapped twice over the "
@@ -1117,7 +1170,7 @@ def localize_log(path: str | Path, topomap, out: str | Path, *, start: float = 0
     meta = topomap.meta
     delta_d = float(meta.get("delta_d", 0.15))
     lconf = LocalizerConfig(sharpness=float(meta.get("sharpness", 1.0)), delta_d=delta_d,
-                            reset=RESET)
+                            reset=RESET, **MOTION)
     d = log_drive(path, start=start, stop=stop, delta_d=delta_d, seed=seed, progress=progress)
     truth_xy = topomap.true_poses()[:, :2]
     if np.isnan(truth_xy).any():

@@ -15,7 +15,10 @@ estimator SE'(s) ∝ OS(fp, s) Σ_{s_prev} T(s_prev, d, s) SE(s_prev); asked ste
 it is the filter.  The transition and observation terms come from
 :mod:`fingerprint_slam.localization` (:func:`~fingerprint_slam.localization.transition_term`,
 :func:`~fingerprint_slam.localization.observation_term`); swapping the sensor model is
-replacing the last term.
+replacing the last term.  S may range over the map's nodes (the thesis) or over the motion
+states of :class:`~fingerprint_slam.localization.NodeMotion` (a node, the neighbour it was
+entered from, the phase of the stay; the mission's localizer), with ``observation_term(...,
+states=motion.node)``.
 """
 
 from __future__ import annotations
@@ -50,7 +53,7 @@ def pomdp_localization(
     observation_term: bp.Functional,
     encode_fingerprint: Callable[[Any], Any] | None = None,
 ) -> bp.Program:
-    """One slice of the POMDP over the map nodes ``places``; ask P(S | SE D Fp).
+    """One slice of the POMDP over ``places`` (map nodes or motion states); ask P(S | SE D Fp).
 
     ``transition_term`` is a Functional of (s, s_prev, d) giving log T(s_prev, d, s);
     ``observation_term`` a Functional of (encoded fp, s) giving log OS(fp, s);

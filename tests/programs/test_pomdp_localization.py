@@ -13,6 +13,7 @@ filter of ``fingerprint_slam.localization`` must both agree with it.
 from __future__ import annotations
 
 import math
+from collections import Counter
 from dataclasses import replace
 
 import numpy as np
@@ -70,6 +71,46 @@ def oracle_transition(topomap, distance: float, kidnap: float, delta_d: float,
         else:
             T[s, s] = 1.0
     return (1.0 - kidnap) * T + kidnap / n
+
+
+def oracle_directed_transition(topomap, distance: float, kidnap: float, delta_d: float,
+                               min_extent: float, phases: int, u_turn: float):
+    """T[x, x'] over the states (node, node entered from, phase) from node_motion's
+    definition: each phase left with 1 − exp(−d k / ℓ_s) to the next; the last one to a
+    neighbour other than the one entered from in proportion to traversals, back with
+    ``u_turn`` (a dead end: back); mixed with κ a(x'), a = 1 / N shared by a node's states."""
+    n = len(topomap)
+    nbrs, weight = {}, Counter()
+    for e in topomap.edges:
+        a, b = topomap.index(e.source), topomap.index(e.target)
+        weight[a, b] += e.traversals
+        weight[b, a] += e.traversals
+    for s in range(n):
+        nbrs[s] = sorted(t for (a, t) in weight if a == s)
+    states = [(s, p, j) for s in range(n) for p in (nbrs[s] or [-1]) for j in range(phases)]
+    index = {x: k for k, x in enumerate(states)}
+    T = np.zeros((len(states), len(states)))
+    for k, (s, came, j) in enumerate(states):
+        extent = max(min_extent, len(topomap.nodes[s].members) * delta_d) / phases
+        leave = 1.0 - math.exp(-distance / extent)
+        T[k, k] += 1.0 - leave
+        if j < phases - 1:
+            T[k, index[s, came, j + 1]] += leave
+            continue
+        if not nbrs[s]:
+            T[k, k] += leave
+            continue
+        if len(nbrs[s]) > 1:
+            rest = sum(weight[s, t] for t in nbrs[s] if t != came)
+            go = {t: u_turn if t == came else (1 - u_turn) * weight[s, t] / rest
+                  for t in nbrs[s]}
+        else:
+            go = {nbrs[s][0]: 1.0}
+        for t, w in go.items():
+            T[k, index[t, s, 0]] += leave * w
+    per_node = Counter(s for s, _, _ in states)
+    arrival = np.array([1.0 / (n * per_node[s]) for s, _, _ in states])
+    return (1.0 - kidnap) * T + kidnap * arrival, states, arrival
 
 
 class ArrayTransition(pomdp_py.TransitionModel):
@@ -177,3 +218,50 @@ def test_transition_rows_are_distributions_with_the_kidnap_floor(seed, distance,
     assert np.all(T >= kidnap / 4 - 1e-15)
     np.testing.assert_allclose(T, oracle_transition(topomap, distance, kidnap, 0.15, 0.3),
                                rtol=1e-9, atol=1e-15)
+
+
+@pytest.mark.parametrize("loop", [False, True], ids=["chain", "ring"])
+@pytest.mark.parametrize("phases", [1, 3])
+@pytest.mark.parametrize("distance", [0.0, 0.15, 2.0])
+def test_directed_phased_transition_matches_its_definition(loop, phases, distance):
+    topomap = chain_map(np.random.default_rng(2), n=4, members=5, loop=loop)
+    motion = node_motion(topomap, 0.15, 0.03, 0.3, phases=phases, directed=True, u_turn=0.1)
+    expected, states, arrival = oracle_directed_transition(topomap, distance, 0.03, 0.15, 0.3,
+                                                           phases, 0.1)
+    np.testing.assert_array_equal(np.asarray(motion.node), [s for s, _, _ in states])
+    np.testing.assert_allclose(np.asarray(motion.arrival), arrival, rtol=1e-12)
+    np.testing.assert_allclose(motion.matrix(distance), expected, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(motion.node_belief(arrival), np.full(4, 0.25), rtol=1e-12)
+
+
+@pytest.mark.parametrize("distance", [0.15, 0.4, 3.0])
+def test_directed_phased_filter_step_matches_brute_force(setting, distance):
+    topomap, config, observed, _ = setting
+    config = replace(config, phases=2, directed=True, u_turn=0.2)
+    T, states, _ = oracle_directed_transition(topomap, distance, config.kidnap, config.delta_d,
+                                              config.min_extent, 2, 0.2)
+    _, _, os = oracle_update(topomap, config, observed, np.full(5, 0.2), distance)
+    state = np.random.default_rng(4).dirichlet(np.ones(len(states)))
+    post = os[[s for s, _, _ in states]] * (state @ T)
+    post /= post.sum()
+    nodes = np.bincount([s for s, _, _ in states], weights=post)
+    result = Localizer(topomap, COST, config).step(state, distance, observed)
+    np.testing.assert_allclose(result.state, post, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(result.belief, nodes, rtol=1e-9, atol=1e-12)
+    assert result.best == int(np.argmax(nodes))
+    assert result.entropy == pytest.approx(-np.sum(nodes * np.log(nodes)), rel=1e-9)
+
+
+def test_program_over_motion_states_answers_as_the_phased_localizer(setting):
+    topomap, config, observed, _ = setting
+    config = replace(config, phases=2, directed=True, u_turn=0.2)
+    localizer = Localizer(topomap, COST, config)
+    motion = localizer.motion
+    program = pomdp_localization(range(motion.num_states), transition_term(motion),
+                                 observation_term(topomap, COST, config.sharpness,
+                                                  config.exemplars, states=motion.node),
+                                 fingerprint_encoder(COST))
+    state = np.random.default_rng(9).dirichlet(np.ones(motion.num_states))
+    answer = program.ask("S", known=["SE", "D", "Fp"])({"SE": state, "D": 0.4, "Fp": observed})
+    fast = localizer.step(state, 0.4, observed)
+    np.testing.assert_allclose(answer.probs, fast.state, rtol=1e-9, atol=1e-12)

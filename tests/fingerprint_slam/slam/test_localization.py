@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import replace
 
@@ -27,7 +28,7 @@ from fingerprint_slam.localization import (
     update_node,
 )
 from fingerprint_slam.mapping import MappingConfig
-from fingerprint_slam.topomap import MapNode, TopologicalMap
+from fingerprint_slam.topomap import MapEdge, MapNode, TopologicalMap
 from tests.fingerprint_slam.slam.factories import chain_map, noisy_copy, random_fingerprint
 
 COST = CostModel.with_uncertainty()
@@ -139,6 +140,14 @@ def test_a_lost_robot_resets_its_belief_towards_the_observation():
     np.testing.assert_allclose(belief, 0.5 * posterior + 0.5 * lik / lik.sum(), rtol=1e-12)
     same, lost = relocalize(posterior, loglik, log_ev, reset=10.0, mix=0.5)
     assert not bool(lost) and np.array_equal(np.asarray(same), posterior)
+    # a prior over motion states: node 0 has state 0, node 1 the states 1, 2 and 3
+    arrival = np.array([0.5, 1 / 6, 1 / 6, 1 / 6])
+    weighted, _ = relocalize(posterior, loglik, log_ev, 2.0, 0.5, prior=arrival)
+    lik_a = lik * arrival
+    np.testing.assert_allclose(weighted, 0.5 * posterior + 0.5 * lik_a / lik_a.sum(),
+                               rtol=1e-12)
+    flat, _ = relocalize(posterior, loglik, log_ev, 2.0, 0.5, prior=np.full(4, 0.25))
+    np.testing.assert_allclose(flat, belief, rtol=1e-12)
 
 
 def test_sensor_resetting_recovers_from_a_kidnapping_on_a_chain():
@@ -151,6 +160,32 @@ def test_sensor_resetting_recovers_from_a_kidnapping_on_a_chain():
     assert run.best[11] == 0 and run.best[14] == 4  # found two steps after the kidnapping
     plain = Localizer(topomap, COST, replace(config, reset=None)).run([0.15] * len(fps), fps)
     assert plain.best[14] == 0 and plain.best[-1] == 4  # without it, later
+
+
+def test_phases_and_direction_follow_a_robot_down_a_corridor_of_look_alikes():
+    # six 3 m places that all look the same: only the motion model can tell them apart
+    fp = random_fingerprint(np.random.default_rng(1))
+    nodes = [MapNode(k, fp, (fp,) * 20, None, 1, (3.0 * k, 0.0, 0.0)) for k in range(6)]
+    edges = [MapEdge(k, k + 1, 3.0, 0.0, 0.0, 3.0) for k in range(5)]
+    corridor = TopologicalMap(tuple(nodes), tuple(edges), "corridor")
+    x = 0.075 + 0.15 * np.arange(60)  # the first 9 m, from the start of node 0
+    truth = (x // 3.0).astype(int)
+
+    def followed(**motion):
+        localizer = Localizer(corridor, COST, LocalizerConfig(sharpness=4.0, kidnap=1e-4,
+                                                              **motion))
+        state = np.zeros(localizer.num_states)
+        state[0] = 1.0  # node 0, its first phase
+        best = []
+        for t in range(len(x)):
+            step = localizer.step(state, 0.15 if t else None, fp)
+            state, best = step.state, [*best, step.best]
+        return np.mean(np.array(best) == truth)
+
+    # the thesis's one state per node: leaving as likely at every step, and as likely
+    # back as on, the belief never gets past node 1 (measured 62 % of the steps right)
+    assert followed() < 0.7
+    assert followed(phases=4, directed=True) > 0.9  # measured 92 %
 
 
 def test_truth_is_the_node_of_the_nearest_mapping_reading():
@@ -208,6 +243,9 @@ def test_a_loop_is_detected_and_closed_without_duplicates():
     assert len(pairs) == 6
     assert result.topomap.hops(result.assignment[0], result.assignment[55]) == 1  # ring closed
     assert set(result.mode[event.step + 1 :]) == {2}  # following the map after the closure
+    # every move of the drive is an edge of the map (join_places)
+    assert all(a == b or result.topomap.edge(int(a), int(b)) is not None
+               for a, b in itertools.pairwise(result.assignment))
 
 
 def test_no_loop_is_closed_on_a_drive_that_never_returns():

@@ -16,10 +16,12 @@ from fingerprint_slam.mapping import (
     build_map,
     calibrate_theta,
     dissimilarities,
+    join_places,
     mean_fingerprint,
     sample_indices,
     segment_nodes,
 )
+from fingerprint_slam.topomap import MapEdge, MapNode, TopologicalMap
 from tests.fingerprint_slam.slam.factories import noisy_copy, random_fingerprint
 
 COST = CostModel.with_uncertainty()
@@ -132,3 +134,31 @@ def test_max_extent_measures_a_place_in_space_when_positions_are_known():
     assert segment_nodes(fps, COST, config, room).tolist() == [0]
     assert segment_nodes(fps, COST, config, corridor).tolist() == [0, 20]
     assert segment_nodes(fps, COST, config).tolist() == [0, 20]  # travel without positions
+
+
+def test_join_places_links_a_place_mapped_twice_and_unrecorded_moves():
+    rng = np.random.default_rng(3)
+    fp = random_fingerprint(rng)
+    nodes = [MapNode(k, fp, (fp,), None, 1, pose) for k, pose in
+             enumerate([(0.0, 0.0, 0.0), (2.0, 0.0, 0.0), (4.0, 0.0, 0.0), (2.1, 0.2, 1.5),
+                        (9.0, 0.0, 0.0)])]
+    topomap = TopologicalMap(tuple(nodes), (MapEdge(0, 1, 2.0, 0.0, 0.0, 2.0),
+                                            MapEdge(1, 2, 2.0, 0.0, 0.0, 2.0)), "m")
+    # readings: 0 0 1 1 2 2 | node 3 over node 1's place | 2 then 4 (no edge recorded)
+    xy = [(0, 0), (1, 0), (2, 0), (2.3, 0), (4, 0), (4.5, 0), (2.1, 0.2), (2.2, 0.3),
+          (8.5, 0), (9, 0)]
+    owner = np.array([0, 0, 1, 1, 2, 2, 3, 3, 2, 4])
+    odometry = np.column_stack([np.asarray(xy, float), np.zeros(len(xy))])
+    joined = join_places(topomap, owner, odometry, radius=0.75)
+    added = {frozenset((e.source, e.target)) for e in joined.edges} - {
+        frozenset((e.source, e.target)) for e in topomap.edges}
+    # 3 lies on 1 (0.2 m away); 2→3 and 3→2 are moves of the drive; 2→4 too
+    assert added == {frozenset((1, 3)), frozenset((2, 3)), frozenset((2, 4))}
+    edge = joined.edge(1, 3)
+    assert edge.traversals == 1 and edge.length == pytest.approx(math.hypot(0.1, 0.2))
+    assert joined.edge(0, 1) == topomap.edge(0, 1)  # existing edges untouched
+    # a radius of 0 joins only the moves
+    moves = join_places(topomap, owner, odometry, radius=0.0)
+    assert moves.edge(1, 3) is None and moves.edge(2, 4) is not None
+    with pytest.raises(DomainError, match="node ids for"):
+        join_places(topomap, owner[:-1], odometry)

@@ -13,10 +13,14 @@ from fingerprint_slam.cli import main
 from fingerprint_slam.io.mapfile import load_map
 from fingerprint_slam.mission import (
     Planner,
+    exploration_route,
     exploration_targets,
     free_space_grid,
     odometry_readings,
+    passage_points,
     perturb,
+    plan_path,
+    region_targets,
     resample_path,
     revisit_episodes,
     touching_regions,
@@ -58,6 +62,35 @@ def test_exploration_drives_every_passage_out_and_back_depth_first():
                for a, b in map(tuple, passages))
     # the offices whose door is open are entered
     assert {"office-2", "office-6", "office-8"} <= set(order)
+
+
+def test_exploration_crosses_a_wide_hall_again_from_passage_to_passage():
+    world = load_world("office")
+    space = free_space_grid(world, compile_world(world))
+    names, waypoints = exploration_route(space, "corridor-a-west")
+    centres, passages = region_targets(space), passage_points(space)
+    assert names[0] == names[-1] == "corridor-a-west"
+    hall = [k for k, name in enumerate(names) if name == "hall-east"]
+    assert len(hall) == 3
+    # the first arrival goes to the hall's centre, the later crossings through its passages
+    assert waypoints[hall[0]] == centres["hall-east"]
+    assert centres["hall-east"] not in waypoints[hall[0] + 1:]
+    assert set(passages.values()) & set(waypoints[hall[0] + 1:])
+    # a corridor (clearance 1 m) is always driven through its centre
+    for name in ("corridor-a-west", "corridor-a-east", "corridor-d"):
+        assert waypoints.count(centres[name]) == names.count(name)
+    # the direct way across the hall, from corridor-d to corridor-c-east, is mapped
+    planner = Planner(space)
+    drive = plan_path(planner, waypoints)
+    direct = planner.path(centres["corridor-d"], centres["corridor-c-east"])
+    in_hall = direct[direct[:, 0] > 38.0]
+    gaps = [np.hypot(*(drive - p).T).min() for p in in_hall]
+    assert len(in_hall) > 50 and max(gaps) < 1.0
+    # quick sizes: the first 4 regions through their centres, then home
+    names, waypoints = exploration_route(space, "corridor-a-west", 4)
+    assert names == ["corridor-a-west", "office-2", "corridor-a-west", "office-8",
+                     "corridor-a-west", "crossing-centre", "corridor-a-west"]
+    assert waypoints == [centres[name] for name in names]
 
 
 def test_odometry_without_noise_reproduces_the_true_poses():
