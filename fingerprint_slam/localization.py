@@ -57,7 +57,13 @@ from fingerprint_slam.alignment import EncodedReferences, best_rotation, encode_
 from fingerprint_slam.cost import CostModel, EncodedFingerprint
 from fingerprint_slam.fingerprint import Feature, Fingerprint, wrap_angle
 from fingerprint_slam.likelihood import alignment_log_likelihood
-from fingerprint_slam.mapping import MappingConfig, Segmenter, join_places, node_from_readings
+from fingerprint_slam.mapping import (
+    MappingConfig,
+    Segmenter,
+    join_places,
+    node_from_readings,
+    odometric_travel,
+)
 from fingerprint_slam.stability import correspondence
 from fingerprint_slam.topomap import MapEdge, MapNode, TopologicalMap, relative_pose
 
@@ -378,7 +384,7 @@ def _reset_scan(motion, observation, belief, distances, loglik, reset, mix):
         d, ll = x
         posterior, log_ev, status, lost = _reset_step(motion, observation, b, d, ll, reset,
                                                       mix)
-        return posterior, (posterior, log_ev, entropy(posterior), status, lost)
+        return posterior, (posterior, log_ev, status, lost)
 
     _, out = jax.lax.scan(body, belief, (distances, loglik))
     return out
@@ -581,7 +587,7 @@ class Localizer:
         distances = jnp.asarray(np.asarray(distances, float))
         c = self.config
         if c.reset is not None:
-            beliefs, log_ev, _, status, _ = _scan_reset(
+            beliefs, log_ev, status, _ = _scan_reset(
                 self.motion, self._observation(), b0, distances, loglik, c.reset, c.reset_mix)
             bad = np.flatnonzero(np.asarray(status) != 0)
             first_bad = bad[0] if bad.size else -1
@@ -916,8 +922,7 @@ class _Slam:
         self.cost, self.mapping, self.loc, self.loop, self.update = (
             cost, mapping, localizer, loop, update)
         self.fps, self.odometry = fingerprints, odometry
-        self.travelled = np.concatenate(
-            [[0.0], np.cumsum(np.hypot(*np.diff(odometry[:, :2], axis=0).T))])
+        self.travelled = odometric_travel(odometry)
         self.true_poses, self.labels = true_poses, labels
         self.map = TopologicalMap((), (), name, {"theta": mapping.theta,
                                                  "delta_d": mapping.delta_d})

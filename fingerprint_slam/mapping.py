@@ -50,6 +50,7 @@ __all__ = [
     "join_places",
     "mean_fingerprint",
     "node_from_readings",
+    "odometric_travel",
     "sample_indices",
     "segment_nodes",
 ]
@@ -64,6 +65,12 @@ DEFAULT_THETA_LASER = 0.61
 
 
 # --------------------------------------------------------------------------- sampling
+
+
+def odometric_travel(odometry: np.ndarray) -> np.ndarray:
+    """(T,) metres of odometric path from the first pose to each of the (T, ≥ 2) poses."""
+    xy = np.asarray(odometry, dtype=float)[:, :2]
+    return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
 
 
 def sample_indices(
@@ -363,7 +370,7 @@ def build_map(
         true_poses = np.asarray(true_poses, dtype=float)
     starts = segment_nodes(fingerprints, cost, config, odometry)
     stops = np.append(starts[1:], len(fingerprints))
-    travelled = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(odometry[:, :2], axis=0).T))])
+    travelled = odometric_travel(odometry)
     topomap = TopologicalMap((), (), name, {"theta": config.theta, "delta_d": config.delta_d})
     assignment = np.empty(len(fingerprints), dtype=np.int64)
     previous: tuple[MapNode, float] | None = None

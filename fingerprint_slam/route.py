@@ -39,7 +39,7 @@ from bayesprog.errors import DomainError
 from fingerprint_slam.alignment import best_rotation, encode_references
 from fingerprint_slam.cost import CostModel
 from fingerprint_slam.fingerprint import Fingerprint, wrap_angle
-from fingerprint_slam.mapping import MappingConfig, segment_nodes
+from fingerprint_slam.mapping import MappingConfig, odometric_travel, segment_nodes
 from fingerprint_slam.topomap import TopologicalMap
 
 __all__ = [
@@ -115,7 +115,7 @@ def observed_nodes(fingerprints: Sequence[Fingerprint], odometry: np.ndarray, co
     odometry = np.asarray(odometry, dtype=float)
     starts = segment_nodes(fingerprints, cost, mapping or MappingConfig())
     stops = np.append(starts[1:], len(fingerprints))
-    travel = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(odometry[:, :2], axis=0).T))])
+    travel = odometric_travel(odometry)
     out = []
     for a, b in zip(starts, stops, strict=True):
         mid = int((a + b - 1) // 2)
