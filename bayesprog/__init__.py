@@ -33,19 +33,24 @@ from bayesprog.errors import (
     SpecError,
     ZeroEvidenceError,
 )
+from bayesprog.filtering import Resetting
 from bayesprog.forms import (
     AngleMixture,
     Dirac,
     Form,
     Functional,
     Gaussian,
+    LikelihoodVector,
+    PriorBelief,
+    SensorResetting,
     SetOf,
     SubProgram,
     Table,
+    TransitionKernel,
     Uniform,
 )
 from bayesprog.interop import from_pgmpy, read_bif, to_pgmpy
-from bayesprog.observations import LogLikelihoodObservation, TableObservation
+from bayesprog.observations import LogLikelihoodObservation, TableObservation, VectorObservation
 from bayesprog.plotting import plot_angle_mixture
 from bayesprog.pomdp_format import Pomdp, PomdpFormatError, parse_pomdp, read_pomdp
 from bayesprog.question import Question
@@ -68,15 +73,19 @@ __all__ = [
     "FormError",
     "Functional",
     "Gaussian",
+    "LikelihoodVector",
     "LogLikelihoodObservation",
     "Observation",
     "P",
     "Pomdp",
     "PomdpFormatError",
+    "PriorBelief",
     "Program",
     "Question",
     "QuestionError",
     "Real",
+    "Resetting",
+    "SensorResetting",
     "SetOf",
     "SmootherResult",
     "SparseTransition",
@@ -85,8 +94,10 @@ __all__ = [
     "Table",
     "TableObservation",
     "Term",
+    "TransitionKernel",
     "Uniform",
     "Variable",
+    "VectorObservation",
     "ZeroEvidenceError",
     "as_transition",
     "enable_x64",

@@ -13,38 +13,53 @@ Representation.  The belief is carried as a normalised probability vector and ev
 normaliser is accumulated in log space (the "scaled" forward algorithm): the log evidence
 of 10,000 steps is exact to rounding, a log-likelihood of -10⁴ nats from an observation
 program is shifted by its maximum before exponentiation, and no NaN can appear.  A fully
-log-space carry was measured 8× slower at 100,000 states (XLA's float64 exp/log cost
-~3-4 ns per element on this CPU, and a log-space step needs three of them per state),
-which would lose the sparse update to scipy; the only states it would keep that this
+log-space carry needs three transcendental functions per state and step, which costs the
+sparse update its speed on large maps; the only states it would keep that this
 representation rounds to 0 are those below ~1e-308 of the total (float32: ~1e-38).
 
-Pure functions (:func:`filter_step`, :func:`filter_scan`, :func:`smoother_scan`) take the
-transition and observation pytrees and are ``jit``-compiled at the boundary by
-:class:`BayesFilter`, which translates names, validates input and raises
-:class:`~bayesprog.errors.ZeroEvidenceError` after a scan, naming the first impossible step.
+The pure functions (:func:`~bayesprog.filtering.filter_step`, ``filter_scan``,
+``smoother_scan``, in :mod:`bayesprog.filtering`) take the transition and observation
+pytrees and are ``jit``-compiled at the boundary by :class:`BayesFilter`, which translates
+names, validates input and raises :class:`~bayesprog.errors.ZeroEvidenceError` naming the
+first impossible step.  :meth:`BayesFilter.from_slice` compiles a one-slice program (the
+belief, the move, the observation and, optionally, sensor resetting, written with the forms
+of :mod:`bayesprog.forms.slice`) into such a filter.
+
+Length: one class, :class:`BayesFilter`, whose single-step, sequence, batch and smoother
+paths share their input validation and the messages that name a bad step; splitting it
+would scatter those.
 """
+
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from functools import partial
 from typing import Any, NamedTuple
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
-from bayesprog.errors import DomainError, ZeroEvidenceError
-from bayesprog.host_step import host_step_for
-from bayesprog.observations import LogLikelihoodObservation, ObservationModel, TableObservation
-from bayesprog.transitions import (
-    GRAPH_ACTION,
-    DenseTransition,
-    SparseTransition,
-    Transition,
-    as_transition,
+from bayesprog.errors import BayesProgError, DomainError, ZeroEvidenceError
+from bayesprog.filtering import (
+    NOT_FINITE,
+    OK,
+    ZERO,
+    Resetting,
+    condition_on_host,
+    entropy,
+    filter_scan,
+    filter_step,
+    joint_step,
+    scan,
+    scan_batch,
+    smooth,
+    smoother_scan,
 )
+from bayesprog.host_step import host_step_for
+from bayesprog.observations import ObservationModel, TableObservation
+from bayesprog.transitions import GRAPH_ACTION, DenseTransition, SparseTransition, as_transition
 
 __all__ = [
     "BayesFilter",
@@ -56,205 +71,12 @@ __all__ = [
     "smoother_scan",
 ]
 
-# Step status codes carried through a scan.
-_OK, _ZERO, _NOT_FINITE = 0, 1, 2
 # A belief given by the user must sum to one this closely (the pomdp.org files round their
 # start beliefs to 6 decimals).
 _BELIEF_TOLERANCE = 1e-5
-
-
-# --------------------------------------------------------------------------- pure math
-
-
-def entropy(belief: jax.Array) -> jax.Array:
-    """``H(b) = -Σ_s b(s) log b(s)`` in nats (with ``0 log 0 = 0``); over the last axis."""
-    safe = jnp.where(belief > 0, belief, 1)
-    return -jnp.sum(jnp.where(belief > 0, belief * jnp.log(safe), 0), axis=-1)
-
-
-def _condition(prior: jax.Array, lik: jax.Array, log_scale: jax.Array):
-    """``prior · lik`` normalised, ``log Σ prior · lik + log_scale``, and a status code.
-
-    On zero or non-finite evidence the prior is returned unchanged (flagged), so nothing
-    downstream of a failed step becomes NaN.
-    """
-    joint = prior * lik
-    total = jnp.sum(joint)
-    status = jnp.where(jnp.isfinite(total), jnp.where(total > 0, _OK, _ZERO), _NOT_FINITE)
-    good = status == _OK
-    posterior = _divide_or_keep(good, joint, total, prior)
-    log_evidence = jnp.where(good, jnp.log(jnp.where(good, total, 1)) + log_scale, -jnp.inf)
-    return posterior, log_evidence, status
-
-
-def _divide_or_keep(good: jax.Array, v: jax.Array, total: jax.Array, fallback: jax.Array):
-    """``v / total`` where the scalar ``good`` holds, else ``fallback``.
-
-    A ``lax.cond``, not ``jnp.where``: XLA:CPU runs a vector select (or any element-wise
-    use) of a scalar computed from a reduction as a separate, slow kernel — measured 50-90
-    µs against 7 µs at 300 states; under ``vmap`` the cond becomes that select anyway.
-    """
-    return jax.lax.cond(good, lambda: v / total, lambda: fallback)
-
-
-def filter_step(
-    transition: Transition,
-    observation: ObservationModel,
-    belief: jax.Array,
-    action: jax.Array,
-    encoded: Any,
-    *,
-    predict: bool = True,
-    observe: bool = True,
-):
-    """One filter step: ``b'(s') ∝ P(o | s', a) Σ_s P(s' | s, a) b(s)``.
-
-    Returns ``(b', log P(o | belief, a), status)`` with status 0 (fine), 1 (the observation
-    has probability zero) or 2 (the observation model gave a non-finite likelihood).
-    ``predict=False`` skips the transition, ``observe=False`` the observation.
-    """
-    predicted = transition.predict(belief, action) if predict else belief
-    if not observe:
-        return _condition(predicted, jnp.ones_like(predicted), jnp.zeros((), predicted.dtype))
-    lik, log_scale = observation.likelihood(action, encoded)
-    return _condition(predicted, lik, log_scale)
-
-
-def _masked_likelihood(observation, action, encoded, has_obs, observe_any: bool, like):
-    """``(lik, log_scale)`` of the step's observation, or ``(1, 0)`` where it has none."""
-    def none():
-        return jnp.ones_like(like), jnp.zeros((), like.dtype)
-
-    if not observe_any:
-        return none()
-    return jax.lax.cond(has_obs, lambda: observation.likelihood(action, encoded), none)
-
-
-def _masked_predict(transition, belief, action, has_action):
-    """The prediction of the step's action, or the belief itself where it has none."""
-    return jax.lax.cond(has_action, lambda: transition.predict(belief, action), lambda: belief)
-
-
-def filter_scan(
-    transition: Transition,
-    observation: ObservationModel,
-    belief: jax.Array,
-    actions: jax.Array,
-    has_action: jax.Array,
-    encoded: Any,
-    has_obs: jax.Array,
-    *,
-    observe_any: bool = True,
-    keep_beliefs: bool = True,
-):
-    """The filter over a sequence with ``lax.scan``.
-
-    ``actions[t]`` / ``encoded[t]`` are the action and encoded observation of step ``t``;
-    where ``has_action[t]`` (``has_obs[t]``) is false the step has no transition (no
-    observation).  Returns ``(beliefs, log_evidence, entropies, final, first_bad,
-    bad_status)``: ``beliefs[t] = P(S_t | o_{≤t}, a_{≤t})`` after step ``t`` (``None``
-    unless ``keep_beliefs``), ``log_evidence[t] = log P(o_t | o_{<t}, a_{≤t})``, the
-    entropy of each belief in nats, the last belief, and the index and status of the
-    first step whose evidence was zero or non-finite (-1 and 0 when none).
-    """
-
-    def body(carry, x):
-        b, first_bad, bad_status, t = carry
-        a, ha, o, ho = x
-        predicted = _masked_predict(transition, b, a, ha)
-        lik, log_scale = _masked_likelihood(observation, a, o, ho, observe_any, b)
-        posterior, log_ev, status = _condition(predicted, lik, log_scale)
-        new_bad = (first_bad < 0) & (status != _OK)
-        first_bad = jnp.where(new_bad, t, first_bad)
-        bad_status = jnp.where(new_bad, status, bad_status)
-        out = (posterior if keep_beliefs else None, log_ev, entropy(posterior))
-        return (posterior, first_bad, bad_status, t + 1), out
-
-    init = (belief, jnp.asarray(-1, jnp.int32), jnp.asarray(_OK, jnp.int32),
-            jnp.asarray(0, jnp.int32))
-    (final, first_bad, bad_status, _), (beliefs, log_ev, ent) = jax.lax.scan(
-        body, init, (actions, has_action, encoded, has_obs))
-    return beliefs, log_ev, ent, final, first_bad, bad_status
-
-
-def smoother_scan(
-    transition: Transition,
-    observation: ObservationModel,
-    belief: jax.Array,
-    actions: jax.Array,
-    has_action: jax.Array,
-    encoded: Any,
-    has_obs: jax.Array,
-    *,
-    observe_any: bool = True,
-):
-    """Forward-backward: ``P(S_t | o_{1:T}, a_{1:T})`` for ``t = 0..T``.
-
-    Returns ``(smoothed[1..T], smoothed_0, log_evidence, first_bad, bad_status)``, with
-    the same step conventions as :func:`filter_scan`.  The backward message
-    ``β_{t-1}(s) = Σ_{s'} P(s' | s, a_t) P(o_t | s') β_t(s')`` is renormalised at every
-    step (its scale cancels), so it neither underflows nor overflows.
-    """
-    filtered, log_ev, _, _, first_bad, bad_status = filter_scan(
-        transition, observation, belief, actions, has_action, encoded, has_obs,
-        observe_any=observe_any, keep_beliefs=True)
-
-    def body(beta, x):
-        alpha, a, ha, o, ho = x
-        smoothed = _normalise(alpha * beta)
-        lik, _ = _masked_likelihood(observation, a, o, ho, observe_any, alpha)
-        message = lik * beta
-        previous = jax.lax.cond(ha, lambda: transition.pullback(message, a), lambda: message)
-        return _normalise(previous), smoothed
-
-    beta0, smoothed = jax.lax.scan(
-        body, jnp.ones_like(belief), (filtered, actions, has_action, encoded, has_obs),
-        reverse=True)
-    return smoothed, _normalise(belief * beta0), log_ev, first_bad, bad_status
-
-
-def _normalise(v: jax.Array) -> jax.Array:
-    total = jnp.sum(v)
-    return _divide_or_keep(total > 0, v, total, v)
-
-
-@partial(jax.jit, static_argnames=("predict", "observe"))
-def _joint_step(transition, observation, belief, action, encoded, *, predict: bool,
-                observe: bool):
-    """The unnormalised ``P(o | s', a) Σ_s P(s' | s, a) b(s)`` and the likelihood's scale.
-
-    :meth:`BayesFilter.step` normalises this on the host: the scalar checks and the
-    division of :func:`_condition` are five more XLA:CPU kernels, which for one call at
-    300 states cost more than the update itself (sunysb, measured under load: 190 µs of
-    CPU per call with them, 106 µs without).
-    """
-    predicted = transition.predict(belief, action) if predict else belief
-    if not observe:
-        return predicted, jnp.zeros((), predicted.dtype)
-    lik, log_scale = observation.likelihood(action, encoded)
-    return predicted * lik, log_scale
-
-
-def _condition_on_host(joint: np.ndarray, fallback) -> tuple[np.ndarray, int]:
-    """:func:`_condition` in numpy for one step: ``(joint / Σ joint, status)``."""
-    total = joint.sum()
-    if not np.isfinite(total):
-        return np.asarray(fallback), _NOT_FINITE
-    if total <= 0:
-        return np.asarray(fallback), _ZERO
-    return joint / total, _OK
-_scan = jax.jit(filter_scan, static_argnames=("observe_any", "keep_beliefs"))
-
-
-@partial(jax.jit, static_argnames=("observe_any", "keep_beliefs"))
-def _scan_batch(transition, observation, beliefs, actions, has_action, encoded, has_obs, *,
-                observe_any: bool, keep_beliefs: bool):
-    scan = partial(filter_scan, observe_any=observe_any, keep_beliefs=keep_beliefs)
-    return jax.vmap(scan, in_axes=(None, None, 0, 0, 0, 0, 0))(
-        transition, observation, beliefs, actions, has_action, encoded, has_obs)
-
-
-_smooth = jax.jit(smoother_scan, static_argnames=("observe_any",))
+#: the kinds of action a filter takes: an index (or name) of a finite set, or a value
+#: passed to the transition as is (a distance in metres, a tuple of numbers)
+ACTION_SPACES = ("index", "value")
 
 
 # --------------------------------------------------------------------------- results
@@ -297,26 +119,39 @@ class SmootherResult(NamedTuple):
 class BayesFilter:
     """A compiled dynamic Bayesian Program over a finite state variable.
 
-    ``transition`` is a :class:`~bayesprog.transitions.DenseTransition` or
-    :class:`~bayesprog.transitions.SparseTransition`, ``observation`` an observation model
-    (:mod:`bayesprog.observations`), ``prior`` the belief over states at time 0 (uniform
-    when ``None``), ``states`` / ``actions`` the names used in messages and accepted in
-    place of indices.  Beliefs go in and come out as numpy probability vectors.
+    ``transition`` is a :class:`~bayesprog.transitions.DenseTransition`,
+    :class:`~bayesprog.transitions.SparseTransition` or any transition kernel pytree with
+    ``num_states``, ``predict(belief, action)`` and ``pullback(values, action)``;
+    ``observation`` an observation model (:mod:`bayesprog.observations`), ``prior`` the
+    belief over states at time 0 (uniform when ``None``), ``states`` / ``actions`` the names
+    used in messages and accepted in place of indices.  ``action_space`` ``"index"``: an
+    action is an index (or name) of the transition's actions; ``"value"``: it is passed to
+    the kernel as a number or tuple of numbers (a distance in metres, say).  ``reset``:
+    sensor resetting (:class:`~bayesprog.filtering.Resetting`), applied at every step that
+    has an observation.  Beliefs go in and come out as numpy probability vectors.
     """
 
-    transition: Transition
+    transition: Any
     observation: ObservationModel
     prior: np.ndarray | None = None
     states: tuple | None = None
     actions: tuple | None = None
+    reset: Resetting | None = None
+    action_space: str = "index"
+    program: Any = None
 
     def __post_init__(self) -> None:
         n = self.transition.num_states
         if self.observation.num_states != n:
             raise DomainError(f"the observation model has {self.observation.num_states} states, "
                               f"the transition {n}")
+        if self.action_space not in ACTION_SPACES:
+            raise DomainError(f"action_space {self.action_space!r}: choose one of "
+                              f"{', '.join(ACTION_SPACES)}")
+        indexed = self.action_space == "index"
         table = getattr(self.observation, "table", None)
-        if table is not None and table.shape[0] not in (1, self.transition.num_actions):
+        if indexed and table is not None and table.shape[0] not in (
+                1, self.transition.num_actions):
             raise DomainError(f"the observation table has {table.shape[0]} actions, the "
                               f"transition {self.transition.num_actions}")
         prior = (np.full(n, 1.0 / n) if self.prior is None
@@ -324,18 +159,34 @@ class BayesFilter:
         prior.setflags(write=False)
         object.__setattr__(self, "prior", prior)
         states = tuple(range(n)) if self.states is None else tuple(self.states)
-        actions = (tuple(range(self.transition.num_actions)) if self.actions is None
-                   else tuple(self.actions))
         if len(states) != n:
             raise DomainError(f"{len(states)} state names for {n} states")
-        if len(actions) != self.transition.num_actions:
-            raise DomainError(f"{len(actions)} action names for "
-                              f"{self.transition.num_actions} actions")
+        if indexed:
+            actions = (tuple(range(self.transition.num_actions)) if self.actions is None
+                       else tuple(self.actions))
+            if len(actions) != self.transition.num_actions:
+                raise DomainError(f"{len(actions)} action names for "
+                                  f"{self.transition.num_actions} actions")
+        else:
+            actions = ()
+        if self.reset is not None and np.shape(self.reset.arrival) != (n,):
+            raise DomainError(f"the reset distribution has shape {np.shape(self.reset.arrival)}"
+                              f", the filter {n} states")
         object.__setattr__(self, "states", states)
         object.__setattr__(self, "actions", actions)
         object.__setattr__(self, "_action_index", {a: i for i, a in enumerate(actions)})
         # host arrays for a single step from Python (None: the step stays compiled)
-        object.__setattr__(self, "_host", host_step_for(self.transition, self.observation))
+        host = host_step_for(self.transition, self.observation) if indexed else None
+        object.__setattr__(self, "_host", host)
+        # what compiled code sees of the observation model: its encoder runs on the host
+        # only, and a new encoder (a map updated, say) must not trigger a new trace
+        compiled = self.observation
+        if getattr(compiled, "encoder", None) is not None:
+            compiled = dataclasses.replace(compiled, encoder=None)
+        if host is None:
+            # on the device once, not at every call of the compiled step
+            compiled = jax.tree_util.tree_map(jax.numpy.asarray, compiled)
+        object.__setattr__(self, "_compiled", compiled)
 
     # ----------------------------------------------------------------- builders
 
@@ -388,28 +239,10 @@ class BayesFilter:
         ``bp.P(state, form=...)`` (answered by the engine) or ``None`` (uniform);
         ``variables`` lists variables that the terms name by string only.
         """
-        from bayesprog.description import P, Program
-        from bayesprog.forms import Uniform
+        from bayesprog.description import Program
+        from bayesprog.slice import observation_question
 
-        terms = list(observations)
-        if not terms:
-            raise DomainError("a dynamic program needs at least one observation term "
-                              "(use a TableObservation of ones for a pure prediction model)")
-        declared = {state.name: state}
-        for v in (*variables, *(v for t in terms for v in getattr(t, "declared", ()))):
-            declared.setdefault(v.name, v)
-        program = Program(list(declared.values()), [P(state, form=Uniform()), *terms])
-        observed = [n for t in terms for n in t.left]
-        question = program.ask(searched=state, known=observed)
-        n = state.size
-        log_n = float(np.log(n))
-
-        def log_likelihood(thetas, encoded):
-            # P(S) Uniform contributes log 1/|S| to every entry: add it back.
-            return question.log_joint_impl(thetas, encoded) + log_n
-
-        observation = LogLikelihoodObservation(log_likelihood, question.thetas, n,
-                                               question.encode_known)
+        observation = observation_question(state, list(observations), variables)
         if prior is not None and hasattr(prior, "form") and hasattr(prior, "left"):
             prior_program = Program([state], [prior])
             prior = np.asarray(prior_program.ask(searched=state)({}).probs, dtype=float)
@@ -418,42 +251,76 @@ class BayesFilter:
         return cls(as_transition(transition), observation, prior=prior,
                    states=tuple(state.axis_values), actions=actions)
 
+    @classmethod
+    def from_slice(cls, program, *, prior=None) -> BayesFilter:
+        """The filter of a one-slice program ``P(SE) P(A…) P(S_prev | SE) P(S | S_prev A…)
+        Π_k P(O_k | S)`` (see :mod:`bayesprog.forms.slice`).
+
+        The term with a :class:`~bayesprog.forms.PriorBelief` form says which variable is
+        the previous state and which the carried belief; the term with a
+        :class:`~bayesprog.forms.TransitionKernel` form gives the filter's transition (its
+        kernel, sparse or dense as it is) and names the state S and the action variables;
+        with its ``reset_to``, the reset mass's term must be a
+        :class:`~bayesprog.forms.SensorResetting`, whose rule the filter applies at every
+        step.  The observation terms P(O_k | S): a single
+        :class:`~bayesprog.forms.LikelihoodVector` becomes a
+        :class:`~bayesprog.observations.VectorObservation` (the observation's score vector
+        is computed when it is encoded, outside the compiled update); any other forms are
+        compiled into the question P(S | O…) as by :meth:`from_program`.  A step's action
+        is the Known value of the action variable (a tuple for several; an index or name
+        when it is a Discrete variable) and its observation the value of O (a dict of them
+        for several observation variables).  ``prior``: the belief at time 0 (uniform when
+        None).  The filter answers step by step what ``program.ask(S, known=[SE, A…, O…])``
+        answers (with the reset mass the rule chose, where there is one).
+        """
+        from bayesprog.slice import compile_slice
+
+        parts = compile_slice(program)
+        return cls(parts.transition, parts.observation, prior=prior, states=parts.states,
+                   actions=parts.actions, reset=parts.reset, action_space=parts.action_space,
+                   program=program)
+
     # ----------------------------------------------------------------- one step
 
     @property
     def num_states(self) -> int:
         return self.transition.num_states
 
-    def step(self, belief, action=None, observation=None) -> np.ndarray:
+    def step(self, belief, action=None, observation=None, *, encoded: bool = False,
+             index: int | None = None) -> np.ndarray:
         """``P(S' | o, a, b) ∝ P(o | S', a) Σ_s P(S' | s, a) b(s)`` as a numpy vector.
 
-        ``action`` / ``observation`` are indices or names; ``action=None`` is an
-        observation-only step (no move), ``observation=None`` a prediction-only step.
-        Raises :class:`ZeroEvidenceError` when the observation is impossible.
+        ``action`` / ``observation`` are indices or names (values, for a ``"value"``
+        action space); ``action=None`` is an observation-only step (no move),
+        ``observation=None`` a prediction-only step; ``encoded``: the observation is given
+        already encoded (what ``observation.encode`` returns); ``index``: the step's
+        number, for error messages.  Raises :class:`ZeroEvidenceError` when the
+        observation is impossible.
 
-        With table observations the step runs on the host (:mod:`bayesprog.host_step`): a
-        jitted call would cost XLA:CPU's dispatch, tens of µs, more than a small update.
-        With an engine program's observation term it is the compiled step; a sequence is
-        cheaper per step through :meth:`run` either way.
+        With table or vector observations and a dense or sparse transition the step runs on
+        the host (:mod:`bayesprog.host_step`): a jitted call would cost XLA:CPU's dispatch,
+        tens of µs, more than a small update.  Otherwise it is the compiled step; a
+        sequence is cheaper per step through :meth:`run` either way.
         """
         b = self._check_belief(belief, "belief", self.num_states)
-        a = self._action(action) if action is not None else 0
+        where = "this step" if index is None else f"step {index}"
+        a = self._checked_action(action, where)
         if action is None and observation is not None:
             self._require_action_free_observation()
-        encoded = self.observation.encode(observation) if observation is not None else None
+        enc = None if observation is None else self._encoded(observation, encoded, where)
         if self._host is not None:
             joint, total = self._host.joint(
-                np.asarray(b, dtype=np.float64), a if action is not None else None,
-                None if encoded is None else int(encoded))
-            status = _OK if np.isfinite(total) and total > 0 else (
-                _ZERO if np.isfinite(total) else _NOT_FINITE)
-            posterior = np.divide(joint, total, out=joint) if status == _OK else np.asarray(b)
+                np.asarray(b, dtype=np.float64), a if action is not None else None, enc,
+                self.reset)
+            status = OK if np.isfinite(total) and total > 0 else (
+                ZERO if np.isfinite(total) else NOT_FINITE)
+            posterior = np.divide(joint, total, out=joint) if status == OK else np.asarray(b)
         else:
-            joint, _ = _joint_step(self.transition, self.observation, b, np.int32(a), encoded,
-                                   predict=action is not None, observe=observation is not None)
-            posterior, status = _condition_on_host(np.asarray(joint), b)
-        if status != _OK:
-            self._raise_bad_step(status, None, 0, action, observation)
+            joint, _ = joint_step(self.transition, self._compiled, b, a, enc, self.reset,
+                                  predict=action is not None, observe=observation is not None)
+            posterior, status = condition_on_host(np.asarray(joint), b)
+        if status != OK:
+            self._raise_bad_step(status, where, action, observation, encoded)
         return posterior
 
     def predict(self, belief, action) -> np.ndarray:
@@ -468,13 +335,15 @@ class BayesFilter:
 
     def run(self, actions, observations=None, *, belief=None,
             keep_beliefs: bool = True, progress: bool = False,
-            chunk: int = 1000) -> FilterResult:
+            chunk: int = 1000, encoded: bool = False) -> FilterResult:
         """The filter over ``T`` steps (``actions[t]`` then ``observations[t]``).
 
         ``None`` entries (or ``observations=None``) mark steps without action or
-        observation.  Raises :class:`ZeroEvidenceError` naming the first impossible step.
-        With ``progress``, a long sequence runs as compiled scans of ``chunk`` steps, the
-        belief carried from one to the next, under a progress bar (the same answers).
+        observation; ``encoded``: the observations are given already encoded.  Raises
+        :class:`ZeroEvidenceError` (or :class:`~bayesprog.errors.DomainError` for a bad
+        action or observation) naming the first bad step.  With ``progress``, a long
+        sequence runs as compiled scans of ``chunk`` steps, the belief carried from one to
+        the next, under a progress bar (the same answers).
         """
         b = self.prior if belief is None else self._check_belief(belief, "belief",
                                                                   self.num_states)
@@ -483,7 +352,7 @@ class BayesFilter:
         if chunk < 1:
             raise DomainError(f"chunk must be a positive number of steps, got {chunk}")
         if not progress or len(actions) <= chunk or len(observations) != len(actions):
-            return self._run(actions, observations, b, keep_beliefs, offset=0)
+            return self._run(actions, observations, b, keep_beliefs, 0, encoded)
         from tqdm.auto import tqdm
 
         parts = []
@@ -491,7 +360,7 @@ class BayesFilter:
             for start in range(0, len(actions), chunk):
                 stop = start + chunk
                 part = self._run(actions[start:stop], observations[start:stop], b,
-                                 keep_beliefs, offset=start)
+                                 keep_beliefs, start, encoded)
                 b = part.final
                 parts.append(part)
                 bar.update(len(part.log_evidence))
@@ -499,16 +368,17 @@ class BayesFilter:
         return FilterResult(beliefs, np.concatenate([p.log_evidence for p in parts]),
                             np.concatenate([p.entropy for p in parts]), parts[-1].final)
 
-    def _run(self, actions, observations, b, keep_beliefs: bool, offset: int) -> FilterResult:
+    def _run(self, actions, observations, b, keep_beliefs: bool, offset: int,
+             encoded: bool) -> FilterResult:
         """:meth:`run` of one compiled scan; errors name steps counted from ``offset``."""
-        seq = self._encode_sequence(actions, observations)
-        beliefs, log_ev, ent, final, first_bad, status = _scan(
-            self.transition, self.observation, b, *seq.arrays,
-            observe_any=seq.observe_any, keep_beliefs=keep_beliefs)
+        seq = self._encode_sequence(actions, observations, encoded, offset)
+        beliefs, log_ev, ent, final, first_bad, status = scan(
+            self.transition, self._compiled, b, *seq.arrays,
+            observe_any=seq.observe_any, keep_beliefs=keep_beliefs, reset=self.reset)
         if int(first_bad) >= 0:
             t = int(first_bad)
-            self._raise_bad_step(int(status), None, offset + t, seq.actions[t],
-                                 seq.observations[t])
+            self._raise_bad_step(int(status), f"step {offset + t}", seq.actions[t],
+                                 seq.observations[t], encoded)
         T = len(seq.actions)
         if beliefs is not None:
             beliefs = np.asarray(beliefs)[:T]
@@ -531,7 +401,12 @@ class BayesFilter:
         if len(observations) != len(actions):
             raise DomainError(f"{len(actions)} action sequences but {len(observations)} "
                               "observation sequences")
-        seqs = [self._encode_sequence(a, o) for a, o in zip(actions, observations, strict=True)]
+        seqs = []
+        for i, (a, o) in enumerate(zip(actions, observations, strict=True)):
+            try:
+                seqs.append(self._encode_sequence(a, o, False, 0))
+            except DomainError as exc:
+                raise DomainError(f"sequence {i}, {exc}") from exc
         lengths = {len(s.actions) for s in seqs}
         if len(lengths) != 1:
             raise DomainError(f"run_batch needs sequences of one length, got {sorted(lengths)}")
@@ -551,16 +426,16 @@ class BayesFilter:
             b = np.stack([self._check_belief(x, f"beliefs[{i}]", n) for i, x in enumerate(beliefs)])
             if len(b) != len(seqs):
                 raise DomainError(f"{len(b)} initial beliefs for {len(seqs)} sequences")
-        out_beliefs, log_ev, ent, final, first_bad, status = _scan_batch(
-            self.transition, self.observation, b, *stacked,
+        out_beliefs, log_ev, ent, final, first_bad, status = scan_batch(
+            self.transition, self._compiled, b, *stacked, self.reset,
             observe_any=observe_any, keep_beliefs=keep_beliefs)
         first_bad, status = np.asarray(first_bad), np.asarray(status)
         failed = np.flatnonzero(first_bad >= 0)
         if failed.size:
             i = int(failed[0])
             t = int(first_bad[i])
-            self._raise_bad_step(int(status[i]), i, t, seqs[i].actions[t],
-                                 seqs[i].observations[t])
+            self._raise_bad_step(int(status[i]), f"sequence {i}, step {t}",
+                                 seqs[i].actions[t], seqs[i].observations[t], False)
         T = len(seqs[0].actions)
         if out_beliefs is not None:
             out_beliefs = np.asarray(out_beliefs)[:, :T]
@@ -568,23 +443,41 @@ class BayesFilter:
         return FilterResult(out_beliefs, np.asarray(log_ev)[:, :T], np.asarray(ent)[:, :T],
                             np.asarray(final))
 
-    def smooth(self, actions, observations=None, *, belief=None) -> SmootherResult:
-        """Forward-backward smoothing of a recorded sequence (same conventions as :meth:`run`)."""
+    def smooth(self, actions, observations=None, *, belief=None,
+               encoded: bool = False) -> SmootherResult:
+        """Forward-backward smoothing of a recorded sequence (same conventions as :meth:`run`).
+
+        Not defined with sensor resetting, whose transition depends on each step's
+        evidence (a :class:`~bayesprog.errors.DomainError` says so)."""
+        if self.reset is not None:
+            raise DomainError("smoothing is not defined with sensor resetting: the reset mass "
+                              "of a step depends on its evidence; smooth a filter without it")
         b = self.prior if belief is None else self._check_belief(belief, "belief",
                                                                   self.num_states)
-        seq = self._encode_sequence(actions, observations)
-        smoothed, initial, log_ev, first_bad, status = _smooth(
-            self.transition, self.observation, b, *seq.arrays, observe_any=seq.observe_any)
+        seq = self._encode_sequence(actions, observations, encoded, 0)
+        smoothed, initial, log_ev, first_bad, status = smooth(
+            self.transition, self._compiled, b, *seq.arrays, observe_any=seq.observe_any)
         if int(first_bad) >= 0:
             t = int(first_bad)
-            self._raise_bad_step(int(status), None, t, seq.actions[t], seq.observations[t])
+            self._raise_bad_step(int(status), f"step {t}", seq.actions[t],
+                                 seq.observations[t], encoded)
         T = len(seq.actions)
         return SmootherResult(np.asarray(smoothed)[:T], np.asarray(initial),
                               float(np.sum(np.asarray(log_ev)[:T])))
 
     # ----------------------------------------------------------------- helpers
 
-    def _action(self, action) -> int:
+    def _action(self, action):
+        """The action as the transition takes it: an index, or a float array of values."""
+        if self.action_space == "value":
+            try:
+                value = np.asarray(action, dtype=float)
+            except (TypeError, ValueError):
+                raise DomainError(f"action {action!r} is not a number or tuple of numbers"
+                                  ) from None
+            if isinstance(action, (bool, np.bool_)) or not np.all(np.isfinite(value)):
+                raise DomainError(f"action {action!r} must be finite numbers")
+            return value
         if isinstance(action, (int, np.integer)) and not isinstance(action, bool):
             if not 0 <= action < self.transition.num_actions:
                 raise DomainError(f"action index {action} is out of range (there are "
@@ -595,6 +488,25 @@ class BayesFilter:
             shown = ", ".join(map(repr, self.actions[:8]))
             raise DomainError(f"unknown action {action!r} (known: {shown})")
         return index
+
+    def _checked_action(self, action, where: str):
+        """:meth:`_action` with the step named in the error; a placeholder for None."""
+        if action is None:
+            return np.float64(0.0) if self.action_space == "value" else np.int32(0)
+        try:
+            a = self._action(action)
+        except DomainError as exc:
+            raise DomainError(f"{where}: {exc}") from None
+        return a if self.action_space == "value" else np.int32(a)
+
+    def _encoded(self, observation, encoded: bool, where: str):
+        """The observation encoded for the compiled step, the step named in any error."""
+        try:
+            if encoded:
+                return jax.tree_util.tree_map(np.asarray, observation)
+            return self.observation.encode(observation)
+        except BayesProgError as exc:
+            raise DomainError(f"{where}: {exc}") from None
 
     def _require_action_free_observation(self) -> None:
         table = getattr(self.observation, "table", None)
@@ -616,11 +528,11 @@ class BayesFilter:
         if abs(total - 1.0) > _BELIEF_TOLERANCE:
             raise DomainError(f"{name} sums to {total:.9g}, expected 1 (tolerance "
                               f"{_BELIEF_TOLERANCE:g})")
-        if isinstance(belief, jax.Array) and belief.dtype == jnp.result_type(float):
+        if isinstance(belief, jax.Array) and belief.dtype == np.result_type(float):
             return belief
         return b
 
-    def _encode_sequence(self, actions, observations) -> _Sequence:
+    def _encode_sequence(self, actions, observations, encoded: bool, offset: int) -> _Sequence:
         actions = list(actions)
         steps = len(actions)
         observations = [None] * steps if observations is None else list(observations)
@@ -629,17 +541,22 @@ class BayesFilter:
                               "one of each per step (None where there is none)")
         if steps == 0:
             raise DomainError("a sequence needs at least one step")
-        index = np.array([0 if a is None else self._action(a) for a in actions], np.int32)
+        index = [self._checked_action(a, f"step {offset + t}") for t, a in enumerate(actions)]
+        index = np.stack(index) if self.action_space == "value" else np.asarray(index, np.int32)
         has_action = np.array([a is not None for a in actions])
         has_obs = np.array([o is not None for o in observations])
         if np.any(has_obs & ~has_action):
             self._require_action_free_observation()
-        encoded = [self.observation.encode(o) if o is not None else None for o in observations]
+        encoded = [None if o is None else self._encoded(o, encoded, f"step {offset + t}")
+                   for t, o in enumerate(observations)]
         observe_any = bool(has_obs.any())
         if observe_any:
             filler = encoded[int(np.argmax(has_obs))]
             encoded = [filler if e is None else e for e in encoded]
-            stacked = jax.tree_util.tree_map(lambda *x: np.stack(x), *encoded)
+            try:
+                stacked = jax.tree_util.tree_map(lambda *x: np.stack(x), *encoded)
+            except ValueError as exc:
+                raise DomainError(f"the encoded observations differ in shape ({exc})") from None
         else:
             stacked = np.zeros(steps, np.int32)
         # Pad with steps that do nothing (no move, no observation) to a bucketed length, so
@@ -654,11 +571,20 @@ class BayesFilter:
                   np.concatenate([has_obs, np.zeros(pad, bool)]))
         return _Sequence(arrays, observe_any, actions, observations)
 
-    def _raise_bad_step(self, status: int, sequence: int | None, t: int, action, observation):
-        where = f"step {t}" if sequence is None else f"sequence {sequence}, step {t}"
-        a = "none" if action is None else repr(self.actions[self._action(action)])
-        o = "none" if observation is None else self.observation.describe(observation)
-        if status == _NOT_FINITE:
+    def _raise_bad_step(self, status: int, where: str, action, observation, encoded: bool):
+        if action is None:
+            a = "none"
+        elif self.action_space == "value":
+            a = repr(action)
+        else:
+            a = repr(self.actions[self._action(action)])
+        if observation is None:
+            o = "none"
+        elif encoded:
+            o = "given encoded"
+        else:
+            o = self.observation.describe(observation)
+        if status == NOT_FINITE:
             raise DomainError(f"{where} (action {a}, observation {o}): the observation model "
                               "gave a non-finite likelihood")
         raise ZeroEvidenceError(

@@ -26,7 +26,12 @@ import numpy as np
 
 from bayesprog.errors import DataError, DomainError
 
-__all__ = ["LogLikelihoodObservation", "ObservationModel", "TableObservation"]
+__all__ = [
+    "LogLikelihoodObservation",
+    "ObservationModel",
+    "TableObservation",
+    "VectorObservation",
+]
 
 
 @jax.tree_util.register_dataclass
@@ -127,4 +132,70 @@ class LogLikelihoodObservation:
         return text if len(text) <= 80 else text[:77] + "..."
 
 
-ObservationModel = TableObservation | LogLikelihoodObservation
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class VectorObservation:
+    """``log P(o | s') + c = scale · v_o[index[s']]``: the observation arrives as a vector.
+
+    The encoded observation v_o is a vector of log-likelihood scores computed when the
+    observation is encoded, outside any compiled code (for instance the match of a reading
+    against every place of a map, by a host kernel); ``index`` (S,) maps each state to its
+    entry of v_o (several states may share one: the motion states of one place), ``scale``
+    multiplies the scores (a likelihood's sharpness).  ``encoder`` turns a user value into
+    v_o (default: the value is v_o already).
+    """
+
+    index: jax.Array
+    scale: jax.Array
+    encoder: Callable | None = field(default=None, metadata={"static": True})
+    entries: int = field(default=0, metadata={"static": True})
+
+    @classmethod
+    def over(cls, num_states: int, index=None, scale: float = 1.0,
+             encoder: Callable | None = None) -> VectorObservation:
+        """The model over ``num_states`` states (``index`` None: one entry per state)."""
+        idx = np.arange(num_states) if index is None else np.asarray(index)
+        if idx.shape != (num_states,) or not np.issubdtype(idx.dtype, np.integer) or (
+                idx.size and idx.min() < 0):
+            raise DomainError(f"a vector observation needs {num_states} non-negative integer "
+                              f"indices, got shape {idx.shape} of {idx.dtype}")
+        if not np.isfinite(scale):
+            raise DomainError(f"a vector observation's scale must be finite, got {scale!r}")
+        entries = int(idx.max()) + 1 if idx.size else 0
+        # numpy leaves: a host step reads them as they are, compiled code converts them
+        return cls(idx.astype(np.int32), np.asarray(scale, dtype=np.float64), encoder, entries)
+
+    @property
+    def num_states(self) -> int:
+        return self.index.shape[0]
+
+    def log_likelihood(self, encoded: jax.Array) -> jax.Array:
+        """``scale · v[index]``: the log-likelihood of every state (up to a constant)."""
+        return self.scale * jnp.asarray(encoded)[self.index]
+
+    def likelihood(self, action: jax.Array, encoded: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """``exp(ℓ - max ℓ)`` and ``max ℓ`` for ``ℓ = scale · v[index]``."""
+        del action
+        log_lik = self.log_likelihood(encoded)
+        top = jnp.max(log_lik)
+        top = jnp.where(jnp.isfinite(top), top, jnp.zeros_like(top))
+        return jnp.exp(log_lik - top), top
+
+    def encode(self, value: Any) -> np.ndarray:
+        """The observation's score vector v_o (float64), checked to be finite or -inf."""
+        v = np.asarray(self.encoder(value) if self.encoder is not None else value,
+                       dtype=np.float64)
+        if v.shape != (self.entries,):
+            raise DomainError(f"a vector observation must encode to a vector of "
+                              f"{self.entries} scores, got shape {v.shape}")
+        if np.isnan(v).any() or np.isposinf(v).any():
+            k = int(np.flatnonzero(np.isnan(v) | np.isposinf(v))[0])
+            raise DomainError(f"the observation's score vector has {v[k]} at entry {k}")
+        return v
+
+    def describe(self, value: Any) -> str:
+        text = repr(value)
+        return text if len(text) <= 80 else text[:77] + "..."
+
+
+ObservationModel = TableObservation | LogLikelihoodObservation | VectorObservation

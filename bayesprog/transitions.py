@@ -12,11 +12,9 @@ neighbour layout (ELL, ``K`` incoming slots per node, stored slot-major so that 
 one contiguous 1-D gather) plus a sorted coordinate remainder for the few nodes whose
 in-degree exceeds ``K`` (summed with ``segment_sum``).  ``K`` is chosen at build time to
 minimise the work of a step, ``K·N + 4·remainder`` plus a fixed cost for having a
-remainder at all.  Measured on this 2-core machine at 100,000 nodes with 4 neighbours
-(float64), one update with its normalisation takes ~0.25 ms on a lattice
-and ~0.4 ms on a random graph, against 0.3 ms and 1.0 ms for scipy's CSR mat-vec plus
-normalisation; a 2-D gather of the ELL block (``(W * b[src]).sum(1)``) was 3× slower and
-scatter-add ("push") 1.5× slower.
+remainder at all.  (A 2-D gather of the ELL block, ``(W * b[src]).sum(1)``, and a
+scatter-add "push" layout were both slower on CPU; ``benchmarks/filter.py`` times the
+update against scipy's CSR.)
 """
 
 from __future__ import annotations
@@ -61,8 +59,13 @@ class DenseTransition:
     matrix: jax.Array
 
     @classmethod
-    def from_array(cls, matrix, *, tolerance: float = 1e-6) -> DenseTransition:
-        """Check ``matrix`` (shape ``(A, S, S)``, or ``(S, S)`` for a single action)."""
+    def from_array(cls, matrix, *, tolerance: float = 1e-6,
+                   host: bool = False) -> DenseTransition:
+        """Check ``matrix`` (shape ``(A, S, S)``, or ``(S, S)`` for a single action).
+
+        ``host``: keep it as a float64 numpy array (for the host step of a filter rebuilt
+        at every step, whose matrix changes: no copy to the device, no float32 rounding
+        when x64 is off) instead of a JAX array in the engine's precision."""
         m = np.asarray(matrix, dtype=float)
         if m.ndim == 2:
             m = m[None]
@@ -78,7 +81,7 @@ class DenseTransition:
             a, s = bad[0]
             raise DataError(f"transition row T[{a}, {s}, :] sums to {sums[a, s]:.9g}, "
                             f"expected 1 (tolerance {tolerance:g})")
-        return cls(jnp.asarray(m, dtype=_float_dtype()))
+        return cls(m if host else jnp.asarray(m, dtype=_float_dtype()))
 
     @property
     def num_actions(self) -> int:

@@ -4,10 +4,11 @@ A step is what the robot does with each new reading (acceptance: at most 40 ms o
 2-core CPU): the fingerprint from a 360° laser scan and a 720 × 60 panorama (corners,
 vertical edges, colour patches), its best-rotation global alignment with uncertainty
 against the views of all 1,000 nodes (each node's mean fingerprint and its exemplars: 4
-members per node at this size, ``LocalizerConfig.max_views``), and the POMDP belief update
-with the mission's motion model (``mission.MOTION``: every node's stay in 4 phases and the
-neighbour it was entered from, so 8 states per edge; sparse transition, kidnap mass,
-entropy of the node belief).  The map's mean
+members per node at this size, the fingerprint model's ``max_views``), and the POMDP belief
+update with the mission's localizer (``PRESETS["mission"]``: every node's stay in 4 phases
+and the neighbour it was entered from, so 8 states per edge, and sensor resetting; sparse
+transition, kidnap mass, entropy of the node belief), run by the engine's filter of the
+localization program.  The map's mean
 fingerprints are real ones: the readings of a drive through the built-in office world (and
 their turned copies up to 1,000); its edges join consecutive readings plus random
 shortcuts, four neighbours per node on average.
@@ -32,23 +33,19 @@ import numpy as np
 from Bio import Align
 from Bio.Align import substitution_matrices
 
-from fingerprint_slam import CostModel, place_fingerprint
+from fingerprint_slam import CostModel, FingerprintModel, Localizer, place_fingerprint
 from fingerprint_slam.alignment import best_rotation
 from fingerprint_slam.fingerprint import SYMBOLS
-from fingerprint_slam.localization import Localizer, LocalizerConfig, node_motion, node_views
-from fingerprint_slam.mission import (
-    MOTION,
-    Planner,
-    free_space_grid,
-    plan_path,
-    region_targets,
-    resample_path,
-)
+from fingerprint_slam.mission import PRESETS
+from fingerprint_slam.place.fingerprint_model import node_views
 from fingerprint_slam.sim.camera import render_panorama
+from fingerprint_slam.sim.exploration import region_targets
 from fingerprint_slam.sim.geometry import compile_world
 from fingerprint_slam.sim.lidar import simulate_scan
+from fingerprint_slam.sim.planning import Planner, free_space_grid, plan_path, resample_path
 from fingerprint_slam.sim.world import load_world
-from fingerprint_slam.topomap import MapEdge, MapNode, TopologicalMap
+from fingerprint_slam.slam.motion import node_motion
+from fingerprint_slam.slam.topomap import MapEdge, MapNode, TopologicalMap
 
 NODES = 1000
 READINGS = 250
@@ -103,8 +100,8 @@ def main() -> None:
     readings = office_readings(READINGS)
     fingerprints = [place_fingerprint(scan, image) for scan, image in readings]
     topomap = thousand_node_map(fingerprints, rng)
-    cost = CostModel.with_uncertainty()
-    localizer = Localizer(topomap, cost, LocalizerConfig(sharpness=8.0, **MOTION))
+    model = FingerprintModel(sharpness=8.0)
+    localizer = Localizer(topomap, model, PRESETS["mission"].localizer)
     scan, image = readings[READINGS // 3]
     observed = place_fingerprint(scan, image)
     belief = localizer.uniform()
@@ -115,7 +112,7 @@ def main() -> None:
         return localizer.step(belief, 0.15, fp)
 
     extract_ms = median_ms(lambda: place_fingerprint(scan, image), args.repeats)
-    match_ms = median_ms(lambda: localizer.costs(observed), args.repeats)
+    match_ms = median_ms(lambda: localizer.scores(observed), args.repeats)
     step_ms = median_ms(step, args.repeats)
     update_ms = median_ms(lambda: localizer.step(belief, 0.15, None), args.repeats)
 
@@ -125,7 +122,7 @@ def main() -> None:
     matrix = substitution_matrices.Array(alphabet=alphabet, dims=2, data=-plain.matrix())
     aligner = Align.PairwiseAligner(mode="global", substitution_matrix=matrix,
                                     open_gap_score=-0.6, extend_gap_score=-0.6)
-    exemplars, owner = node_views(topomap, localizer.config.exemplars_for(NODES))
+    exemplars, owner = node_views(topomap, model.exemplars_for(NODES))
     views = [*topomap.means, *exemplars]
     owner = np.concatenate([np.arange(NODES), owner])
     references = [str(v) for v in views]
@@ -139,7 +136,7 @@ def main() -> None:
     peer = per_node(biopython_best_rotation(aligner, str(observed), references))
     if not np.allclose(peer, ours_plain, atol=1e-9):
         raise SystemExit("Biopython and our kernel disagree on the best-rotation costs")
-    dense = node_motion(topomap, 0.15, 0.01).matrix(0.15)
+    dense = node_motion(topomap).matrix(0.15)
 
     node_belief = np.full(NODES, 1.0 / NODES)
 

@@ -5,13 +5,12 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
-from pathlib import Path
 
 __all__ = ["build_parser", "main"]
 
 
 def _cmd_programs(args: argparse.Namespace) -> int:
-    from programs import registry
+    from fingerprint_slam import registry
 
     for entry in registry.entries():
         print(f"{entry.name}  ({entry.reference})")
@@ -34,13 +33,35 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_mission(args: argparse.Namespace) -> int:
-    from fingerprint_slam.mission import MissionConfig, run_mission
+def _mission_config(args: argparse.Namespace):
+    """The mission's configuration: the defaults, then ``--config``, then the flags given."""
+    from dataclasses import replace
 
-    config = MissionConfig(world=args.world, seed=args.seed, quick=args.quick,
-                           paths=args.paths, min_path_length=args.min_length,
-                           kidnappings=args.kidnappings, theta=args.theta,
-                           camera=not args.laser_only)
+    from fingerprint_slam.mission import MissionConfig, PlaceConfig, load_config
+
+    config = MissionConfig() if args.config is None else load_config(args.config)
+    top = {k: v for k, v in (("world", args.world), ("seed", args.seed)) if v is not None}
+    if args.quick:
+        top["quick"] = True
+    if args.laser_only:
+        top["camera"] = False
+    evaluation = {k: v for k, v in (("paths", args.paths), ("min_path_length_m", args.min_length),
+                                    ("kidnappings", args.kidnappings)) if v is not None}
+    slam = config.slam
+    calibration = config.calibration
+    if args.theta is not None:
+        slam = replace(slam, mapping=replace(slam.mapping, theta=args.theta))
+        calibration = replace(calibration, theta=False)
+    if args.place_model is not None:
+        slam = replace(slam, place=PlaceConfig(args.place_model))
+    return replace(config, **top, slam=slam, calibration=calibration,
+                   evaluation=replace(config.evaluation, **evaluation))
+
+
+def _cmd_mission(args: argparse.Namespace) -> int:
+    from fingerprint_slam.mission import run_mission
+
+    config = _mission_config(args)
     report = run_mission(config, args.out, progress=not args.no_progress)
     print(f"wrote {args.out}/report.md, report.json, map.json and the pictures")
     for key in ("nodes", "rooms_visited", "localization_success", "ga_only_success",
@@ -51,10 +72,14 @@ def _cmd_mission(args: argparse.Namespace) -> int:
 
 
 def _cmd_map(args: argparse.Namespace) -> int:
-    from fingerprint_slam.mission import map_log
+    from dataclasses import replace
 
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    summary = map_log(args.log, args.out, start=args.start, stop=args.stop, theta=args.theta,
+    from fingerprint_slam.mission import LOG_SLAM, map_log
+
+    slam = LOG_SLAM
+    if args.theta is not None:
+        slam = replace(slam, mapping=replace(slam.mapping, theta=args.theta))
+    summary = map_log(args.log, args.out, slam=slam, start=args.start, stop=args.stop,
                       seed=args.seed, loops=args.loops, progress=not args.no_progress)
     print(f"wrote {args.out}: {summary['nodes']} nodes, {summary['edges']} edges, "
           f"{summary['loops_closed']} loops closed, from {summary['readings']} fingerprints "
@@ -125,11 +150,16 @@ def build_parser() -> argparse.ArgumentParser:
         "DIR/report.md, DIR/report.json, DIR/map.json and pictures (map.png, belief.png, "
         "entropy.png, fingerprints.png).",
     )
-    p.add_argument("--world", default="office",
+    p.add_argument("--config", default=None, metavar="TOML",
+                   help="a configuration file (the tree of fingerprint_slam.mission.config; "
+                   "a mission's config.toml repeats it); the flags below override it")
+    p.add_argument("--world", default=None,
                    help="a built-in world (office, symmetric, campus) or a world-file path "
                    "(default office)")
-    p.add_argument("--seed", type=int, default=0,
+    p.add_argument("--seed", type=int, default=None,
                    help="seed of every random choice: noise, paths, kidnappings (default 0)")
+    p.add_argument("--place-model", default=None, metavar="NAME",
+                   help="the place model: 'fingerprint' (default) or 'package.module:Name'")
     p.add_argument("--out", default="mission",
                    help="folder the report is written to (created if needed; default ./mission)")
     p.add_argument("--quick", action="store_true",

@@ -119,10 +119,8 @@ class CostModel:
     the thesis's Fig. 4.9 cost function.  When every entry of M is at most 2·min(g), a
     substitution never costs more than occluding both features of a certain pair.  Costs
     are dimensionless.  Structure only: tuples, no arrays; :meth:`matrix` gives the array.
-
-    On the simulated office rooms of Table 4.7 this form was chosen over the product
-    w(x)·w(y) with w = u · s on calibration seeds 100–105 (49 tests each): right
-    classifications 86 % against 78 % (product) and 81 % (no uncertainty), on average.
+    (This form was chosen over the product w(x)·w(y), w = u · s, on calibration seeds of
+    the Table 4.7 experiment.)
     """
 
     substitution: tuple[tuple[float, ...], ...]

@@ -9,7 +9,9 @@
 
 1 / (GA + 1) is a likelihood of a Known fingerprint, not a distribution over fingerprints:
 it is 1 for a perfect match and decreases with the cost; it is only ever used as a
-function of the location.
+function of the location.  :func:`match_probability` and :func:`log_match` are the one place
+the project computes it from alignment costs (the fingerprint place model, mapping's
+dissimilarity, route consistency and these terms all call them).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from collections.abc import Callable, Sequence
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from fingerprint_slam.alignment import (
     EncodedReferences,
@@ -35,8 +38,22 @@ __all__ = [
     "alignment_log_likelihood",
     "dissimilarity",
     "fingerprint_encoder",
+    "log_match",
+    "match_probability",
     "matching_probability",
 ]
+
+
+def match_probability(costs):
+    """P(f | f_ref) = 1 / (1 + GA*) for best-rotation alignment costs GA* ≥ 0 (any shape)."""
+    return 1.0 / (1.0 + costs)
+
+
+def log_match(costs):
+    """log P(f | f_ref) = −log(1 + GA*): :func:`match_probability` in log space, the score
+    of the fingerprint place model (numpy in, numpy out; JAX in, JAX out)."""
+    xp = jnp if isinstance(costs, jax.Array) else np
+    return -xp.log1p(costs)
 
 
 def fingerprint_encoder(
@@ -83,7 +100,7 @@ def alignment_log_likelihood(
             costs = best_rotation_host(observed, refs, matrix)
         else:
             costs, _ = best_rotation_arrays(observed, refs, matrix)
-        return -jnp.log1p(costs)[jnp.asarray(loc)]
+        return log_match(jnp.asarray(costs))[jnp.asarray(loc)]
 
     return log_likelihood
 
@@ -111,7 +128,7 @@ def matching_probability(
 ) -> float:
     """prob_matching = P(f_i | f_{i−1}) = 1 / (1 + min_r GA(roll(f_i, r), f_{i−1})), in (0, 1]."""
     costs, _ = best_rotation(new, [previous], cost, backend=backend)
-    return float(1.0 / (1.0 + costs[0]))
+    return float(match_probability(costs[0]))
 
 
 def dissimilarity(

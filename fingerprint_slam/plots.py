@@ -28,7 +28,7 @@ from matplotlib.figure import Figure
 
 from fingerprint_slam.fingerprint import HUE_LETTERS, Fingerprint, hue_letter_angle
 from fingerprint_slam.io.atomic import atomic_write_bytes
-from fingerprint_slam.topomap import TopologicalMap
+from fingerprint_slam.slam.topomap import TopologicalMap
 
 __all__ = ["plot_beliefs", "plot_entropy", "plot_fingerprints", "plot_map", "save_figure"]
 

@@ -18,12 +18,7 @@ import numpy as np
 
 import bayesprog as bp
 
-__all__ = ["DOORS", "STRUCTURES", "bin_ranges", "observation_names", "structure"]
-
-#: Table 5.1's indoor structures: corridor, left/right L, left/right/middle T, X crossing
-STRUCTURES = ("corridor", "left_L", "right_L", "left_T", "right_T", "middle_T", "X")
-#: Table 5.2's door types
-DOORS = ("none", "closed", "open", "partly_open_left", "partly_open_right")
+__all__ = ["bin_ranges", "observation_names", "structure"]
 
 
 def observation_names(n: int = 8) -> list[str]:
@@ -32,12 +27,13 @@ def observation_names(n: int = 8) -> list[str]:
 
 
 def structure(
-    states: Sequence[Hashable] = STRUCTURES,
+    states: Sequence[Hashable],
     n: int = 8,
     sensor_model: bp.Form | None = None,
     range_bins: Sequence[float] | None = None,
 ) -> bp.Program:
-    """The Fig. 5.7 program over ``states`` with n observations.
+    """The Fig. 5.7 program over ``states`` (the indoor structures or the door types, e.g.
+    :data:`fingerprint_slam.vocabulary.STRUCTURES`) with n observations.
 
     By default each P(O_i | State) is a Gaussian learned incrementally (eq. 5.23–5.24) and
     O_i is a Real in metres.  With ``range_bins`` (bin edges in metres) every O_i is the

@@ -6,6 +6,7 @@ from bayesprog.forms.dirac import Dirac
 from bayesprog.forms.functional import Functional
 from bayesprog.forms.gaussian import Gaussian
 from bayesprog.forms.set_of import SetOf
+from bayesprog.forms.slice import LikelihoodVector, PriorBelief, SensorResetting, TransitionKernel
 from bayesprog.forms.subprogram import SubProgram
 from bayesprog.forms.table import Table
 from bayesprog.forms.uniform import Uniform
@@ -17,9 +18,13 @@ __all__ = [
     "Functional",
     "Gaussian",
     "Layout",
+    "LikelihoodVector",
+    "PriorBelief",
+    "SensorResetting",
     "SetOf",
     "SubProgram",
     "Table",
     "TermInfo",
+    "TransitionKernel",
     "Uniform",
 ]

@@ -25,7 +25,7 @@ import numpy as np
 from fingerprint_slam.sim.geometry import compile_world
 from fingerprint_slam.sim.lidar import LaserConfig, simulate_scan
 from fingerprint_slam.sim.world import parse_world
-from programs.structure import DOORS
+from fingerprint_slam.vocabulary import DOORS
 
 __all__ = [
     "OPEN_ARMS",

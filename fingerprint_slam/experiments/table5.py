@@ -20,7 +20,8 @@ from tqdm.auto import tqdm
 
 from fingerprint_slam.experiments.report import ResultTable, plot_confusion
 from fingerprint_slam.experiments.scenes import door_observation, structure_observation
-from programs.structure import DOORS, STRUCTURES, observation_names, structure
+from fingerprint_slam.vocabulary import DOORS, STRUCTURES
+from programs.structure import observation_names, structure
 
 __all__ = ["THESIS", "confusion_matrix", "learn", "run_5_1", "run_5_2", "run_5_3"]
 

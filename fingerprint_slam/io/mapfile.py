@@ -8,8 +8,8 @@ Format (``"format": "fingerprint-slam-map"``, ``"version": 1``), one JSON object
       "nodes": [
         {"id": 0, "pose": [x, y, theta],            # metres, metres, radians (odometric)
          "true_pose": [x, y, theta] | null, "label": "office-2" | null,
-         "views": 4, "counts": [4, 3, ...],         # one count per feature of "mean"
-         "mean": FINGERPRINT, "members": [FINGERPRINT, ...]}
+         "views": 4, "counts": [4, 3, ...] | null,  # one count per feature of "mean"
+         "mean": DESCRIPTOR, "members": [DESCRIPTOR, ...]}
       ],
       "edges": [
         {"source": 0, "target": 1, "dx": 1.2, "dy": 0.0, "dtheta": 0.0,
@@ -17,8 +17,12 @@ Format (``"format": "fingerprint-slam-map"``, ``"version": 1``), one JSON object
       ]
     }
 
-    FINGERPRINT = {"symbols": "cvnA...", "angles": [radians...],
-                   "uncertainties": [...], "sensors": "lcnc..."}
+    DESCRIPTOR = FINGERPRINT = {"symbols": "cvnA...", "angles": [radians...],
+                                "uncertainties": [...], "sensors": "lcnc..."}
+
+A map's descriptors are those of its place model, named in ``meta.place_model`` (default
+``"fingerprint"``) with its options in ``meta.place_options``: fingerprints as above, any
+other model's as its ``to_json`` writes them (:mod:`fingerprint_slam.place.model`).
 
 ``sensors`` has one letter per feature: ``l`` laser, ``c`` camera, ``b`` both, ``n`` none.
 Fingerprints are kept as their string plus parallel arrays, so a file is readable by eye and
@@ -42,12 +46,14 @@ from typing import Any
 from bayesprog.errors import BayesProgError, DataError
 from fingerprint_slam.fingerprint import Feature, Fingerprint
 from fingerprint_slam.io.atomic import atomic_write_text
-from fingerprint_slam.topomap import MapEdge, MapNode, TopologicalMap
+from fingerprint_slam.slam.topomap import MapEdge, MapNode, TopologicalMap
 
 __all__ = [
     "FORMAT",
     "VERSION",
     "MapFileError",
+    "fingerprint_from_dict",
+    "fingerprint_to_dict",
     "load_map",
     "map_from_dict",
     "map_to_dict",
@@ -68,7 +74,8 @@ class MapFileError(DataError):
 # --- writing -------------------------------------------------------------------------
 
 
-def _fingerprint_to_dict(fp: Fingerprint) -> dict[str, Any]:
+def fingerprint_to_dict(fp: Fingerprint) -> dict[str, Any]:
+    """The JSON object of a fingerprint (the inverse of :func:`fingerprint_from_dict`)."""
     return {
         "symbols": fp.symbols,
         "angles": [f.angle for f in fp.features],
@@ -77,8 +84,26 @@ def _fingerprint_to_dict(fp: Fingerprint) -> dict[str, Any]:
     }
 
 
+def _codec(meta: Any, where: str):
+    """(encode, decode) of the descriptors of a map whose meta names its place model."""
+    name = meta.get("place_model", "fingerprint") if isinstance(meta, dict) else "fingerprint"
+    if name == "fingerprint":
+        return fingerprint_to_dict, fingerprint_from_dict
+    from fingerprint_slam.place.model import resolve_place_model
+
+    options = meta.get("place_options", {})
+    if not isinstance(options, dict):
+        raise _fail(f"{where}.meta.place_options", f"must be a JSON object, got {options!r}")
+    try:
+        model = resolve_place_model(str(name), options)
+    except BayesProgError as error:
+        raise _fail(f"{where}.meta.place_model", str(error)) from None
+    return model.to_json, model.from_json
+
+
 def map_to_dict(topomap: TopologicalMap) -> dict[str, Any]:
     """The JSON object of ``topomap`` (the inverse of :func:`map_from_dict`)."""
+    encode = _codec(topomap.meta, topomap.name)[0]
     nodes = [
         {
             "id": n.id,
@@ -86,9 +111,9 @@ def map_to_dict(topomap: TopologicalMap) -> dict[str, Any]:
             "true_pose": None if n.true_pose is None else list(n.true_pose),
             "label": n.label,
             "views": n.views,
-            "counts": list(n.counts),
-            "mean": _fingerprint_to_dict(n.mean),
-            "members": [_fingerprint_to_dict(m) for m in n.members],
+            "counts": None if n.counts is None else list(n.counts),
+            "mean": encode(n.mean),
+            "members": [encode(m) for m in n.members],
         }
         for n in topomap.nodes
     ]
@@ -173,7 +198,8 @@ def _numbers(value: Any, where: str, length: int | None = None) -> list[float]:
     return [_number(v, f"{where}[{k}]") for k, v in enumerate(items)]
 
 
-def _fingerprint(value: Any, where: str) -> Fingerprint:
+def fingerprint_from_dict(value: Any, where: str) -> Fingerprint:
+    """The fingerprint of a JSON object; :class:`MapFileError` naming ``where``."""
     obj = _object(value, where)
     symbols = _field(obj, "symbols", where)
     if not isinstance(symbols, str) or not symbols:
@@ -199,17 +225,18 @@ def _fingerprint(value: Any, where: str) -> Fingerprint:
     return Fingerprint(tuple(features))
 
 
-def _node(value: Any, where: str) -> MapNode:
+def _node(value: Any, where: str, decode=fingerprint_from_dict) -> MapNode:
     obj = _object(value, where)
-    mean = _fingerprint(_field(obj, "mean", where), f"{where}.mean")
+    mean = decode(_field(obj, "mean", where), f"{where}.mean")
     members = [
-        _fingerprint(m, f"{where}.members[{k}]")
+        decode(m, f"{where}.members[{k}]")
         for k, m in enumerate(_list(_field(obj, "members", where), f"{where}.members"))
     ]
     views = _int(_field(obj, "views", where), f"{where}.views")
-    counts = [
+    raw_counts = _field(obj, "counts", where)
+    counts = None if raw_counts is None else [
         _int(c, f"{where}.counts[{k}]")
-        for k, c in enumerate(_list(_field(obj, "counts", where), f"{where}.counts"))
+        for k, c in enumerate(_list(raw_counts, f"{where}.counts"))
     ]
     true_pose = _field(obj, "true_pose", where)
     label = _field(obj, "label", where)
@@ -220,7 +247,7 @@ def _node(value: Any, where: str) -> MapNode:
             id=_int(_field(obj, "id", where), f"{where}.id"),
             mean=mean,
             members=tuple(members),
-            counts=tuple(counts),
+            counts=None if counts is None else tuple(counts),
             views=views,
             pose=tuple(_numbers(_field(obj, "pose", where), f"{where}.pose", 3)),
             true_pose=None
@@ -266,8 +293,10 @@ def map_from_dict(raw: Any, origin: str = "map") -> TopologicalMap:
     if not isinstance(name, str):
         raise _fail(f"{origin}.name", f"must be a string, got {name!r}")
     meta = _object(_field(obj, "meta", origin), f"{origin}.meta")
+    decode = _codec(meta, origin)[1]
     nodes = [
-        _node(n, f"nodes[{k}]") for k, n in enumerate(_list(_field(obj, "nodes", origin), "nodes"))
+        _node(n, f"nodes[{k}]", decode)
+        for k, n in enumerate(_list(_field(obj, "nodes", origin), "nodes"))
     ]
     edges = [
         _edge(e, f"edges[{k}]") for k, e in enumerate(_list(_field(obj, "edges", origin), "edges"))

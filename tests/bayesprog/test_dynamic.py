@@ -422,8 +422,10 @@ def test_filter_input_errors():
 def test_non_finite_likelihood_is_not_a_zero_evidence():
     model = LogLikelihoodObservation(lambda params, x: jnp.full(2, jnp.nan) * x, None, 2)
     f = BayesFilter(DenseTransition.from_array(np.eye(2)), model)
-    with pytest.raises(DomainError, match=r"step 0 .* non-finite likelihood"):
+    with pytest.raises(DomainError, match=r"this step .* non-finite likelihood"):
         f.step(f.prior, 0, 1.0)
+    with pytest.raises(DomainError, match=r"step 7 .* non-finite likelihood"):
+        f.step(f.prior, 0, 1.0, index=7)
     with pytest.raises(DomainError, match=r"step 2 .* non-finite likelihood"):
         f.run([0, 0, 0], [None, None, 1.0])
 

@@ -96,8 +96,8 @@ def test_impossible_observation_raises_zero_evidence(name):
             f.run(acts.tolist(), obs.tolist())
         assert repr(pomdp.observations[bad]) in str(info.value)
         assert info.value.terms[0] == f"step {last}"
-        with pytest.raises(ZeroEvidenceError, match="step 0"):
-            f.step(prefix.final, action=int(acts[-1]), observation=bad)
+        with pytest.raises(ZeroEvidenceError, match=f"step {last} \\(action"):
+            f.step(prefix.final, action=int(acts[-1]), observation=bad, index=last)
         # pomdp_py agrees that the evidence is zero: its unnormalised histogram is all 0.
         assert np.all(pomdp_py_beliefs(pomdp.T, pomdp.O, prefix.final, [acts[-1:]],
                                        [obs[-1:]]) == 0)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from bayesprog import BayesFilter, ZeroEvidenceError
-from bayesprog.dynamic import _condition_on_host, _joint_step
+from bayesprog.filtering import condition_on_host, joint_step
 from bayesprog.observations import TableObservation
 from bayesprog.transitions import DenseTransition, SparseTransition
 
@@ -36,9 +36,9 @@ def test_sparse_host_step_equals_dense_numpy_and_the_compiled_step(slots: int) -
             expected = (b @ dense[a]) * table[a, :, o]
             np.testing.assert_allclose(f.step(b, action=a, observation=o),
                                        expected / expected.sum(), rtol=1e-12)
-            joint, _ = _joint_step(f.transition, f.observation, b, np.int32(a),
-                                   np.int32(o), predict=True, observe=True)
-            compiled, _ = _condition_on_host(np.asarray(joint), b)
+            joint, _ = joint_step(f.transition, f.observation, b, np.int32(a),
+                                   np.int32(o), None, predict=True, observe=True)
+            compiled, _ = condition_on_host(np.asarray(joint), b)
             np.testing.assert_allclose(f.step(b, action=a, observation=o), compiled,
                                        rtol=1e-12)
         predicted = b @ dense[a]

@@ -6,15 +6,16 @@ global alignment (plain costs: match 0, mismatch 1, gap 0.6) against the node's 
 each of the readings it was mapped from (all of them: the test nodes have fewer members
 than the localizer's exemplars), and the belief update
 SE'(s') ∝ OS(o, s') Σ_s T(s, d, s') SE(s), also by ``pomdp_py.update_histogram_belief``.
-The engine's exact answer to P(S | SE D Fp) of the declarative program and the fast
-filter of ``fingerprint_slam.localization`` must both agree with it.
+The engine's exact answer to P(S | SE D Fp) of the declarative program and the localizer
+(the engine's filter compiled from that program) must both agree with it; so must the
+mission's localizer (phased, directed motion and sensor resetting) on every step of a
+simulated drive with a kidnapping.
 """
 
 from __future__ import annotations
 
 import math
 from collections import Counter
-from dataclasses import replace
 
 import numpy as np
 import pomdp_py
@@ -24,16 +25,21 @@ from Bio.Align import substitution_matrices
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import bayesprog as bp
 from fingerprint_slam.cost import CostModel
 from fingerprint_slam.fingerprint import SYMBOLS
-from fingerprint_slam.likelihood import fingerprint_encoder
-from fingerprint_slam.localization import (
-    Localizer,
-    LocalizerConfig,
-    node_motion,
-    observation_term,
-    transition_term,
-)
+from fingerprint_slam.mission import PRESETS
+from fingerprint_slam.place import FingerprintModel
+from fingerprint_slam.sensors import Odometry
+from fingerprint_slam.sim.camera import render_panorama
+from fingerprint_slam.sim.drive import drive
+from fingerprint_slam.sim.geometry import compile_world
+from fingerprint_slam.sim.lidar import simulate_scan
+from fingerprint_slam.sim.planning import Planner, free_space_grid, resample_path
+from fingerprint_slam.sim.world import load_world
+from fingerprint_slam.slam import Localizer, LocalizerConfig, MappingConfig, MotionConfig, build_map
+from fingerprint_slam.slam.localizer import localization_program
+from fingerprint_slam.slam.motion import node_motion
 from programs.pomdp_localization import pomdp_localization
 from tests.fingerprint_slam.slam.factories import chain_map, noisy_copy
 
@@ -133,55 +139,40 @@ class ArrayObservation(pomdp_py.ObservationModel):
 def setting(request):
     rng = np.random.default_rng(7)
     topomap = chain_map(rng, n=5, members=3, loop=True)
-    config = LocalizerConfig(sharpness=2.0, kidnap=0.02, delta_d=0.15, min_extent=0.3,
-                             exemplars=request.param)
+    model = FingerprintModel(cost="plain", sharpness=2.0, exemplars=request.param)
+    motion = MotionConfig(kidnap=0.02, min_extent=0.3)
     observed = noisy_copy(topomap.nodes[2].mean, rng, drop=0.2)
     belief = rng.dirichlet(np.ones(5))
-    return topomap, config, observed, belief
+    return topomap, model, motion, observed, belief
 
 
-def oracle_update(topomap, config, observed, belief, distance):
-    T = oracle_transition(topomap, distance, config.kidnap, config.delta_d, config.min_extent)
-    views = [[node.mean, *(node.members if config.exemplars else ())] for node in topomap.nodes]
-    assert all(len(v) - 1 <= config.exemplars for v in views)
+def oracle_update(topomap, model, motion, observed, belief, distance):
+    T = oracle_transition(topomap, distance, motion.kidnap, 0.15, motion.min_extent)
+    views = [[node.mean, *(node.members if model.exemplars else ())] for node in topomap.nodes]
+    assert all(len(v) - 1 <= model.exemplars for v in views)
     ga = np.array([min(biopython_best_rotation(str(observed), str(f)) for f in v)
                    for v in views])
-    os = (1.0 / (1.0 + ga)) ** config.sharpness
+    os = (1.0 / (1.0 + ga)) ** model.sharpness
     post = os * (belief @ T)
     return post / post.sum(), T, os
 
 
 def test_program_question_matches_the_brute_force_update(setting):
-    topomap, config, observed, belief = setting
-    expected, _, _ = oracle_update(topomap, config, observed, belief, 0.4)
-    motion = node_motion(topomap, config.delta_d, config.kidnap, config.min_extent)
-    program = pomdp_localization(topomap.ids, transition_term(motion),
-                                 observation_term(topomap, COST, config.sharpness,
-                                                  config.exemplars),
-                                 fingerprint_encoder(COST))
+    topomap, model, motion, observed, belief = setting
+    expected, _, _ = oracle_update(topomap, model, motion, observed, belief, 0.4)
+    localizer = Localizer(topomap, model, LocalizerConfig(motion))
+    program = localizer.program
     assert program.decomposition_string() == (
         "P(SE D S_prev S Fp) = P(SE) P(D) P(S_prev | SE) P(S | S_prev D) P(Fp | S)")
     answer = program.ask("S", known=["SE", "D", "Fp"])({"SE": belief, "D": 0.4, "Fp": observed})
     np.testing.assert_allclose(answer.probs, expected, rtol=1e-9, atol=1e-12)
 
 
-def test_default_observation_term_answers_as_the_default_localizer(setting):
-    topomap, config, observed, belief = setting
-    config = replace(config, exemplars=LocalizerConfig().exemplars)
-    motion = node_motion(topomap, config.delta_d, config.kidnap, config.min_extent)
-    program = pomdp_localization(topomap.ids, transition_term(motion),
-                                 observation_term(topomap, COST, config.sharpness),
-                                 fingerprint_encoder(COST))
-    answer = program.ask("S", known=["SE", "D", "Fp"])({"SE": belief, "D": 0.4, "Fp": observed})
-    fast = Localizer(topomap, COST, config).step(belief, 0.4, observed)
-    np.testing.assert_allclose(answer.probs, fast.belief, rtol=1e-9, atol=1e-12)
-
-
 @pytest.mark.parametrize("distance", [0.0, 0.15, 0.4, 3.0])
-def test_fast_filter_step_matches_brute_force_and_pomdp_py(setting, distance):
-    topomap, config, observed, belief = setting
-    expected, T, os = oracle_update(topomap, config, observed, belief, distance)
-    result = Localizer(topomap, COST, config).step(belief, distance, observed)
+def test_filter_step_matches_brute_force_and_pomdp_py(setting, distance):
+    topomap, model, motion, observed, belief = setting
+    expected, T, os = oracle_update(topomap, model, motion, observed, belief, distance)
+    result = Localizer(topomap, model, LocalizerConfig(motion)).step(belief, distance, observed)
     np.testing.assert_allclose(result.belief, expected, rtol=1e-9, atol=1e-12)
     hist = pomdp_py.Histogram({s: float(belief[s]) for s in range(len(belief))})
     updated = pomdp_py.update_histogram_belief(hist, "move", "fp", ArrayObservation(os),
@@ -193,11 +184,11 @@ def test_fast_filter_step_matches_brute_force_and_pomdp_py(setting, distance):
 
 
 def test_run_scan_equals_repeated_steps(setting):
-    topomap, config, _, _ = setting
+    topomap, model, motion, _, _ = setting
     rng = np.random.default_rng(3)
     fps = [noisy_copy(topomap.nodes[k].mean, rng) for k in (0, 1, 1, 2, 3, 4, 4, 0)]
     distances = [0.0, 1.0, 0.2, 1.5, 2.0, 1.0, 0.1, 2.0]
-    localizer = Localizer(topomap, COST, config)
+    localizer = Localizer(topomap, model, LocalizerConfig(motion))
     run = localizer.run(distances, fps)
     belief = localizer.uniform()
     for t, (d, fp) in enumerate(zip(distances, fps, strict=True)):
@@ -212,7 +203,7 @@ def test_run_scan_equals_repeated_steps(setting):
        kidnap=st.floats(0.0, 0.5), loop=st.booleans())
 def test_transition_rows_are_distributions_with_the_kidnap_floor(seed, distance, kidnap, loop):
     topomap = chain_map(np.random.default_rng(seed), n=4, members=2, loop=loop)
-    motion = node_motion(topomap, 0.15, kidnap, 0.3)
+    motion = node_motion(topomap, MotionConfig(kidnap=kidnap, min_extent=0.3))
     T = motion.matrix(distance)
     np.testing.assert_allclose(T.sum(axis=1), 1.0, rtol=1e-12)
     assert np.all(T >= kidnap / 4 - 1e-15)
@@ -225,7 +216,7 @@ def test_transition_rows_are_distributions_with_the_kidnap_floor(seed, distance,
 @pytest.mark.parametrize("distance", [0.0, 0.15, 2.0])
 def test_directed_phased_transition_matches_its_definition(loop, phases, distance):
     topomap = chain_map(np.random.default_rng(2), n=4, members=5, loop=loop)
-    motion = node_motion(topomap, 0.15, 0.03, 0.3, phases=phases, directed=True, u_turn=0.1)
+    motion = node_motion(topomap, MotionConfig(0.03, 0.3, phases, True, 0.1))
     expected, states, arrival = oracle_directed_transition(topomap, distance, 0.03, 0.15, 0.3,
                                                            phases, 0.1)
     np.testing.assert_array_equal(np.asarray(motion.node), [s for s, _, _ in states])
@@ -236,32 +227,108 @@ def test_directed_phased_transition_matches_its_definition(loop, phases, distanc
 
 @pytest.mark.parametrize("distance", [0.15, 0.4, 3.0])
 def test_directed_phased_filter_step_matches_brute_force(setting, distance):
-    topomap, config, observed, _ = setting
-    config = replace(config, phases=2, directed=True, u_turn=0.2)
-    T, states, _ = oracle_directed_transition(topomap, distance, config.kidnap, config.delta_d,
-                                              config.min_extent, 2, 0.2)
-    _, _, os = oracle_update(topomap, config, observed, np.full(5, 0.2), distance)
+    topomap, model, motion, observed, _ = setting
+    motion = MotionConfig(motion.kidnap, motion.min_extent, 2, True, 0.2)
+    T, states, _ = oracle_directed_transition(topomap, distance, motion.kidnap, 0.15,
+                                              motion.min_extent, 2, 0.2)
+    _, _, os = oracle_update(topomap, model, motion, observed, np.full(5, 0.2), distance)
     state = np.random.default_rng(4).dirichlet(np.ones(len(states)))
     post = os[[s for s, _, _ in states]] * (state @ T)
     post /= post.sum()
     nodes = np.bincount([s for s, _, _ in states], weights=post)
-    result = Localizer(topomap, COST, config).step(state, distance, observed)
+    localizer = Localizer(topomap, model, LocalizerConfig(motion))
+    result = localizer.step(state, distance, observed)
     np.testing.assert_allclose(result.state, post, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(result.belief, nodes, rtol=1e-9, atol=1e-12)
     assert result.best == int(np.argmax(nodes))
     assert result.entropy == pytest.approx(-np.sum(nodes * np.log(nodes)), rel=1e-9)
+    answer = localizer.program.ask("S", known=["SE", "D", "Fp"])(
+        {"SE": state, "D": distance, "Fp": observed})
+    np.testing.assert_allclose(answer.probs, post, rtol=1e-9, atol=1e-12)
 
 
-def test_program_over_motion_states_answers_as_the_phased_localizer(setting):
-    topomap, config, observed, _ = setting
-    config = replace(config, phases=2, directed=True, u_turn=0.2)
-    localizer = Localizer(topomap, COST, config)
-    motion = localizer.motion
-    program = pomdp_localization(range(motion.num_states), transition_term(motion),
-                                 observation_term(topomap, COST, config.sharpness,
-                                                  config.exemplars, states=motion.node),
-                                 fingerprint_encoder(COST))
-    state = np.random.default_rng(9).dirichlet(np.ones(motion.num_states))
-    answer = program.ask("S", known=["SE", "D", "Fp"])({"SE": state, "D": 0.4, "Fp": observed})
-    fast = localizer.step(state, 0.4, observed)
-    np.testing.assert_allclose(answer.probs, fast.state, rtol=1e-9, atol=1e-12)
+def test_the_observation_term_is_swapped_by_replacing_one_form(setting):
+    topomap, model, motion, _, belief = setting
+    localizer = Localizer(topomap, model, LocalizerConfig(motion))
+    transition = bp.TransitionKernel(localizer.motion)
+    flat = pomdp_localization(topomap.ids, transition,
+                              bp.Functional(lambda fp, s: 0.0 * s, name="uninformative"))
+    answer = flat.ask("S", known=["SE", "D", "Fp"])({"SE": belief, "D": 0.4, "Fp": 0.0})
+    np.testing.assert_allclose(answer.probs, belief @ localizer.motion.matrix(0.4), atol=1e-12)
+
+
+# --------------------------------------------------------------------------- the mission's
+
+
+def oracle_reset_update(T, os, belief, arrival, threshold, mix):
+    """Sensor resetting as first written (relocalize): the posterior, then, when the best
+    state explains the reading e^threshold better than the prediction, mixed with the
+    reading alone over the arrival prior; and the reset mass R that gives it."""
+    predicted = belief @ T
+    post = os * predicted
+    evidence = post.sum()
+    post /= evidence
+    lost = np.log(os.max()) - np.log(evidence) > threshold
+    if not lost:
+        return post, 0.0
+    alone = os * arrival / (os * arrival).sum()
+    e_arrival = (os * arrival).sum()
+    r = mix * evidence / (mix * evidence + (1 - mix) * e_arrival)
+    return (1 - mix) * post + mix * alone, r
+
+
+@pytest.fixture(scope="module")
+def recorded_drive():
+    """A map of the office's west corridors (off-line, from a simulated drive) and a
+    later drive through them with a kidnapping: real simulated fingerprints."""
+    world = load_world("office")
+    geometry = compile_world(world)
+    planner = Planner(free_space_grid(world, geometry))
+    rng = np.random.default_rng(5)
+
+    def sense(pose, rng):
+        return simulate_scan(geometry, pose, rng=rng), render_panorama(geometry, pose, rng=rng)
+
+    model = FingerprintModel(sharpness=5.0)
+    explore = resample_path(planner.path((2.0, 12.0), (12.0, 12.0)), 0.15)
+    mapped = drive(world, [explore], sense, model, Odometry(), rng)
+    topomap, _ = build_map(mapped.descriptors, mapped.odometry, model, MappingConfig(),
+                           true_poses=mapped.true_poses)
+    first = resample_path(planner.path((3.0, 12.0), (6.0, 12.0)), 0.15)
+    second = resample_path(planner.path((11.0, 12.0), (8.0, 12.0)), 0.15)
+    later = drive(world, [first, second], sense, model, Odometry(), rng)
+    return topomap, model, later
+
+
+def test_the_missions_localizer_is_its_program_on_every_step_of_a_drive(recorded_drive):
+    topomap, model, later = recorded_drive
+    config = PRESETS["mission"].localizer
+    assert config.motion.phases == 4 and config.motion.directed and config.reset is not None
+    localizer = Localizer(topomap, model, config)
+    motion = config.motion
+    T_of = {}
+    _, states, arrival = oracle_directed_transition(topomap, 0.0, motion.kidnap, 0.15,
+                                                    motion.min_extent, motion.phases,
+                                                    motion.u_turn)
+    node_of = np.array([s for s, _, _ in states])
+    question = localization_program(topomap, model, localizer.views, localizer.motion,
+                                    config.reset).ask("S", known=["SE", "D", "R", "Fp"])
+    state, resets = localizer.uniform(), 0
+    steps = later.steps
+    for t, fp in enumerate(later.descriptors):
+        distance = float(steps[t]) if t else 0.0
+        key = round(distance, 12)
+        if key not in T_of:
+            T_of[key] = oracle_directed_transition(
+                topomap, distance, motion.kidnap, 0.15, motion.min_extent, motion.phases,
+                motion.u_turn)[0]
+        os = np.exp(model.sharpness * localizer.scores(fp))[node_of]
+        expected, r = oracle_reset_update(T_of[key], os, state, arrival,
+                                          config.reset.threshold, config.reset.mix)
+        result = localizer.step(state, distance, fp, index=t)
+        np.testing.assert_allclose(result.state, expected, rtol=1e-7, atol=1e-10)
+        answer = question({"SE": state, "D": distance, "R": r, "Fp": fp})
+        np.testing.assert_allclose(answer.probs, result.state, rtol=1e-7, atol=1e-10)
+        resets += r > 0
+        state = result.state
+    assert later.kidnapped and resets >= 1  # the kidnapping made the robot reset

@@ -8,7 +8,8 @@ import pytest
 from scipy.stats import norm
 
 import bayesprog as bp
-from programs.structure import DOORS, STRUCTURES, bin_ranges, observation_names, structure
+from fingerprint_slam.vocabulary import DOORS, STRUCTURES
+from programs.structure import bin_ranges, observation_names, structure
 
 
 def _training(rng, states, per_state=25, n=8):

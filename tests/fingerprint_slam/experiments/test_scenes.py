@@ -15,7 +15,7 @@ from fingerprint_slam.experiments.scenes import (
     structure_observation,
 )
 from fingerprint_slam.sim.world import parse_world
-from programs.structure import DOORS, STRUCTURES
+from fingerprint_slam.vocabulary import DOORS, STRUCTURES
 
 # sector index of each arm when the first sector is centred on the heading (counter-clockwise)
 ARM_SECTOR = {"ahead": 0, "left": 2, "behind": 4, "right": 6}

@@ -9,7 +9,7 @@ import numpy as np
 from fingerprint_slam.experiments import run_experiment
 from fingerprint_slam.experiments.table4_1 import run as run_4_1
 from fingerprint_slam.experiments.table5 import confusion_matrix, run_5_1, run_5_2, run_5_3
-from programs.structure import DOORS, STRUCTURES
+from fingerprint_slam.vocabulary import DOORS, STRUCTURES
 
 
 def test_table_4_1_reaches_the_thesis_lower_figures() -> None:

@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from fingerprint_slam.fingerprint import SYMBOLS, Feature, Fingerprint
-from fingerprint_slam.topomap import MapEdge, MapNode, TopologicalMap
+from fingerprint_slam.slam.topomap import MapEdge, MapNode, TopologicalMap
 
 ALPHABET = "".join(SYMBOLS)
 _SENSOR = {"c": "laser", "v": "camera", "f": "both", "n": "none"}

@@ -11,20 +11,21 @@ from bayesprog.errors import DomainError
 from fingerprint_slam.alignment import best_rotation
 from fingerprint_slam.cost import CostModel
 from fingerprint_slam.fingerprint import Feature, Fingerprint
-from fingerprint_slam.mapping import (
+from fingerprint_slam.place import FingerprintModel, mean_fingerprint
+from fingerprint_slam.slam.mapping import (
     MappingConfig,
     build_map,
     calibrate_theta,
     dissimilarities,
     join_places,
-    mean_fingerprint,
     sample_indices,
     segment_nodes,
 )
-from fingerprint_slam.topomap import MapEdge, MapNode, TopologicalMap
+from fingerprint_slam.slam.topomap import MapEdge, MapNode, TopologicalMap
 from tests.fingerprint_slam.slam.factories import noisy_copy, random_fingerprint
 
-COST = CostModel.with_uncertainty()
+MODEL = FingerprintModel()
+COST = MODEL.cost_model
 
 
 def test_sample_indices_every_delta_d_of_odometric_travel():
@@ -39,7 +40,7 @@ def test_sample_indices_every_delta_d_of_odometric_travel():
 def test_dissimilarity_is_one_minus_the_matching_probability():
     rng = np.random.default_rng(0)
     fps = [random_fingerprint(rng) for _ in range(3)]
-    d = dissimilarities(fps, COST)
+    d = dissimilarities(fps, MODEL)
     ga = best_rotation(fps[2], [fps[1]], COST)[0][0]
     assert d[0] == 0.0 and d[2] == pytest.approx(1.0 - 1.0 / (1.0 + ga))
 
@@ -80,12 +81,12 @@ def test_a_node_opens_where_the_place_changes():
     # starts at the first
     for debounce in (1, 2, 3):
         config = MappingConfig(theta=0.55, debounce=debounce)
-        assert segment_nodes(fps, COST, config).tolist() == [0, 10, 20]
+        assert segment_nodes(fps, MODEL, config).tolist() == [0, 10, 20]
 
 
 def test_build_map_joins_consecutive_nodes_by_their_odometry():
     fps, odometry = _three_places(np.random.default_rng(2))
-    topomap, assignment = build_map(fps, odometry, COST, MappingConfig(theta=0.55),
+    topomap, assignment = build_map(fps, odometry, MODEL, MappingConfig(theta=0.55),
                                     true_poses=odometry, labels=["a"] * 10 + ["b"] * 20)
     assert len(topomap) == 3 and [len(n.members) for n in topomap.nodes] == [10, 10, 10]
     assert assignment.tolist() == [0] * 10 + [1] * 10 + [2] * 10
@@ -99,9 +100,9 @@ def test_build_map_joins_consecutive_nodes_by_their_odometry():
 def test_calibrated_theta_is_the_median_of_the_thetas_giving_the_true_structure():
     fps, _ = _three_places(np.random.default_rng(5), per=8)
     stretch = fps[:16]  # two real places: one change
-    theta = calibrate_theta(stretch, 1, COST)
+    theta = calibrate_theta(stretch, 1, MODEL)
     grid = np.round(np.arange(0.50, 0.951, 0.01), 2)
-    good = [t for t in grid if len(segment_nodes(stretch, COST, MappingConfig(theta=float(t))))
+    good = [t for t in grid if len(segment_nodes(stretch, MODEL, MappingConfig(theta=float(t))))
             == 2]
     assert good and theta == good[len(good) // 2]
 
@@ -117,8 +118,8 @@ def test_bad_mapping_configs_are_refused(kwargs, message):
 def test_build_map_checks_its_inputs():
     fp = random_fingerprint(np.random.default_rng(0))
     with pytest.raises(DomainError, match=r"\(2, 3\) poses"):
-        build_map([fp, fp], np.zeros((3, 3)), COST)
-    assert math.isfinite(build_map([fp], np.zeros((1, 3)), COST)[0].nodes[0].pose[0])
+        build_map([fp, fp], np.zeros((3, 3)), MODEL)
+    assert math.isfinite(build_map([fp], np.zeros((1, 3)), MODEL)[0].nodes[0].pose[0])
 
 
 def test_max_extent_measures_a_place_in_space_when_positions_are_known():
@@ -131,9 +132,9 @@ def test_max_extent_measures_a_place_in_space_when_positions_are_known():
     depth = 0.15 * np.concatenate([np.arange(20), np.arange(20)[::-1]])
     room = np.column_stack([depth, np.zeros(40), np.zeros(40)])
     corridor = np.column_stack([0.15 * np.arange(40), np.zeros(40), np.zeros(40)])
-    assert segment_nodes(fps, COST, config, room).tolist() == [0]
-    assert segment_nodes(fps, COST, config, corridor).tolist() == [0, 20]
-    assert segment_nodes(fps, COST, config).tolist() == [0, 20]  # travel without positions
+    assert segment_nodes(fps, MODEL, config, room).tolist() == [0]
+    assert segment_nodes(fps, MODEL, config, corridor).tolist() == [0, 20]
+    assert segment_nodes(fps, MODEL, config).tolist() == [0, 20]  # travel without positions
 
 
 def test_join_places_links_a_place_mapped_twice_and_unrecorded_moves():

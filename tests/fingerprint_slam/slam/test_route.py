@@ -7,20 +7,20 @@ import math
 import numpy as np
 import pytest
 
-from fingerprint_slam.cost import CostModel
 from fingerprint_slam.fingerprint import Feature, Fingerprint
-from fingerprint_slam.mapping import MappingConfig
-from fingerprint_slam.route import (
+from fingerprint_slam.place import FingerprintModel
+from fingerprint_slam.place.fingerprint_model import place_category
+from fingerprint_slam.slam.mapping import MappingConfig
+from fingerprint_slam.slam.route import (
     RouteConfig,
     ael,
     edge_weights,
     map_moves,
-    place_category,
     route_localize,
 )
 from tests.fingerprint_slam.slam.factories import chain_map, noisy_copy
 
-COST = CostModel.with_uncertainty()
+MODEL = FingerprintModel()
 
 
 def _place(*degrees: float) -> Fingerprint:
@@ -63,7 +63,7 @@ def test_routes_localize_a_drive_along_a_chain():
     fps = [noisy_copy(topomap.nodes[k].mean, rng, drop=0.05) for k in path]
     x = 0.15 * np.arange(len(fps))
     odometry = np.column_stack([x, np.zeros_like(x), np.zeros_like(x)])
-    result = route_localize(topomap, fps, odometry, COST, mapping=MappingConfig(theta=0.55))
+    result = route_localize(topomap, fps, odometry, MODEL, mapping=MappingConfig(theta=0.55))
     truth = np.array([path[n.middle] for n in result.nodes[1:]])
     assert len(result.nodes) == 6
     assert np.mean(result.estimate == truth) >= 0.8

@@ -12,14 +12,14 @@ from hypothesis import strategies as st
 from bayesprog.errors import DomainError
 from fingerprint_slam.cost import CostModel
 from fingerprint_slam.fingerprint import Feature, Fingerprint
-from fingerprint_slam.stability import (
+from fingerprint_slam.place.stability import (
     LTM_THRESHOLD,
     correspondence,
     long_term_fingerprint,
     long_term_map,
     vote,
 )
-from fingerprint_slam.topomap import MapNode, TopologicalMap
+from fingerprint_slam.slam.topomap import MapNode, TopologicalMap
 from tests.fingerprint_slam.slam.factories import random_fingerprint
 
 PLAIN = CostModel.plain()

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from bayesprog.errors import DataError
-from fingerprint_slam.topomap import MapEdge, MapNode, TopologicalMap, relative_pose
+from fingerprint_slam.slam.topomap import MapEdge, MapNode, TopologicalMap, relative_pose
 from tests.fingerprint_slam.slam.factories import chain_map, random_fingerprint
 
 

@@ -1,7 +1,7 @@
 """Route-consistency localization on a topological map, after Lafuente-Arroyo et al. (003).
 
 Instead of a belief updated at every reading, the robot segments its drive into observed
-nodes (with the mapper's own test, :class:`~fingerprint_slam.mapping.Segmenter`) and
+nodes (with the mapper's own test, :func:`~fingerprint_slam.slam.mapping.segment_push`) and
 scores, after every observed edge, the routes of the map that could have produced the
 last k edges.  The weight of map edge u → v for observed edge i (eq. 1–4 of the paper,
 with fingerprints in the place of detected objects):
@@ -9,12 +9,13 @@ with fingerprints in the place of detected objects):
     w_i(u, v) = ½ [ f_i · exp(−γ₁ |d_i − d'_uv|) + sqrt(P(fp_i | u) · P(fp_{i+1} | v)) ]
 
 * f_i = 1 when the categories of both end nodes agree with those observed, K₁ when one
-  differs, K₂ when both (eq. 3); categories come from the open directions of a
-  fingerprint (:func:`place_category`: end, corridor, L, T, cross), the laser-signature
-  classes of the paper;
+  differs, K₂ when both (eq. 3); categories come from the place model (for fingerprints
+  the open directions: end, corridor, L, T, cross, the laser-signature classes of the
+  paper; a model without categories gives f_i = 1);
 * d_i the odometric length of the observed edge, d'_uv the map edge's length (metres);
   staying on one node (u = v) is a move of length 0;
-* P(fp | u) = 1 / (1 + GA*(fp, fp_u)), the fingerprint match of the end nodes;
+* P(fp | u) = exp(s(fp, u)), the place model's match of the end nodes with the node's
+  summary (for fingerprints 1 / (1 + GA*(fp, fp_u)));
 * an entry is 0 unless u and v are adjacent (or equal) in the map and the observed turn
   agrees with the map's within ``turn_tolerance`` (the adjacency and encoder constraints).
 
@@ -31,19 +32,17 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from bayesprog.errors import DomainError
-from fingerprint_slam.alignment import best_rotation, encode_references
-from fingerprint_slam.cost import CostModel
-from fingerprint_slam.fingerprint import Fingerprint, wrap_angle
-from fingerprint_slam.mapping import MappingConfig, odometric_travel, segment_nodes
-from fingerprint_slam.topomap import TopologicalMap
+from fingerprint_slam.fingerprint import wrap_angle
+from fingerprint_slam.place.model import PlaceModel
+from fingerprint_slam.slam.mapping import MappingConfig, odometric_travel, segment_nodes
+from fingerprint_slam.slam.topomap import TopologicalMap
 
 __all__ = [
-    "CATEGORIES",
     "ObservedNode",
     "RouteConfig",
     "RouteResult",
@@ -51,52 +50,8 @@ __all__ = [
     "edge_weights",
     "map_moves",
     "observed_nodes",
-    "place_category",
     "route_localize",
 ]
-
-#: the node categories of the paper (§3.2), from the number and layout of open directions
-CATEGORIES = ("end", "corridor", "L", "T", "cross")
-
-
-def place_category(fp: Fingerprint, min_arc: float = math.radians(40.0)) -> str:
-    """The category of a place from its fingerprint's open directions.
-
-    An open direction is a run of consecutive ``n`` (empty space, circularly) spanning at
-    least ``min_arc`` radians: nothing is seen that way, as down a corridor.  0 or 1 open
-    direction: ``end``; 2: ``corridor`` when they are roughly opposite (more than 140°
-    apart), ``L`` otherwise; 3: ``T``; 4 or more: ``cross``.
-    """
-    feats = fp.features
-    m = len(feats)
-    is_n = [f.symbol == "n" for f in feats]
-    if all(is_n):
-        return "cross"
-    start = next(k for k in range(m) if not is_n[k])
-    runs: list[list[int]] = []
-    current: list[int] = []
-    for step in range(1, m + 1):
-        k = (start + step) % m
-        if is_n[k]:
-            current.append(k)
-        elif current:
-            runs.append(current)
-            current = []
-    centres = []
-    for run in runs:
-        # the run's span: from the feature before it to the feature after it
-        before, after = (run[0] - 1) % m, (run[-1] + 1) % m
-        span = (feats[after].angle - feats[before].angle) % (2 * math.pi)
-        if span >= min_arc:
-            centres.append(feats[before].angle + span / 2)
-    count = len(centres)
-    if count <= 1:
-        return "end"
-    if count == 2:
-        apart = abs(wrap_angle(centres[0] - centres[1]))
-        return "corridor" if apart > math.radians(140.0) else "L"
-    return "T" if count == 3 else "cross"
-
 
 class ObservedNode(NamedTuple):
     """A place the robot detected on its route: readings ``start..stop-1``, its middle
@@ -109,12 +64,12 @@ class ObservedNode(NamedTuple):
     heading: float
 
 
-def observed_nodes(fingerprints: Sequence[Fingerprint], odometry: np.ndarray, cost: CostModel,
-                   mapping=None) -> list[ObservedNode]:
+def observed_nodes(descriptors: Sequence[Any], odometry: np.ndarray, model: PlaceModel,
+                   mapping: MappingConfig | None = None) -> list[ObservedNode]:
     """The drive cut into places by the mapper's node-opening test (same θ as mapping)."""
     odometry = np.asarray(odometry, dtype=float)
-    starts = segment_nodes(fingerprints, cost, mapping or MappingConfig())
-    stops = np.append(starts[1:], len(fingerprints))
+    starts = segment_nodes(descriptors, model, mapping or MappingConfig())
+    stops = np.append(starts[1:], len(descriptors))
     travel = odometric_travel(odometry)
     out = []
     for a, b in zip(starts, stops, strict=True):
@@ -163,8 +118,8 @@ def map_moves(topomap: TopologicalMap) -> tuple[np.ndarray, np.ndarray, np.ndarr
 def edge_weights(
     moves: tuple[np.ndarray, np.ndarray, np.ndarray],
     match: tuple[np.ndarray, np.ndarray],
-    categories: tuple[str, str],
-    map_categories: Sequence[str],
+    categories: tuple[str | None, str | None],
+    map_categories: Sequence[str | None],
     length: float,
     turn: float,
     config: RouteConfig = RouteConfig(),
@@ -205,20 +160,20 @@ class RouteResult(NamedTuple):
 
 def route_localize(
     topomap: TopologicalMap,
-    fingerprints: Sequence[Fingerprint],
+    descriptors: Sequence[Any],
     odometry: np.ndarray,
-    cost: CostModel,
+    model: PlaceModel,
     config: RouteConfig = RouteConfig(),
-    mapping=None,
+    mapping: MappingConfig | None = None,
 ) -> RouteResult:
     """Route-consistency localization of a drive on ``topomap`` (see the module doc)."""
-    nodes = observed_nodes(fingerprints, odometry, cost, mapping)
+    nodes = observed_nodes(descriptors, odometry, model, mapping)
     if len(nodes) < 2:
         raise DomainError("route_localize: the drive holds fewer than two observed places")
-    refs = encode_references(topomap.means, cost)
-    map_categories = [place_category(m) for m in topomap.means]
-    match = [1.0 / (1.0 + best_rotation(fingerprints[o.middle], refs, cost)[0]) for o in nodes]
-    cats = [place_category(fingerprints[o.middle]) for o in nodes]
+    views = model.views(topomap, 0)
+    map_categories = [model.category(m) for m in topomap.means]
+    match = [np.exp(model.scores(views, descriptors[o.middle])) for o in nodes]
+    cats = [model.category(descriptors[o.middle]) for o in nodes]
     moves = map_moves(topomap)
     adjacent = moves[0]
     history: list[np.ndarray] = []

@@ -27,7 +27,7 @@ from bayesprog.errors import DomainError
 from fingerprint_slam.alignment import best_rotation, global_alignment
 from fingerprint_slam.cost import CostModel
 from fingerprint_slam.fingerprint import Fingerprint, wrap_angle
-from fingerprint_slam.topomap import MapNode, TopologicalMap
+from fingerprint_slam.slam.topomap import MapNode, TopologicalMap
 
 __all__ = [
     "LTM_THRESHOLD",

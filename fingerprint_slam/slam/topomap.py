@@ -1,9 +1,12 @@
 """The topological map: places (nodes) holding fingerprints, joined by odometry edges.
 
-A node is a place of the environment (thesis §6.2, paper 001 §III.A): its *mean
-fingerprint* (the representative the localizer matches against), the member fingerprints
-clustered into it, and per feature of the mean fingerprint a count of the views that
+A node is a place of the environment (thesis §6.2, paper 001 §III.A): its *mean* (the
+place model's summary of the node: for the thesis's model the mean fingerprint, the
+representative the localizer matches against), the member descriptors clustered into it,
+and, where the place model has features, per feature of the mean a count of the views that
 re-observed it (the feature-stability histogram of paper 004: stability = count / views).
+What the descriptors are is the place model's business
+(:mod:`fingerprint_slam.place.model`); the map only stores them.
 A node also carries its odometric pose in the map frame and, when the map comes from the
 simulator or a pose-corrected log, its true pose and region label (for evaluation only;
 nothing in mapping or localization reads them).
@@ -30,7 +33,7 @@ import networkx as nx
 import numpy as np
 
 from bayesprog.errors import DataError
-from fingerprint_slam.fingerprint import Fingerprint, wrap_angle
+from fingerprint_slam.fingerprint import wrap_angle
 
 __all__ = ["MapEdge", "MapNode", "Pose", "TopologicalMap", "relative_pose"]
 
@@ -59,17 +62,18 @@ def relative_pose(a: Sequence[float], b: Sequence[float]) -> Pose:
 class MapNode:
     """A place of the map.
 
-    id: the node's name, unique in its map; mean: the mean fingerprint, bearings in the
-    node's own frame (the robot's heading at ``pose``); members: the fingerprints clustered
-    into the node, each in the frame it was taken in; counts: for each feature of ``mean``,
-    how many of the node's ``views`` re-observed it (votes of the stability histogram);
+    id: the node's name, unique in its map; mean: the place model's summary of the node
+    (the mean fingerprint, bearings in the node's own frame: the robot's heading at
+    ``pose``); members: the descriptors clustered into the node, each in the frame it was
+    taken in; counts: for each feature of ``mean`` (a model with features), how many of the
+    node's ``views`` re-observed it (votes of the stability histogram), None otherwise;
     views: how many observations voted; pose: the odometric pose (x, y m, θ rad) in the map
     frame; true_pose / label: ground truth for evaluation, None when unknown.
     """
 
     id: int
-    mean: Fingerprint
-    members: tuple[Fingerprint, ...] = ()
+    mean: Any
+    members: tuple[Any, ...] = ()
     counts: tuple[int, ...] | None = None
     views: int = 1
     pose: Pose = (0.0, 0.0, 0.0)
@@ -81,34 +85,45 @@ class MapNode:
         if isinstance(self.id, bool) or not isinstance(self.id, int | np.integer):
             raise DataError(f"{where}: the id must be an integer")
         object.__setattr__(self, "id", int(self.id))
-        if not isinstance(self.mean, Fingerprint):
-            raise DataError(f"{where}: mean {self.mean!r} is not a Fingerprint")
+        if self.mean is None:
+            raise DataError(f"{where}: a node needs a mean (its place model's summary)")
         members = tuple(self.members)
+        kind = type(self.mean)
         for k, member in enumerate(members):
-            if not isinstance(member, Fingerprint):
-                raise DataError(f"{where}: member {k} is not a Fingerprint")
+            if not isinstance(member, kind):
+                raise DataError(f"{where}: member {k} is a {type(member).__name__}, its mean "
+                                f"a {kind.__name__}")
         object.__setattr__(self, "members", members)
         views = int(self.views)
         if views < 1:
             raise DataError(f"{where}: views = {self.views!r} must be at least 1")
         object.__setattr__(self, "views", views)
-        counts = (views,) * len(self.mean) if self.counts is None else tuple(self.counts)
-        if len(counts) != len(self.mean):
-            raise DataError(
-                f"{where}: {len(counts)} counts for the {len(self.mean)} features of its mean"
-            )
-        for k, c in enumerate(counts):
-            if isinstance(c, bool) or not isinstance(c, int | np.integer) or not 0 <= c <= views:
-                raise DataError(f"{where}: counts[{k}] = {c!r} must be an integer in [0, views]")
-        object.__setattr__(self, "counts", tuple(int(c) for c in counts))
+        features = getattr(self.mean, "features", None)
+        counts = self.counts
+        if counts is None and features is not None:
+            counts = (views,) * len(features)
+        if counts is not None:
+            counts = tuple(counts)
+            if features is None or len(counts) != len(features):
+                raise DataError(f"{where}: {len(counts)} counts for the "
+                                f"{0 if features is None else len(features)} features of its "
+                                "mean")
+            for k, c in enumerate(counts):
+                if isinstance(c, bool) or not isinstance(c, int | np.integer) \
+                        or not 0 <= c <= views:
+                    raise DataError(f"{where}: counts[{k}] = {c!r} must be an integer in "
+                                    "[0, views]")
+            counts = tuple(int(c) for c in counts)
+        object.__setattr__(self, "counts", counts)
         object.__setattr__(self, "pose", _pose(self.pose, f"{where}.pose"))
         if self.true_pose is not None:
             object.__setattr__(self, "true_pose", _pose(self.true_pose, f"{where}.true_pose"))
 
     @property
     def stability(self) -> np.ndarray:
-        """Per feature of the mean fingerprint, the fraction of views that re-observed it."""
-        return np.asarray(self.counts, dtype=float) / self.views
+        """Per feature of the mean, the fraction of views that re-observed it (empty for a
+        model without features)."""
+        return np.asarray(self.counts or (), dtype=float) / self.views
 
 
 @dataclass(frozen=True)
@@ -263,8 +278,8 @@ class TopologicalMap:
         return node_id in self._index  # type: ignore[attr-defined]
 
     @property
-    def means(self) -> tuple[Fingerprint, ...]:
-        """The mean fingerprints in state order."""
+    def means(self) -> tuple[Any, ...]:
+        """The node means (the place model's summaries) in state order."""
         return tuple(node.mean for node in self.nodes)
 
     def poses(self) -> np.ndarray:
@@ -292,6 +307,23 @@ class TopologicalMap:
         for edge in self.edges:
             g.add_edge(edge.source, edge.target, edge=edge, length=edge.length)
         return g
+
+    def edge_index(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The edges as state indices: (source (E,), target (E,), traversals (E,)), each
+        edge once (the map is undirected: a move goes either way)."""
+        src = np.array([self.index(e.source) for e in self.edges], dtype=np.int64)
+        dst = np.array([self.index(e.target) for e in self.edges], dtype=np.int64)
+        return src, dst, np.array([e.traversals for e in self.edges], dtype=np.int64)
+
+    def traversal_weights(self) -> list[dict[int, int]]:
+        """Per state index, the neighbours' state indices and how many times the robot
+        travelled between them (both directions summed)."""
+        weight: list[dict[int, int]] = [{} for _ in self.nodes]
+        for a, b, count in zip(*self.edge_index(), strict=True):
+            a, b, count = int(a), int(b), int(count)
+            weight[a][b] = weight[a].get(b, 0) + count
+            weight[b][a] = weight[b].get(a, 0) + count
+        return weight
 
     def edge(self, a: int, b: int) -> MapEdge | None:
         """The move from ``a`` to ``b`` (reversed if stored the other way), or None."""

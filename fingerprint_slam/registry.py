@@ -1,8 +1,10 @@
 """The registry of the thesis's Bayesian Programs, for ``fpslam programs`` and notebooks.
 
-Each entry names a program, the figure it follows and how to build an example of it with
-placeholder values (the real ones come from data or a map): ``entry.build()`` returns a
-Program whose ``decomposition_string()`` reads like the thesis.
+Each entry names a program of :mod:`programs`, the figure it follows and how to build an
+example of it with the domain's terms and placeholder values (the real ones come from data
+or a map): ``entry.build()`` returns a Program whose ``decomposition_string()`` reads like
+the thesis.  The registry lives with the domain: the programs themselves import only the
+engine.
 """
 
 from __future__ import annotations
@@ -43,29 +45,31 @@ def _fusion() -> bp.Program:
 
 
 def _structures() -> bp.Program:
-    from programs.structure import STRUCTURES, structure
+    from fingerprint_slam.vocabulary import STRUCTURES
+    from programs.structure import structure
 
     return structure(STRUCTURES)
 
 
 def _doors() -> bp.Program:
-    from programs.structure import DOORS, structure
+    from fingerprint_slam.vocabulary import DOORS
+    from programs.structure import structure
 
     return structure(DOORS)
 
 
 def _pomdp_localization() -> bp.Program:
-    import jax.numpy as jnp
+    import numpy as np
 
     from programs.pomdp_localization import pomdp_localization
 
-    # the real terms come from a map (fingerprint_slam.localization.transition_term and
-    # observation_term); for the listing, a uniform move and an uninformative observation
+    # the real terms come from a map (fingerprint_slam.slam.localizer.localization_program:
+    # the motion over its edges and the place model's match); for the listing, a uniform
+    # move and a reading encoded as its scores against the three nodes
     nodes = ["node0", "node1", "node2"]
-    move = bp.Functional(lambda s, s_prev, d: jnp.full(jnp.broadcast_shapes(
-        jnp.shape(s), jnp.shape(s_prev)), -jnp.log(len(nodes))), name="uniform move")
-    flat = bp.Functional(lambda fp, s: jnp.zeros(jnp.shape(s)), name="uninformative")
-    return pomdp_localization(nodes, move, flat)
+    move = bp.TransitionKernel(bp.DenseTransition.from_array(np.full((3, 3), 1 / 3)),
+                               name="uniform move")
+    return pomdp_localization(nodes, move, bp.LikelihoodVector(name="place model match"))
 
 
 def _sensor_fusion() -> bp.Program:

@@ -1,0 +1,144 @@
+"""Scoring a mission against ground truth: the robot's true place, localization, loops.
+
+The true place of a position is defined once, from the mapping readings: the node owning
+the mapping reading nearest to it (:func:`truth_nodes`, the strict truth), or, leniently,
+every node one of whose mapping readings lies within a tolerance of that nearest distance
+(:func:`truth_sets`: the neighbour across a place boundary, a node mapped twice over the
+same place).  :func:`path_scores` counts a localization drive's successes after
+convergence; :func:`revisit_episodes` and :func:`score_loops` grade loop closing.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from fingerprint_slam.sim.drive import Drive
+from fingerprint_slam.slam.topomap import TopologicalMap
+
+__all__ = ["convergence", "path_scores", "revisit_episodes", "score_loops", "truth_nodes",
+           "truth_sets"]
+
+
+def truth_nodes(topomap: TopologicalMap, member_xy: np.ndarray, member_node: np.ndarray,
+                true_xy: np.ndarray) -> np.ndarray:
+    """The true node of each position (x, y metres): the node owning the member fingerprint
+    taken nearest to it while mapping (state indices).  ``member_xy`` (M, 2) and
+    ``member_node`` (M,) give every member's true position and node id."""
+    return truth_sets(topomap, member_xy, member_node, true_xy, 0.0).argmax(axis=1)
+
+
+def truth_sets(topomap: TopologicalMap, member_xy: np.ndarray, member_node: np.ndarray,
+               true_xy: np.ndarray, tolerance: float = 0.75) -> np.ndarray:
+    """(T, N) booleans: the nodes that are the robot's place at each true position.
+
+    A node is when one of its mapping readings lies within ``tolerance`` metres of the
+    nearest reading's distance: the nearest node always, and besides the nodes whose
+    readings pass as close, give or take ``tolerance`` (the neighbour across a place
+    boundary, a node mapped twice over the same place).  ``tolerance=0``: the nearest
+    node only.
+    """
+    member_xy = np.asarray(member_xy, dtype=float)
+    index = np.array([topomap.index(int(i)) for i in member_node])
+    out = np.zeros((len(true_xy), len(topomap)), dtype=bool)
+    for k, p in enumerate(np.asarray(true_xy, dtype=float)):
+        d = np.hypot(*(member_xy - p[:2]).T)
+        if tolerance > 0:
+            out[k, index[d <= d.min() + tolerance]] = True
+        else:
+            out[k, index[np.argmin(d)]] = True
+    return out
+
+
+def revisit_episodes(true_xy: np.ndarray, travelled: np.ndarray, radius: float = 1.0,
+                     gap: float = 8.0, min_length: float = 3.0) -> list[tuple[int, int]]:
+    """The ground-truth loop closures of a drive: maximal runs of steps (start, stop) where
+    the robot is within ``radius`` metres of a place it passed more than ``gap`` metres of
+    travel earlier, runs closer than 1 m of travel joined, those shorter than
+    ``min_length`` metres dropped: a loop is closed on a topological map by following the
+    robot along old nodes (two places or more, 3 m), and a junction crossed for a metre
+    holds nothing to follow."""
+    true_xy = np.asarray(true_xy, dtype=float)
+    flags = np.zeros(len(true_xy), dtype=bool)
+    for t in range(len(true_xy)):
+        earlier = travelled < travelled[t] - gap
+        if earlier.any():
+            flags[t] = np.hypot(*(true_xy[earlier] - true_xy[t]).T).min() < radius
+    runs: list[list[int]] = []
+    for t in np.flatnonzero(flags):
+        if runs and travelled[t] - travelled[runs[-1][1]] < 1.0:
+            runs[-1][1] = int(t)
+        else:
+            runs.append([int(t), int(t)])
+    return [(a, b + 1) for a, b in runs if travelled[b] - travelled[a] >= min_length]
+
+
+def _member_distance(topomap, assignment, true_xy, node_id, point, before: int) -> float:
+    """Distance (m) from ``point`` to the nearest reading mapped into ``node_id`` before
+    step ``before``."""
+    idx = np.flatnonzero(assignment[:before] == node_id)
+    if idx.size == 0:
+        pose = topomap.node(node_id).true_pose
+        return math.inf if pose is None else math.dist(pose[:2], point)
+    return float(np.hypot(*(true_xy[idx] - point).T).min())
+
+
+def score_loops(result, explore: Drive, episodes: list[tuple[int, int]],
+                false_distance: float = 2.0) -> dict:
+    """Loop closures against ground truth: an episode is detected when a loop closes while
+    it lasts; a closure is a false merge when the old node it found the robot in (or an old
+    node a new one was merged into) is more than ``false_distance`` metres from where the
+    robot (or the new node's readings) truly was."""
+    xy = explore.true_poses[:, :2]
+    detected = [any(a <= e.step < b for e in result.events) for a, b in episodes]
+    false = []
+    for e in result.events:
+        wrong = _member_distance(result.topomap, result.assignment, xy, e.into, xy[e.step],
+                                 e.start) > false_distance
+        if wrong:
+            false.append({"step": e.step, "into": e.into})
+    return {"episodes": [list(map(int, ep)) for ep in episodes],
+            "detected": [bool(d) for d in detected],
+            "events": [{"step": e.step, "start": e.start, "into": e.into,
+                        "merged": [list(p) for p in e.merged]} for e in result.events],
+            "false": false}
+
+
+def convergence(entropy: np.ndarray, threshold: float) -> int:
+    """The first step whose entropy is under ``threshold`` (len when none)."""
+    below = np.flatnonzero(entropy < threshold)
+    return int(below[0]) if below.size else len(entropy)
+
+
+def path_scores(rec: dict, kidnapped: Sequence[int], confident: float, recovery: int) -> dict:
+    """The scores of one localization drive: ``rec`` holds per step the most probable node
+    (``best``), the entropy (nats), the node the scores alone pick (``ga_best``), the
+    lenient truth (``places``, (T, N) booleans) and the strict one (``truth``); success is
+    counted from the first step under ``confident`` nats, without the ``recovery`` steps
+    after each kidnapping; a kidnapping is recovered when a right node is found again
+    within them."""
+    steps = np.arange(len(rec["best"]))
+    ok = rec["places"][steps, rec["best"]]
+    strict = rec["best"] == rec["truth"]
+    conv = convergence(rec["entropy"], confident)
+    counted = np.zeros(len(ok), dtype=bool)
+    counted[conv:] = True
+    recovered = []
+    for k in kidnapped:
+        counted[k : k + recovery] = False
+        window = slice(k, k + recovery)
+        recovered.append(bool(ok[window].any()))
+    return {
+        "steps": len(ok),
+        "converged_at": conv,
+        "counted": int(counted.sum()),
+        "correct": int((ok & counted).sum()),
+        "correct_nearest": int((strict & counted).sum()),
+        "ga_correct": int(rec["places"][steps, rec["ga_best"]].sum()),
+        "ga_correct_nearest": int((rec["ga_best"] == rec["truth"]).sum()),
+        "final_correct": bool(ok[-1]),
+        "recovered": recovered,
+        "updates": int(rec["updates"]),
+    }

@@ -1,0 +1,190 @@
+"""Mapping and localization on real CARMEN logs.
+
+The corrected Radish logs carry their pose-corrected trajectory as the laser pose: it is
+the ground truth.  :func:`log_drive` samples a log every Δd metres and makes odometry from
+the truth with the noise of eq. 2.2 (seeded; these logs carry no raw odometry); the truth
+only scores.  :func:`map_log` builds and saves a map from (part of) a log, and
+:func:`localize_log` localizes (part of) a log on a saved map.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from bayesprog.errors import DomainError
+from fingerprint_slam.experiments.report import markdown_table
+from fingerprint_slam.io.atomic import atomic_write_text
+from fingerprint_slam.io.carmen import read_carmen_scans
+from fingerprint_slam.io.mapfile import save_map
+from fingerprint_slam.mission.config import PRESETS, PlaceConfig, SlamConfig
+from fingerprint_slam.mission.evaluation import path_scores
+from fingerprint_slam.mission.report import json_value
+from fingerprint_slam.place.model import (
+    PlaceModel,
+    Reading,
+    calibrate_sharpness,
+    resolve_place_model,
+)
+from fingerprint_slam.plots import plot_beliefs, plot_entropy, save_figure
+from fingerprint_slam.sensors import Odometry
+from fingerprint_slam.sim.drive import Drive, odometry_readings
+from fingerprint_slam.slam.localizer import Localizer
+from fingerprint_slam.slam.loops import map_with_loops
+from fingerprint_slam.slam.mapping import (
+    DEFAULT_THETA_LASER,
+    MappingConfig,
+    build_map,
+    sample_indices,
+)
+from fingerprint_slam.slam.topomap import TopologicalMap
+
+__all__ = ["LOG_SLAM", "localize_log", "log_drive", "map_log", "map_model"]
+
+#: the SLAM settings of the real-log commands: laser-only fingerprints (θ calibrated on the
+#: simulated office with its laser's back half blinded) and the mission's localizer
+LOG_SLAM = SlamConfig(place=PlaceConfig("fingerprint"),
+                      mapping=MappingConfig(theta=DEFAULT_THETA_LASER),
+                      localizer=PRESETS["mission"].localizer)
+
+
+def _progress(enabled: bool, total: int, desc: str):
+    return tqdm(total=total, desc=desc, disable=not enabled, leave=False)
+
+
+def log_drive(path: str | Path, model: PlaceModel, *, start: float = 0.0, stop: float = 1.0,
+              delta_d: float = 0.15, seed: int = 0, progress: bool = False) -> Drive:
+    """The readings of a CARMEN log as a drive described by ``model``, every Δd metres.
+
+    The part from fraction ``start`` to ``stop`` of the log's scans is used.  The logged
+    (pose-corrected) laser poses are the ground truth; the odometry is made from them with
+    the noise of eq. 2.2 (seeded), since these logs carry no raw odometry.
+    """
+    if not 0.0 <= start < stop <= 1.0:
+        raise DomainError(f"log part [{start}, {stop}] must satisfy 0 <= start < stop <= 1")
+    scans = list(read_carmen_scans(path))
+    if not scans or any(s.pose is None for s in scans):
+        raise DomainError(f"{path}: the log has no laser scans with poses")
+    scans = scans[int(start * len(scans)) : max(int(stop * len(scans)), 1)]
+    poses = np.array([s.pose for s in scans])
+    keep = sample_indices(poses, delta_d)
+    scans = [scans[k] for k in keep]
+    poses = poses[keep]
+    rng = np.random.default_rng(seed)
+    odo = odometry_readings(poses, Odometry(), rng)
+    descriptors, ms = [], []
+    state = model.start()
+    with _progress(progress, len(scans), "describing") as bar:
+        for scan, pose in zip(scans, odo, strict=True):
+            t0 = time.perf_counter()
+            state, descriptor = model.describe(state, Reading(scan, None, pose))
+            descriptors.append(descriptor)
+            ms.append(1e3 * (time.perf_counter() - t0))
+            bar.update(1)
+    return Drive(poses, odo, (None,) * len(scans), tuple(descriptors), (), np.array(ms))
+
+
+def _sharpness(d: Drive, model: PlaceModel, mapping: MappingConfig) -> float:
+    """β calibrated on the map built off-line from the drive's own readings."""
+    offline, assignment = build_map(d.descriptors, d.odometry, model, mapping)
+    views = model.views(offline, 0)
+    scores = np.stack([model.scores(views, x) for x in d.descriptors])
+    return calibrate_sharpness(scores, np.array([offline.index(int(i)) for i in assignment]))
+
+
+def map_model(topomap: TopologicalMap) -> PlaceModel:
+    """The place model a saved map was built with (its meta), with its calibrated β."""
+    model = resolve_place_model(topomap.meta.get("place_model", "fingerprint"),
+                                topomap.meta.get("place_options", {}))
+    return model.with_sharpness(float(topomap.meta.get("sharpness", model.sharpness)))
+
+
+def map_log(path: str | Path, out: str | Path, *, slam: SlamConfig = LOG_SLAM,
+            start: float = 0.0, stop: float = 1.0, seed: int = 0, loops: bool = False,
+            progress: bool = True) -> dict:
+    """Build a map from (part of) a CARMEN log and save it to ``out``.
+
+    Off-line mapping by default, as the paper built its maps; ``loops=True`` runs the
+    mapping with loop closing (:func:`~fingerprint_slam.slam.loops.map_with_loops`).  β is
+    calibrated on the map built off-line from the same readings.  Returns a summary.
+    """
+    model = slam.place.build()
+    mapping = slam.mapping
+    d = log_drive(path, model, start=start, stop=stop, delta_d=mapping.delta_d, seed=seed,
+                  progress=progress)
+    beta = _sharpness(d, model, mapping)
+    model = model.with_sharpness(beta)
+    closed = 0
+    if loops:
+        with _progress(progress, len(d), "mapping") as bar:
+            result = map_with_loops(d.descriptors, d.odometry, model, mapping, slam.localizer,
+                                    slam.loops, slam.update, true_poses=d.true_poses,
+                                    name=Path(path).name, progress=bar)
+        topomap, closed = result.topomap, len(result.events)
+    else:
+        topomap, _ = build_map(d.descriptors, d.odometry, model, mapping,
+                               true_poses=d.true_poses, name=Path(path).name)
+    topomap = topomap.with_meta(source=str(path), part=[start, stop], theta=mapping.theta,
+                                sharpness=beta, delta_d=mapping.delta_d, loops=loops,
+                                place_model=slam.place.model,
+                                place_options=dict(slam.place.options))
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    save_map(topomap, out)
+    return {"log": str(path), "part": [start, stop], "readings": len(d),
+            "distance_m": round(float(d.travelled[-1]), 2), "nodes": len(topomap),
+            "edges": len(topomap.edges), "loops_closed": closed, "theta": mapping.theta,
+            "sharpness": beta, "map": str(out)}
+
+
+def localize_log(path: str | Path, topomap: TopologicalMap, out: str | Path, *,
+                 slam: SlamConfig = LOG_SLAM, start: float = 0.0, stop: float = 1.0,
+                 seed: int = 1, progress: bool = True) -> dict:
+    """Localize (part of) a CARMEN log on a saved map, globally from a uniform belief.
+
+    Ground truth: the map node whose true pose (the mean logged pose of its readings) is
+    nearest to the logged pose.  Success is counted after convergence (entropy under the
+    confidence level).  Writes ``out``/report.json, report.md and the pictures.
+    """
+    model = map_model(topomap)
+    delta_d = float(topomap.meta.get("delta_d", slam.mapping.delta_d))
+    truth_xy = topomap.true_poses()[:, :2]
+    if np.isnan(truth_xy).any():
+        raise DomainError(f"map {topomap.name!r} has nodes without a true pose: no ground truth")
+    d = log_drive(path, model, start=start, stop=stop, delta_d=delta_d, seed=seed,
+                  progress=progress)
+    localizer = Localizer(topomap, model, slam.localizer)
+    t0 = time.perf_counter()
+    run = localizer.run(list(d.steps), d.descriptors)
+    step_ms = 1e3 * (time.perf_counter() - t0) / len(d)
+    truth = np.array([int(np.argmin(np.hypot(*(truth_xy - p).T))) for p in d.true_poses[:, :2]])
+    places = np.zeros((len(d), len(topomap)), dtype=bool)
+    places[np.arange(len(d)), truth] = True
+    rec = {"best": run.best, "entropy": run.entropy, "ga_best": run.scores.argmax(axis=1),
+           "truth": truth, "places": places, "updates": 0}
+    confident = slam.localizer.confident
+    score = path_scores(rec, (), confident, 0)
+    report = {
+        "log": str(path), "part": [start, stop], "map": topomap.name, "nodes": len(topomap),
+        "readings": len(d), "distance_m": round(float(d.travelled[-1]), 2),
+        "converged_at": score["converged_at"],
+        "localization_success": score["correct"] / max(1, score["counted"]),
+        "ga_only_success": score["ga_correct"] / max(1, score["steps"]),
+        "mean_step_ms": float(np.mean(d.extract_ms) + step_ms),
+    }
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out / "report.json",
+                      json.dumps(report, indent=1, default=json_value) + "\n")
+    atomic_write_text(out / "report.md", "\n".join([
+        f"# Localization of `{Path(path).name}` on map `{topomap.name}`", "",
+        markdown_table(("", "value"), tuple((k, v) for k, v in report.items())), "",
+        "Ground truth: the map node nearest to the logged pose; success counted from the "
+        f"first step whose entropy is under {confident} nats.", "", "![belief](belief.png)",
+        "", "![entropy](entropy.png)", ""]))
+    save_figure(plot_beliefs(run.beliefs, truth).figure, out / "belief.png")
+    save_figure(plot_entropy(run.entropy, threshold=confident).figure, out / "entropy.png")
+    return report

@@ -1,0 +1,293 @@
+"""A whole simulated mission: explore, build the map, localize on new paths, report.
+
+:func:`run_mission` explores a world, maps it with loop closing, localizes globally on new
+paths with kidnappings while updating the map, compares the POMDP with the stability mode
+and the route-consistency localizer, and writes the report (Table 1 of paper 001 side by
+side), the configuration it ran with, the map file and the pictures.  The steps are public
+(:func:`mission_setup`, :func:`explore`, :func:`calibrate`, :func:`localize_drive`) so that a
+notebook can replay a mission piece by piece.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from bayesprog.errors import DomainError
+from fingerprint_slam.mission.compare import compare_localizers
+from fingerprint_slam.mission.config import MissionConfig
+from fingerprint_slam.mission.evaluation import (
+    path_scores,
+    revisit_episodes,
+    score_loops,
+    truth_nodes,
+    truth_sets,
+)
+from fingerprint_slam.mission.report import write_mission
+from fingerprint_slam.place.model import PlaceModel, calibrate_sharpness
+from fingerprint_slam.sensors import Odometry
+from fingerprint_slam.sim.camera import render_panorama
+from fingerprint_slam.sim.drive import Drive, drive
+from fingerprint_slam.sim.exploration import exploration_route, region_targets
+from fingerprint_slam.sim.geometry import Geometry, compile_world
+from fingerprint_slam.sim.lidar import simulate_scan
+from fingerprint_slam.sim.planning import (
+    FreeSpace,
+    Planner,
+    free_space_grid,
+    plan_path,
+    resample_path,
+)
+from fingerprint_slam.sim.world import World, load_world
+from fingerprint_slam.slam.localizer import Localizer
+from fingerprint_slam.slam.loops import SlamResult, map_with_loops
+from fingerprint_slam.slam.mapping import MappingConfig, build_map, calibrate_theta
+from fingerprint_slam.slam.topomap import TopologicalMap
+from fingerprint_slam.slam.update import update_map
+
+__all__ = [
+    "MissionSetup",
+    "calibrate",
+    "explore",
+    "localize_drive",
+    "mission_setup",
+    "run_mission",
+    "start_region",
+]
+
+
+class MissionSetup(NamedTuple):
+    """A mission's world and what is derived from it: the compiled geometry, the free
+    floor, the planner, each region's centre of free space (metres), the simulated
+    sensors (``sense(pose, rng) -> (scan, panorama or None)``), the odometry noise model
+    and the place model (before calibration)."""
+
+    world: World
+    geometry: Geometry
+    space: FreeSpace
+    planner: Planner
+    targets: dict[str, tuple[float, float]]
+    sense: Callable
+    odometry: Odometry
+    model: PlaceModel
+
+
+def mission_setup(config: MissionConfig) -> MissionSetup:
+    """The setup of ``config``'s world (loaded, compiled, rasterised) and place model."""
+    world = load_world(config.world)
+    geometry = compile_world(world)
+    space = free_space_grid(world, geometry)
+
+    def sense(pose, rng):
+        scan = simulate_scan(geometry, pose, rng=rng)
+        image = render_panorama(geometry, pose, rng=rng) if config.camera else None
+        return scan, image
+
+    return MissionSetup(world, geometry, space, Planner(space), region_targets(space), sense,
+                        Odometry(), config.slam.place.build())
+
+
+def start_region(world: World, targets: dict) -> str:
+    """Where the exploration starts: the first corridor (else hallway, crossing, outdoor
+    region, room) with free floor."""
+    for kind in ("corridor", "hallway", "crossing", "outdoor", "room"):
+        for region in world.regions:
+            if region.kind == kind and region.id in targets:
+                return region.id
+    raise DomainError(f"world {world.name!r}: no region with free floor to start in")
+
+
+def _progress(enabled: bool, total: int, desc: str):
+    return tqdm(total=total, desc=desc, disable=not enabled, leave=False)
+
+
+def explore(setup: MissionSetup, config: MissionConfig, rng: np.random.Generator,
+            progress: bool = False) -> Drive:
+    """The exploration drive (§6.3.1.1): depth first through the regions, every Δd metres."""
+    regions = config.sizes()[3]
+    _, waypoints = exploration_route(setup.space, start_region(setup.world, setup.targets),
+                                     regions or None)
+    poses = resample_path(plan_path(setup.planner, waypoints), config.slam.mapping.delta_d)
+    with _progress(progress, len(poses), "exploring") as bar:
+        return drive(setup.world, [poses], setup.sense, setup.model, setup.odometry, rng, bar)
+
+
+def calibrate(explored: Drive, model: PlaceModel, config: MissionConfig
+              ) -> tuple[float, float]:
+    """θ on the first ``calibration.length_m`` metres (its real places from the region
+    labels) and β on the exploration's own off-line map (in-sample: no test path is used),
+    each unless the configuration fixes it.
+
+    β is fitted on the scores against the nodes' summaries alone: against the exemplars
+    too, every reading would find itself among its node's views and β would run to its
+    bound, while the test paths pass beside the mapping readings."""
+    mapping = config.slam.mapping
+    theta = mapping.theta
+    if config.calibration.theta:
+        k = max(3, int(np.searchsorted(explored.travelled, config.calibration.length_m)))
+        labels = [lab for lab in explored.labels[:k] if lab is not None]
+        changes = sum(1 for a, b in itertools.pairwise(labels) if a != b)
+        theta = calibrate_theta(explored.descriptors[:k], changes, model, mapping)
+    beta = model.sharpness
+    if config.calibration.sharpness:
+        offline, assignment = build_map(explored.descriptors, explored.odometry, model,
+                                        replace(mapping, theta=theta))
+        views = model.views(offline, 0)
+        scores = np.stack([model.scores(views, d) for d in explored.descriptors])
+        truth = np.array([offline.index(int(i)) for i in assignment])
+        beta = calibrate_sharpness(scores, truth)
+    return float(theta), float(beta)
+
+
+def localize_drive(topomap: TopologicalMap, driven: Drive, model: PlaceModel,
+                   config: MissionConfig, member_xy: np.ndarray, member_node: np.ndarray
+                   ) -> tuple[TopologicalMap, dict]:
+    """Localization of one drive from a uniform belief, updating the map when confident;
+    returns the map after it and the per-step records (most probable node, entropy, the
+    node the scores alone pick, beliefs, step times in ms, truth)."""
+    slam = config.slam
+    localizer = Localizer(topomap, model, slam.localizer)
+    belief = localizer.uniform()
+    steps = driven.steps
+    rows = {"best": [], "entropy": [], "ga_best": [], "beliefs": [], "ms": []}
+    updates = 0
+    for t, descriptor in enumerate(driven.descriptors):
+        t0 = time.perf_counter()
+        res = localizer.step(belief, float(steps[t]) if t else None, descriptor, index=t)
+        rows["ms"].append(1e3 * (time.perf_counter() - t0))
+        belief = res.state
+        rows["best"].append(res.best)
+        rows["entropy"].append(res.entropy)
+        rows["ga_best"].append(int(np.argmax(res.scores)))
+        rows["beliefs"].append(res.belief)
+        updated, node = update_map(topomap, res.belief, descriptor, model, slam.update,
+                                   res.scores)
+        if node is not None:
+            topomap, updates = updated, updates + 1
+            localizer = localizer.with_map(topomap)
+    out = {k: np.asarray(v) for k, v in rows.items()}
+    xy = driven.true_poses[:, :2]
+    out["places"] = truth_sets(topomap, member_xy, member_node, xy,
+                               config.evaluation.truth_tolerance_m)
+    out["truth"] = truth_nodes(topomap, member_xy, member_node, xy)
+    out["updates"] = updates
+    return topomap, out
+
+
+def _path_between(setup: MissionSetup, rng, names: list[str], min_length: float, step: float,
+                  start: str | None = None):
+    """A new path (true poses every ``step`` m) between two region centres, at least
+    ``min_length`` metres, its waypoints moved by up to 0.3 m."""
+    for _ in range(200):
+        a = start or str(rng.choice(names))
+        b = str(rng.choice(names))
+        if a == b:
+            continue
+        ends = [np.asarray(setup.targets[n]) + rng.uniform(-0.3, 0.3, 2) for n in (a, b)]
+        try:
+            pts = setup.planner.path(ends[0], ends[1])
+        except DomainError:
+            continue
+        poses = resample_path(pts, step)
+        if len(poses) * step >= min_length:
+            return poses
+    raise DomainError(f"no path of {min_length} m found between the mapped regions")
+
+
+def _test_paths(setup: MissionSetup, config: MissionConfig, rng, visited: list[str]) -> list:
+    """The segments of each localization path; a kidnapped path is two segments, the
+    second starting at least 8 m away."""
+    n_paths, min_length, n_kidnap, _ = config.sizes()
+    step = config.slam.mapping.delta_d
+    drives = []
+    for i in range(n_paths):
+        first = _path_between(setup, rng, visited, min_length, step)
+        segments = [first]
+        if i < n_kidnap:
+            k = int(len(first) * rng.uniform(0.4, 0.6))
+            here = first[k, :2]
+            far = [n for n in visited if math.dist(setup.targets[n], here) > 8.0] or visited
+            rest = _path_between(setup, rng, visited, 0.5 * min_length, step,
+                                 start=str(rng.choice(far)))
+            segments = [first[:k], rest]
+        drives.append(segments)
+    return drives
+
+
+def _map_exploration(setup: MissionSetup, config: MissionConfig, explored: Drive,
+                     model: PlaceModel, mapping: MappingConfig, progress: bool) -> SlamResult:
+    slam = config.slam
+    with _progress(progress, len(explored), "mapping") as bar:
+        return map_with_loops(explored.descriptors, explored.odometry, model, mapping,
+                              slam.localizer, slam.loops, slam.update,
+                              true_poses=explored.true_poses, labels=explored.labels,
+                              name=setup.world.name, progress=bar)
+
+
+def run_mission(config: MissionConfig, out: str | Path, *, progress: bool = True) -> dict:
+    """The whole simulated mission; writes ``out``/report.md, report.json, config.toml,
+    map.json and the pictures, and returns the report's JSON object.
+
+    1. explore the world depth first (§6.3.1.1) and build the map with loop closing
+       (:func:`~fingerprint_slam.slam.loops.map_with_loops`), θ calibrated on the first
+       5 m and β on the exploration's own map;
+    2. drive new paths between the mapped places, some with a kidnapping, and localize
+       globally on each from a uniform belief, the map updated when confident;
+    3. compare POMDP, stability mode and route consistency on the same drives under noise
+       and occlusion.
+    """
+    rng = np.random.default_rng(config.seed)
+    setup = mission_setup(config)
+    timings: dict[str, float] = {}
+
+    clock = time.perf_counter()
+    explored = explore(setup, config, rng, progress)
+    timings["explore_s"] = time.perf_counter() - clock
+    theta, beta = calibrate(explored, setup.model, config)
+    model = setup.model.with_sharpness(beta)
+    mapping = replace(config.slam.mapping, theta=theta)
+    clock = time.perf_counter()
+    slam = _map_exploration(setup, config, explored, model, mapping, progress)
+    timings["mapping_s"] = time.perf_counter() - clock
+    topomap = slam.topomap.with_meta(world=setup.world.name, seed=config.seed, theta=theta,
+                                     sharpness=beta, place_model=config.slam.place.model,
+                                     place_options=dict(config.slam.place.options))
+    loops = score_loops(slam, explored, revisit_episodes(explored.true_poses[:, :2],
+                                                         explored.travelled))
+    member_xy, member_node = explored.true_poses[:, :2], slam.assignment
+
+    visited = sorted({lab for lab in explored.labels if lab in setup.targets})
+    paths = _test_paths(setup, config, rng, visited)
+    records, scores = [], []
+    clock = time.perf_counter()
+    with _progress(progress, sum(len(s) for segs in paths for s in segs), "localizing") as bar:
+        for segments in paths:
+            d = drive(setup.world, segments, setup.sense, model, setup.odometry, rng, bar)
+            topomap, rec = localize_drive(topomap, d, model, config, member_xy, member_node)
+            rec["drive"] = d
+            records.append(rec)
+            scores.append(path_scores(rec, d.kidnapped, config.slam.localizer.confident,
+                                      config.evaluation.recovery_steps))
+    timings["localization_s"] = time.perf_counter() - clock
+
+    parts = []
+    for rec in records:
+        d = rec["drive"]
+        cuts = [0, *d.kidnapped, len(d)]
+        parts += [d.part(a, b) for a, b in itertools.pairwise(cuts) if b - a > 10]
+    clock = time.perf_counter()
+    comparison = compare_localizers(topomap, parts, model, config.slam.localizer, mapping,
+                                    member_xy, member_node,
+                                    np.random.default_rng(config.seed + 1), progress)
+    timings["comparison_s"] = time.perf_counter() - clock
+
+    return write_mission(Path(out), config, setup, explored, slam, topomap, loops, records,
+                         scores, comparison, theta, beta, timings)

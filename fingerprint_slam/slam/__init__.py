@@ -1,0 +1,59 @@
+"""Topological SLAM with any place model: the map, mapping, motion, the localizer (the
+engine's compilation of the POMDP program), map update, loop closing, route consistency."""
+
+from fingerprint_slam.slam.localizer import (
+    Localizer,
+    LocalizerConfig,
+    ResetConfig,
+    RunResult,
+    StepResult,
+    localization_program,
+)
+from fingerprint_slam.slam.loops import LoopConfig, LoopEvent, SlamResult, map_with_loops
+from fingerprint_slam.slam.mapping import (
+    DEFAULT_THETA,
+    DEFAULT_THETA_LASER,
+    MappingConfig,
+    build_map,
+    calibrate_theta,
+    join_places,
+    sample_indices,
+    segment_nodes,
+)
+from fingerprint_slam.slam.motion import MotionConfig, NodeMotion, node_motion
+from fingerprint_slam.slam.route import RouteConfig, ael, route_localize
+from fingerprint_slam.slam.topomap import MapEdge, MapNode, TopologicalMap, relative_pose
+from fingerprint_slam.slam.update import UpdateConfig, update_map
+
+__all__ = [
+    "DEFAULT_THETA",
+    "DEFAULT_THETA_LASER",
+    "Localizer",
+    "LocalizerConfig",
+    "LoopConfig",
+    "LoopEvent",
+    "MapEdge",
+    "MapNode",
+    "MappingConfig",
+    "MotionConfig",
+    "NodeMotion",
+    "ResetConfig",
+    "RouteConfig",
+    "RunResult",
+    "SlamResult",
+    "StepResult",
+    "TopologicalMap",
+    "UpdateConfig",
+    "ael",
+    "build_map",
+    "calibrate_theta",
+    "join_places",
+    "localization_program",
+    "map_with_loops",
+    "node_motion",
+    "relative_pose",
+    "route_localize",
+    "sample_indices",
+    "segment_nodes",
+    "update_map",
+]

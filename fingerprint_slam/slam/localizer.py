@@ -1,0 +1,238 @@
+"""POMDP localization on a topological map: the engine's compilation of the program.
+
+The POMDP of paper 001 §III.B (thesis §6.3.3): states are the map's nodes (or the motion
+states of :mod:`fingerprint_slam.slam.motion`), the action of a step is the odometric
+distance d (metres) travelled since the previous reading, the observation is the reading's
+descriptor.  The belief update is
+
+    SE'(s') ∝ OS(o, s') Σ_s T(s, d, s') SE(s)
+
+with OS(o, s') = exp(β s(o, node(s'))), the place model's match of the reading with the
+node (:mod:`fingerprint_slam.place.model`; for fingerprints (1 / (1 + GA*))^β), and T the
+motion term.  :class:`Localizer` builds :func:`programs.pomdp_localization.
+pomdp_localization` from these two terms (and sensor resetting, :class:`ResetConfig`) and
+runs the filter the engine compiles from it (:meth:`bayesprog.BayesFilter.from_slice`):
+the program is what runs.  The entropy of the belief (nats) is reported at every step: low
+means confident, high means lost.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from functools import cached_property
+from typing import Any, NamedTuple
+
+import jax.numpy as jnp
+import numpy as np
+
+import bayesprog as bp
+from bayesprog.errors import DomainError
+from bayesprog.filtering import entropy
+from fingerprint_slam.place.model import PlaceModel
+from fingerprint_slam.slam.motion import MotionConfig, NodeMotion, node_extents, node_motion
+from fingerprint_slam.slam.topomap import TopologicalMap
+from programs.pomdp_localization import pomdp_localization
+
+__all__ = [
+    "Localizer",
+    "LocalizerConfig",
+    "ResetConfig",
+    "RunResult",
+    "StepResult",
+    "localization_program",
+    "motion_state_names",
+]
+
+
+@dataclass(frozen=True)
+class ResetConfig:
+    """Sensor resetting for kidnappings (:class:`bayesprog.SensorResetting`): the robot is
+    lost when the best state explains the reading e^threshold times (``threshold`` in
+    nats) better than the predicted belief does; the belief is then mixed with what the
+    reading alone says, ``mix`` of it."""
+
+    threshold: float = 3.0
+    mix: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not self.threshold > 0:
+            raise DomainError(f"ResetConfig.threshold = {self.threshold!r}: must be > 0 nats")
+        if not 0.0 < self.mix <= 1.0:
+            raise DomainError(f"ResetConfig.mix = {self.mix!r}: must lie in (0, 1]")
+
+
+@dataclass(frozen=True)
+class LocalizerConfig:
+    """POMDP localization: the motion states and transition (:class:`~fingerprint_slam.
+    slam.motion.MotionConfig`), sensor resetting (None: the plain POMDP of the thesis) and
+    ``confident``, the entropy (nats) under which the belief is trusted (map update, loop
+    closing, convergence).  The observation term's parameters (β, exemplars) belong to the
+    place model."""
+
+    motion: MotionConfig = field(default_factory=MotionConfig)
+    reset: ResetConfig | None = None
+    confident: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not self.confident > 0:
+            raise DomainError(f"LocalizerConfig.confident = {self.confident!r}: must be > 0 "
+                              "nats")
+
+
+class StepResult(NamedTuple):
+    """One belief update: the posterior over nodes (N,), its entropy (nats), the most
+    probable node's index, the place model's scores of the reading against every node
+    (N,; NaN without a reading) and the posterior over the motion states (S,), which the
+    next step starts from."""
+
+    belief: np.ndarray
+    entropy: float
+    best: int
+    scores: np.ndarray
+    state: np.ndarray
+
+
+class RunResult(NamedTuple):
+    """A localization run of T steps: beliefs over nodes (T, N), their entropies (T,) nats,
+    argmax node indices (T,), scores (T, N), log evidence (T,) and the last posterior over
+    the motion states (S,)."""
+
+    beliefs: np.ndarray
+    entropy: np.ndarray
+    best: np.ndarray
+    scores: np.ndarray
+    log_evidence: np.ndarray
+    state: np.ndarray
+
+
+def motion_state_names(topomap: TopologicalMap, motion: NodeMotion) -> list[Any]:
+    """The values of S: node ids for one state per node, else (node id, k) for the k-th
+    motion state of a node."""
+    node = np.asarray(motion.node)
+    if motion.num_states == len(topomap):
+        return list(topomap.ids)
+    ids = topomap.ids
+    seen: dict[int, int] = {}
+    names = []
+    for s in node.tolist():
+        k = seen.get(s, 0)
+        seen[s] = k + 1
+        names.append((ids[s], k))
+    return names
+
+
+def localization_program(topomap: TopologicalMap, model: PlaceModel, views: Any,
+                         motion: NodeMotion, reset: ResetConfig | None = None) -> bp.Program:
+    """The POMDP slice of :mod:`programs.pomdp_localization` on ``topomap``: the motion
+    term T of ``motion`` (a :class:`bayesprog.TransitionKernel`, mixed with the arrival
+    distribution by the reset mass R when ``reset``), the observation term
+    log OS(o, s) = β s(o, node(s)) (a :class:`bayesprog.LikelihoodVector` over the place
+    model's scores, which a reading is encoded into by matching it against ``views``)."""
+    transition = bp.TransitionKernel(
+        motion, reset_to=None if reset is None else np.asarray(motion.arrival, dtype=float),
+        name="T(s_prev, d, s) over the map's edges")
+    observation = bp.LikelihoodVector(index=np.asarray(motion.node), scale=model.sharpness,
+                                      name=f"{model.name} match")
+
+    def encode(descriptor):
+        return model.scores(views, descriptor)
+
+    resetting = None if reset is None else bp.SensorResetting(reset.threshold, reset.mix)
+    return pomdp_localization(motion_state_names(topomap, motion), transition, observation,
+                              encode, resetting=resetting)
+
+
+@dataclass(frozen=True, eq=False)
+class Localizer:
+    """POMDP localization on ``topomap`` with ``model`` (module docstring): beliefs are
+    numpy vectors over the motion states (the map's nodes in order by default), passed in
+    and returned (no hidden state); results give them over nodes too.  ``program`` is the
+    slice program and ``filter`` the engine's compilation of it."""
+
+    topomap: TopologicalMap
+    model: PlaceModel
+    config: LocalizerConfig = LocalizerConfig()
+    motion: NodeMotion = field(init=False)
+    views: Any = field(init=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "motion", node_motion(self.topomap, self.config.motion))
+        object.__setattr__(self, "views", self.model.views(self.topomap))
+
+    @cached_property
+    def program(self) -> bp.Program:
+        """P(SE D [R] S_prev S Fp) of :mod:`programs.pomdp_localization` on this map."""
+        return localization_program(self.topomap, self.model, self.views, self.motion,
+                                    self.config.reset)
+
+    @cached_property
+    def filter(self) -> bp.BayesFilter:
+        """The engine's filter of :attr:`program`, from a uniform prior over the nodes."""
+        return bp.BayesFilter.from_slice(self.program, prior=self.uniform())
+
+    @property
+    def num_states(self) -> int:
+        """Motion states of the belief (the nodes, unless ``phases`` or ``directed``)."""
+        return self.motion.num_states
+
+    def with_map(self, topomap: TopologicalMap) -> Localizer:
+        """The localizer of an updated map with the same nodes, members and edges in the
+        same order (after a map update): the transition's edge layout and the encoded
+        exemplars are reused, the node extents and the node summaries are rebuilt."""
+        if (topomap.ids != self.topomap.ids or topomap.edges != self.topomap.edges
+                or any(a.members is not b.members and a.members != b.members
+                       for a, b in zip(topomap.nodes, self.topomap.nodes, strict=True))):
+            return Localizer(topomap, self.model, self.config)
+        c = self.config.motion
+        extent = node_extents(topomap, c.min_extent)[np.asarray(self.motion.node)]
+        extent = jnp.asarray(extent / c.phases, self.motion.extent.dtype)
+        new = object.__new__(Localizer)
+        for name, value in (("topomap", topomap), ("model", self.model),
+                            ("config", self.config),
+                            ("motion", replace(self.motion, extent=extent)),
+                            ("views", self.model.refresh(self.views, topomap))):
+            object.__setattr__(new, name, value)
+        return new
+
+    def uniform(self) -> np.ndarray:
+        """The belief of global localization: every node equally likely (over the motion
+        states, each node's share split among its states)."""
+        return np.asarray(self.motion.arrival, dtype=float)
+
+    def scores(self, descriptor: Any) -> np.ndarray:
+        """(N,) the place model's s(o, n) ≤ 0 for every node n (the encoded observation)."""
+        return np.asarray(self.model.scores(self.views, descriptor), dtype=float)
+
+    def step(self, belief: np.ndarray, distance: float | None, descriptor: Any,
+             index: int | None = None) -> StepResult:
+        """SE'(s') ∝ OS(o, s') Σ_s T(s, d, s') SE(s) for one step; ``distance`` None is a
+        step without motion, ``descriptor`` None one without observation; ``index`` names
+        the step in errors."""
+        belief = np.asarray(belief, dtype=float)
+        if belief.shape != (self.num_states,):
+            raise DomainError(f"belief must have {self.num_states} entries (the motion "
+                              f"states), got {belief.shape}")
+        n = len(self.topomap)
+        scores = np.full(n, np.nan) if descriptor is None else self.scores(descriptor)
+        state = self.filter.step(belief, None if distance is None else float(distance),
+                                 None if descriptor is None else scores, encoded=True,
+                                 index=index)
+        nodes = self.motion.node_belief(state)
+        return StepResult(nodes, float(entropy(nodes)), int(np.argmax(nodes)),
+                          scores, state)
+
+    def run(self, distances: Sequence[float | None], descriptors: Sequence[Any],
+            belief: np.ndarray | None = None) -> RunResult:
+        """The filter over a drive: step t moves ``distances[t]`` metres (None: no move),
+        then observes ``descriptors[t]``; from ``belief`` (default uniform).  Matching
+        first (the place model's kernel), then one compiled scan of the belief updates."""
+        if len(distances) != len(descriptors) or not len(descriptors):
+            raise DomainError(f"run needs one distance per reading, got {len(distances)} "
+                              f"and {len(descriptors)}")
+        scores = np.stack([self.scores(d) for d in descriptors])
+        actions = [None if d is None else float(d) for d in distances]
+        result = self.filter.run(actions, list(scores), belief=belief, encoded=True)
+        beliefs = self.motion.node_belief(result.beliefs)
+        return RunResult(beliefs, np.asarray(entropy(beliefs)),
+                         beliefs.argmax(axis=1), scores, result.log_evidence, result.final)

@@ -1,0 +1,614 @@
+"""Topological mapping with loop closing by the localizer (paper 001 §III.D, thesis §6.3.6).
+
+While mapping, the POMDP runs alongside the mapper over the committed nodes and one more
+state, NEW: "the robot is in the place being mapped now".  Each step is the engine's filter
+over this extended state space (:func:`loop_filter`: a dense transition rebuilt for the
+step, the readings' scores as a vector observation), then a decision (:func:`slam_step`):
+keep mapping, stop the mapper while two hypotheses are followed (the belief has *split*),
+close a loop (:func:`close_loop`: the nodes mapped since the old nodes began to gain belief
+are merged into them), or follow the map until NEW wins again.  The state is an immutable
+:class:`LoopState` that every step returns anew; :func:`map_with_loops` runs the steps over
+a drive.  :class:`LoopConfig` states the rules.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+
+import bayesprog as bp
+from bayesprog.errors import DomainError
+from bayesprog.filtering import entropy
+from fingerprint_slam.place.model import PlaceModel
+from fingerprint_slam.slam.localizer import LocalizerConfig
+from fingerprint_slam.slam.mapping import (
+    MappingConfig,
+    Segmenter,
+    join_places,
+    node_from_readings,
+    odometric_travel,
+    odometry_edge,
+    segment_push,
+)
+from fingerprint_slam.slam.motion import node_extents
+from fingerprint_slam.slam.topomap import TopologicalMap
+from fingerprint_slam.slam.update import UpdateConfig, update_map
+from programs.pomdp_localization import pomdp_localization
+
+__all__ = [
+    "LoopConfig",
+    "LoopEvent",
+    "LoopInputs",
+    "LoopState",
+    "LoopTrace",
+    "SlamResult",
+    "loop_filter",
+    "loop_program",
+    "loop_state",
+    "loop_transition",
+    "map_with_loops",
+    "slam_step",
+]
+
+MAPPING, SPLIT, TRACKING = 0, 1, 2
+#: the state of the place being mapped now
+NEW = "NEW"
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """Mapping with loop closing by the localizer (paper 001 §III.D, thesis §6.3.6).
+
+    While mapping, the belief is over the committed nodes and one more state, NEW: "the
+    robot is in the place being mapped now".  NEW's observation function is the constant
+    exp(β · reference_score), the match a place has with its own view (a revisited old node
+    must match better than that to win; None: the place model's own ``reference_score``,
+    for fingerprints −log(1 + 1.5), a GA* of 1.5); the last committed nodes within
+    ``recent`` metres of travel share NEW's
+    likelihood (they are the new chain, not loop candidates).  A mapped node is left into
+    unmapped space with weight ``frontier`` against one traversal of each of its edges; a
+    robot in unmapped space arrives in a mapped place at ``arrive`` per metre, in one whose
+    odometric position agrees with the robot's dead-reckoned one: weighted by
+    exp(−d² / 2σ²), σ = ``gate`` + ``drift`` × the metres travelled since the node was last
+    seen (``gate`` None: uniformly, a loop may close anywhere, as in paper 001).  The same
+    weight multiplies an old node's likelihood (the dead-reckoned position is an
+    observation too) and spreads the kidnap mass κ.  The gate is ours: two parallel
+    corridors far apart in odometry may look alike, while the dead-reckoning error stays
+    small.
+
+    The belief *splits* when the old nodes gain at least ``split`` of it: the mapper is
+    turned off and both hypotheses, NEW and the old nodes, are followed.  The old one wins
+    when the old nodes hold ``resolve`` of the mass for ``confirm`` steps and its peak has
+    moved ``moves`` times in a row, each time to a node at most ``hops`` edges from the
+    last (two peaks that move together: one similar view is not a loop), and the peak
+    with its neighbours holds ``concentration`` of the old nodes' belief (one place, not
+    several look-alikes): the loop is closed, the nodes created since the old nodes began
+    to gain belief are merged into the old nodes the belief tracked them to, the old nodes
+    are updated with the revisit's readings, and the robot follows the map until NEW wins
+    again.  NEW wins the same way, or the split lasts ``patience`` metres without the old
+    peak moving: an alias, the mapper resumes on the buffered readings.
+
+    At the end, nodes whose readings come within ``join`` metres of each other in the
+    odometric frame, or follow each other, are joined by an edge
+    (:func:`~fingerprint_slam.slam.mapping.join_places`; None: not).
+    """
+
+    reference_score: float | None = None
+    recent: float = 2.0
+    frontier: float = 1.0
+    arrive: float = 0.02
+    split: float = 0.15
+    resolve: float = 0.9
+    confirm: int = 3
+    patience: float = 6.0
+    moves: int = 1
+    hops: int = 3
+    concentration: float = 0.9
+    gate: float | None = 1.5
+    drift: float = 0.03
+    join: float | None = 0.75
+
+    def __post_init__(self) -> None:
+        if self.join is not None and not self.join >= 0:
+            raise DomainError(f"LoopConfig.join = {self.join!r}: must be >= 0 metres or None")
+        if self.reference_score is not None and not self.reference_score <= 0:
+            raise DomainError("LoopConfig.reference_score must be <= 0 (a log match) or None")
+        if not 0 < self.split < self.resolve < 1:
+            raise DomainError("LoopConfig needs 0 < split < resolve < 1")
+        if not 0 <= self.concentration <= 1:
+            raise DomainError("LoopConfig.concentration must lie in [0, 1]")
+        if self.gate is not None and not (self.gate > 0 and self.drift >= 0):
+            raise DomainError("LoopConfig: gate must be > 0 metres (or None), drift >= 0")
+        if self.hops < 1:
+            raise DomainError("LoopConfig.hops must be at least 1")
+        if self.confirm < 1 or self.moves < 0 or min(self.recent, self.frontier, self.arrive,
+                                                       self.patience) < 0:
+            raise DomainError("LoopConfig: confirm >= 1 and recent, frontier, arrive, "
+                              "patience >= 0")
+
+
+@dataclass(frozen=True)
+class LoopEvent:
+    """A closed loop: at ``step``; the old nodes had been gaining belief since ``start``,
+    and the nodes mapped since were merged: ``merged`` lists (new id, old id) pairs; the
+    robot was found in old node ``into``."""
+
+    step: int
+    start: int
+    merged: tuple[tuple[int, int], ...]
+    into: int
+
+
+class LoopTrace(NamedTuple):
+    """One step of the loop filter, for checks: the map and the distance (metres) of the
+    step, the recent nodes (N,), the odometric consistency of the mapped nodes and NEW
+    (N + 1,), the observation's log-likelihoods (N + 1,), the transition (N + 1, N + 1),
+    and the belief before and after."""
+
+    topomap: TopologicalMap
+    distance: float
+    recent: np.ndarray
+    consistent: np.ndarray
+    log_likelihood: np.ndarray
+    transition: np.ndarray
+    prior: np.ndarray
+    posterior: np.ndarray
+
+
+class SlamResult(NamedTuple):
+    """Mapping with loop closing over a drive of T readings.
+
+    ``topomap``: the final map; ``assignment`` (T,): the node id each reading ended in;
+    ``events``: the closed loops; ``mode`` (T,): 0 mapping, 1 split (mapper off), 2 in a
+    mapped place; ``new_mass`` (T,): the belief of NEW; ``entropy`` (T,) nats;
+    ``snapshots``: (step, map after that step) for the steps asked for (the map as it
+    grows); ``trace``: the loop filter's steps when asked for (:class:`LoopTrace`).
+    """
+
+    topomap: TopologicalMap
+    assignment: np.ndarray
+    events: tuple[LoopEvent, ...]
+    mode: np.ndarray
+    new_mass: np.ndarray
+    entropy: np.ndarray
+    snapshots: tuple[tuple[int, TopologicalMap], ...] = ()
+    trace: tuple[LoopTrace, ...] = ()
+
+
+class LoopInputs(NamedTuple):
+    """What every step reads and none changes: the drive (descriptors, odometric poses
+    (T, 3), travel (T,) metres, ground truth for the nodes' evaluation fields) and the
+    configurations."""
+
+    descriptors: tuple
+    odometry: np.ndarray
+    travelled: np.ndarray
+    true_poses: np.ndarray | None
+    labels: tuple | None
+    model: PlaceModel
+    mapping: MappingConfig
+    localizer: LocalizerConfig
+    loop: LoopConfig
+    update: UpdateConfig
+
+
+class LoopState(NamedTuple):
+    """The state of mapping with loop closing after a step (immutable; dicts are copied
+    when they change).
+
+    ``open``: readings of the place being mapped; ``previous``: the committed node the open
+    place follows; ``at`` / ``last_seen``: travel (metres) at each node's medoid and last
+    reading; ``belief`` over [mapped nodes..., NEW]; ``mode``; ``split_at``: the step the
+    belief split; ``old_path``: old nodes the old peak moved through since; ``pending``:
+    readings taken while the mapper is off; ``rise``: first step of the current rise of the
+    old nodes' mass; the streaks of steps a hypothesis held ``resolve``; ``owner``: reading
+    → node id; ``tracked``: reading → most probable old node; ``candidates``: 1 for the
+    mapped nodes that may close a loop; ``views`` of the map's nodes for ``views_ids``."""
+
+    map: TopologicalMap
+    segmenter: Segmenter
+    open: tuple[int, ...]
+    previous: int | None
+    at: dict
+    last_seen: dict
+    belief: np.ndarray
+    mode: int
+    split_at: int
+    old_path: tuple[int, ...]
+    pending: tuple[int, ...]
+    rise: int
+    old_streak: int
+    new_streak: int
+    owner: dict
+    tracked: dict
+    events: tuple[LoopEvent, ...]
+    candidates: np.ndarray
+    views: Any
+    views_ids: tuple[int, ...]
+
+
+def loop_state(name: str, mapping: MappingConfig, model: PlaceModel) -> LoopState:
+    """The state before the first reading: an empty map, the belief all on NEW."""
+    topomap = TopologicalMap((), (), name, {"theta": mapping.theta, "delta_d": mapping.delta_d,
+                                            "place_model": model.name})
+    return LoopState(topomap, Segmenter(), (), None, {}, {}, np.ones(1), MAPPING, -1, (), (),
+                     0, 0, 0, {}, {}, (), np.zeros(0), None, ())
+
+
+# --------------------------------------------------------------------------- the filter
+
+
+def loop_transition(topomap: TopologicalMap, extent: np.ndarray, distance: float,
+                    kidnap: float, loop: LoopConfig, arrival: np.ndarray,
+                    consistent: np.ndarray) -> np.ndarray:
+    """T over [mapped nodes, NEW] for one step of ``distance`` metres (dense, (N+1, N+1)).
+
+    A mapped node s is left with p_s = 1 − exp(−|d| / ℓ_s) (``extent`` ℓ (N,)) to a
+    neighbour in proportion to the edge's traversals, or into unmapped space (NEW) with
+    weight ``frontier``; NEW is left with 1 − exp(−arrive |d|) into the mapped nodes
+    weighted by ``arrival`` (N,) (0 for the recent ones, the gate elsewhere; spread over
+    at least one unit of weight, so less in all when none is consistent); the kidnap mass
+    κ is spread by ``consistent`` (N + 1,): a robot that maps is not carried away, and a
+    look-alike place across the building gains nothing from κ."""
+    n = len(topomap)
+    T = np.zeros((n + 1, n + 1))
+    leave = 1.0 - np.exp(-abs(distance) / extent)
+    weights = np.zeros((n, n))
+    a, b, count = topomap.edge_index()
+    np.add.at(weights, (a, b), count)
+    np.add.at(weights, (b, a), count)
+    total = weights.sum(axis=1) + loop.frontier
+    T[:n, :n] = leave[:, None] * weights / total[:, None]
+    T[np.arange(n), np.arange(n)] += 1.0 - leave
+    T[:n, n] = leave * loop.frontier / total
+    arrive = 1.0 - math.exp(-loop.arrive * abs(distance))
+    if arrival.any():
+        T[n, :n] = arrive * arrival / max(arrival.sum(), 1.0)
+    T[n, n] = 1.0 - T[n, :n].sum()
+    return (1.0 - kidnap) * T + kidnap * consistent / consistent.sum()
+
+
+def _consistency(state: LoopState, t: int, inputs: LoopInputs) -> np.ndarray:
+    """(N,) how well each node's odometric position agrees with the robot's:
+    exp(−d² / 2σ²), σ = ``gate`` + ``drift`` × the travel since the node was last seen
+    (the dead-reckoning error grows with it); ones without a gate."""
+    loop, topomap = inputs.loop, state.map
+    n = len(topomap)
+    if loop.gate is None or not n:
+        return np.ones(n)
+    here = float(inputs.travelled[t])
+    xy = np.array([node.pose[:2] for node in topomap.nodes])
+    since = np.array([here - state.last_seen[node.id] for node in topomap.nodes])
+    d = np.hypot(*(xy - inputs.odometry[t, :2]).T)
+    return np.exp(-0.5 * (d / (loop.gate + loop.drift * since)) ** 2)
+
+
+def _views(state: LoopState, inputs: LoopInputs) -> tuple[Any, tuple[int, ...]]:
+    """The map's views: exemplars re-encoded when nodes come or go, the node summaries at
+    every step (tracking updates them)."""
+    model, topomap = inputs.model, state.map
+    if state.views is None or state.views_ids != topomap.ids:
+        return model.views(topomap), topomap.ids
+    return model.refresh(state.views, topomap), state.views_ids
+
+
+def reference_score(inputs: LoopInputs) -> float:
+    """The score NEW's observation function is made of (:class:`LoopConfig`)."""
+    score = inputs.loop.reference_score
+    return float(inputs.model.reference_score if score is None else score)
+
+
+def loop_program(topomap: TopologicalMap, transition: np.ndarray) -> bp.Program:
+    """The slice of :mod:`programs.pomdp_localization` over [the map's node ids, "NEW"] with
+    the step's dense ``transition`` (N + 1, N + 1) and an observation that arrives as its
+    vector of log-likelihoods (one per state)."""
+    return pomdp_localization([*topomap.ids, NEW],
+                              bp.TransitionKernel(bp.DenseTransition.from_array(transition,
+                                                                                 host=True),
+                                                  name="T over [nodes, NEW]"),
+                              bp.LikelihoodVector(name="log OS of the step"))
+
+
+def loop_filter(state: LoopState, t: int, distance: float, inputs: LoopInputs,
+                trace: list | None = None) -> LoopState:
+    """The filter step over [mapped nodes, NEW] at reading ``t`` after ``distance`` metres:
+    the engine's :class:`bayesprog.BayesFilter` of :func:`loop_program` (the dense
+    :func:`loop_transition` of the step, the reading's log-likelihoods as a vector
+    observation), NEW's the constant
+    β · reference_score, a recent node's the same, an old node's β s(o, n) + log of its
+    odometric consistency."""
+    topomap, loop, beta = state.map, inputs.loop, inputs.model.sharpness
+    n = len(topomap)
+    here = float(inputs.travelled[t])
+    recent = np.array([here - state.last_seen[node.id] < loop.recent
+                       for node in topomap.nodes], dtype=bool)
+    candidates = (~recent).astype(float)
+    consistent = _consistency(state, t, inputs)
+    extent = node_extents(topomap, inputs.localizer.motion.min_extent)
+    T = loop_transition(topomap, extent, distance, inputs.localizer.motion.kidnap, loop,
+                        candidates * consistent, np.append(consistent, 1.0))
+    log_ref = beta * reference_score(inputs)
+    loglik = np.full(n + 1, log_ref)
+    views, ids = state.views, state.views_ids
+    if n:
+        views, ids = _views(state, inputs)
+        scores = inputs.model.scores(views, inputs.descriptors[t])
+        # the dead-reckoned position is an observation too: an old node far from it
+        # is unlikely whatever its reading looks like
+        seen = beta * scores + np.log(np.maximum(consistent, 1e-300))
+        loglik[:n] = np.where(recent, log_ref, seen)
+    engine = bp.BayesFilter.from_slice(loop_program(topomap, T))
+    belief = engine.step(state.belief, 0, loglik, encoded=True, index=t)
+    if trace is not None:
+        trace.append(LoopTrace(topomap, distance, recent, np.append(consistent, 1.0), loglik,
+                               T, state.belief, belief))
+    return state._replace(belief=belief, candidates=candidates, views=views, views_ids=ids)
+
+
+# --------------------------------------------------------------------------- the mapper
+
+
+def commit(state: LoopState, inputs: LoopInputs) -> LoopState:
+    """Make the open place a node joined to the previous one."""
+    idx = list(state.open)
+    topomap = state.map
+    node_id = topomap.next_id
+    node, medoid = node_from_readings(
+        node_id, [inputs.descriptors[i] for i in idx], inputs.odometry[idx], inputs.model,
+        None if inputs.true_poses is None else inputs.true_poses[idx],
+        None if inputs.labels is None else [inputs.labels[i] for i in idx])
+    topomap = topomap.add_node(node)
+    at = float(inputs.travelled[idx[medoid]])
+    if state.previous is not None and state.previous in topomap:
+        prev = topomap.node(state.previous)
+        topomap = topomap.add_edge(odometry_edge(prev, node, abs(at - state.at[state.previous])))
+    # the robot is in the next place, still NEW: the committed node starts with no mass,
+    # and is recent (not a loop candidate)
+    belief = np.concatenate([state.belief[:-1], [0.0], state.belief[-1:]])
+    return state._replace(
+        map=topomap, at={**state.at, node_id: at},
+        last_seen={**state.last_seen, node_id: float(inputs.travelled[idx[-1]])},
+        owner={**state.owner, **dict.fromkeys(idx, node_id)}, belief=belief,
+        candidates=np.append(state.candidates, 0.0), previous=node_id, open=())
+
+
+def push_mapper(state: LoopState, t: int, inputs: LoopInputs) -> LoopState:
+    """The mapper's turn: ``t`` joins the open place or opens the next one (with the
+    readings the segmenter held back while confirming the change)."""
+    segmenter, opened = segment_push(state.segmenter, inputs.descriptors[t], inputs.model,
+                                     inputs.mapping, inputs.odometry[t, :2])
+    state = state._replace(segmenter=segmenter)
+    if opened:
+        cut = len(state.open) - (opened - 1)
+        carried = state.open[cut:]
+        state = state._replace(open=state.open[:cut])
+        if state.open:
+            state = commit(state, inputs)
+        state = state._replace(open=carried)
+    return state._replace(open=(*state.open, t))
+
+
+# --------------------------------------------------------------------------- decisions
+
+
+def _old_mass(state: LoopState) -> float:
+    return float(state.belief[:-1] @ state.candidates) if len(state.map) else 0.0
+
+
+def _old_peak(state: LoopState) -> int:
+    return int(np.argmax(state.belief[:-1] * state.candidates))
+
+
+def _concentrated(state: LoopState, peak: int) -> float:
+    """The share of the old nodes' belief held by ``peak`` and its neighbours."""
+    near = [state.map.index(n) for n in (peak, *state.map.neighbours(peak))]
+    return float(state.belief[near].sum()) / max(_old_mass(state), 1e-300)
+
+
+def _within_hops(topomap: TopologicalMap, node: int, hops: int) -> set[int]:
+    """The node ids at most ``hops`` edges from ``node`` (itself included)."""
+    reached, frontier = {node}, {node}
+    for _ in range(hops):
+        frontier = {m for k in frontier for m in topomap.neighbours(k)} - reached
+        reached |= frontier
+    return reached
+
+
+def _matching_update(node, descriptor, inputs: LoopInputs):
+    return inputs.model.update(node, descriptor) or node
+
+
+def _merge_new_nodes(state: LoopState, into: int, start: int, inputs: LoopInputs):
+    """Merge the nodes committed since ``start`` into the old nodes the belief tracked their
+    readings to (``into`` when none): returns the state and the (new id, old id) pairs."""
+    committed_after: dict[int, list[int]] = {}
+    for i, o in state.owner.items():
+        committed_after.setdefault(o, []).append(i)
+    new_ids = [nid for nid, steps in committed_after.items()
+               if min(steps) >= start and nid != into]
+    merged = []
+    for nid in new_ids:
+        votes = [state.tracked[i] for i in committed_after[nid]
+                 if state.tracked.get(i) is not None and state.tracked[i] not in new_ids]
+        merged.append((nid, max(dict.fromkeys(votes), key=votes.count) if votes else into))
+    topomap, belief, candidates = state.map, state.belief, state.candidates
+    owner, previous = dict(state.owner), state.previous
+    for nid, target in merged:
+        mass = belief[topomap.index(nid)]
+        node = topomap.node(target)
+        for descriptor in topomap.node(nid).members:
+            node = _matching_update(node, descriptor, inputs)
+        belief = np.delete(belief, topomap.index(nid))
+        candidates = np.delete(candidates, topomap.index(nid))
+        topomap = topomap.merge(target, nid, node)
+        belief[topomap.index(target)] += mass
+        for i in committed_after[nid]:
+            owner[i] = target
+        if previous == nid:
+            previous = target
+    state = state._replace(map=topomap, belief=belief, candidates=candidates, owner=owner,
+                           previous=previous)
+    return state, tuple(merged)
+
+
+def close_loop(state: LoopState, t: int, inputs: LoopInputs) -> LoopState:
+    """The old hypothesis won: merge what was mapped since the belief began to move to the
+    old nodes, and follow the map from the old node the robot is in."""
+    state = state._replace(pending=(*state.pending, t))
+    into = state.map.nodes[_old_peak(state)].id
+    start = min(state.rise, t)
+    state, merged = _merge_new_nodes(state, into, start, inputs)
+    # readings from before the loop began (the open place's, and those held while the
+    # belief was split, if the old nodes' mass fell back and rose again) are a place of
+    # their own
+    held = sorted({*state.open, *state.pending})
+    before = [i for i in held if i < start]
+    after = [i for i in held if i >= start]
+    if before:
+        state = commit(state._replace(open=tuple(before)), inputs)
+    state = state._replace(open=(), pending=())
+    topomap, owner, first = state.map, dict(state.owner), into
+    for i in after:
+        target = state.tracked.get(i)
+        target = target if target is not None and target in topomap else into
+        first = target if i == after[0] else first
+        topomap = topomap.replace_node(
+            _matching_update(topomap.node(target), inputs.descriptors[i], inputs))
+        owner[i] = target
+    if state.previous is not None and state.previous in topomap and state.previous != first:
+        # the edge that closes the loop: the last new place to the first old one
+        a, b = topomap.node(state.previous), topomap.node(first)
+        topomap = topomap.add_edge(odometry_edge(a, b, abs(state.at[first]
+                                                           - state.at[state.previous])))
+    belief = state.belief.copy()
+    belief[topomap.index(into)] += belief[-1]
+    belief[-1] = 0.0
+    belief /= belief.sum()
+    return state._replace(map=topomap, owner=owner, belief=belief, previous=into,
+                          events=(*state.events, LoopEvent(t, start, merged, into)),
+                          mode=TRACKING, old_streak=0, new_streak=0)
+
+
+def _tracking(state: LoopState, t: int, peak: int | None, inputs: LoopInputs) -> LoopState:
+    """In a mapped place: update the map there, or go back to mapping when NEW wins."""
+    loop = inputs.loop
+    if state.new_streak >= loop.confirm:
+        # back into unmapped space: a new place follows the node last tracked
+        previous = state.tracked.get(t - loop.confirm) or state.previous
+        state = state._replace(mode=MAPPING, previous=previous,
+                               segmenter=state.segmenter.restarted())
+        return push_mapper(state, t, inputs)
+    old_belief = state.belief[:-1] / max(state.belief[:-1].sum(), 1e-300)
+    topomap = update_map(state.map, old_belief, inputs.descriptors[t], inputs.model,
+                         inputs.update)[0]
+    return state._replace(map=topomap, owner={**state.owner, t: peak})
+
+
+def _split(state: LoopState, t: int, peak: int | None, inputs: LoopInputs) -> LoopState:
+    """The mapper is off and both hypotheses are followed: close, or give the old one up."""
+    loop = inputs.loop
+    state = state._replace(pending=(*state.pending, t))
+    if peak != state.old_path[-1]:
+        # the old peak moved: a few edges along the map it moves with the robot (look-
+        # alike nodes of one corridor make it skip one), else it restarts
+        near = _within_hops(state.map, state.old_path[-1], loop.hops)
+        state = state._replace(old_path=(*state.old_path, peak) if peak in near else (peak,))
+    if (state.old_streak >= loop.confirm and len(state.old_path) > loop.moves
+            and _concentrated(state, peak) >= loop.concentration):
+        return close_loop(state._replace(pending=state.pending[:-1]), t, inputs)
+    travelled = float(inputs.travelled[t] - inputs.travelled[state.split_at])
+    if state.new_streak >= loop.confirm or travelled > loop.patience:
+        # an alias (or a hypothesis that never moved): the mapper catches up
+        buffered = state.pending
+        state = state._replace(mode=MAPPING, pending=())
+        for i in buffered:
+            state = push_mapper(state, i, inputs)
+    return state
+
+
+def slam_step(state: LoopState, t: int, distance: float, inputs: LoopInputs,
+              trace: list | None = None) -> LoopState:
+    """One step of mapping with loop closing at reading ``t`` (module docstring)."""
+    state = loop_filter(state, t, distance, inputs, trace)
+    old, new = _old_mass(state), float(state.belief[-1])
+    peak = state.map.nodes[_old_peak(state)].id if len(state.map) else None
+    loop = inputs.loop
+    state = state._replace(
+        tracked={**state.tracked, t: peak},
+        old_streak=state.old_streak + 1 if old >= loop.resolve else 0,
+        new_streak=state.new_streak + 1 if new >= loop.resolve else 0,
+        # the old nodes hold (almost) nothing: no loop under way
+        rise=t + 1 if old < 0.5 * loop.split else state.rise)
+    if state.mode == TRACKING:
+        return _tracking(state, t, peak, inputs)
+    if state.mode == MAPPING:
+        if peak is not None and old >= loop.split:
+            # the belief moved (in part) to the old nodes: the mapper is off, both
+            # hypotheses are followed
+            return state._replace(mode=SPLIT, split_at=t, old_path=(peak,),
+                                  pending=(*state.pending, t))
+        return push_mapper(state, t, inputs)
+    return _split(state, t, peak, inputs)
+
+
+def map_with_loops(
+    descriptors: Sequence[Any],
+    odometry: np.ndarray,
+    model: PlaceModel,
+    mapping: MappingConfig | None = None,
+    localizer: LocalizerConfig | None = None,
+    loop: LoopConfig | None = None,
+    update: UpdateConfig | None = None,
+    *,
+    true_poses: np.ndarray | None = None,
+    labels: Sequence[str | None] | None = None,
+    name: str = "map",
+    progress=None,
+    snapshots: Sequence[int] = (),
+    trace: bool = False,
+) -> SlamResult:
+    """Topological SLAM over a drive: automatic mapping (§6.3.1.2) with the POMDP running
+    alongside, which closes loops (see :class:`LoopConfig`) and updates revisited nodes.
+
+    ``descriptors[t]`` (the place model's) was taken at odometric pose ``odometry[t]``
+    (x, y metres, θ radians), sampled every Δd; ground truth (``true_poses``, ``labels``)
+    is only carried into the nodes for evaluation; ``snapshots`` lists steps after which
+    the map is kept (committed nodes only); ``trace`` keeps every loop-filter step.
+    """
+    descriptors = tuple(descriptors)
+    odometry = np.asarray(odometry, dtype=float)
+    if not descriptors or odometry.shape != (len(descriptors), 3):
+        raise DomainError(f"map_with_loops needs (T, 3) odometric poses for T > 0 "
+                          f"readings, got {len(descriptors)} and {odometry.shape}")
+    mapping = mapping or MappingConfig()
+    loop = loop or LoopConfig()
+    inputs = LoopInputs(descriptors, odometry, odometric_travel(odometry),
+                        None if true_poses is None else np.asarray(true_poses, dtype=float),
+                        None if labels is None else tuple(labels), model, mapping,
+                        localizer or LocalizerConfig(), loop, update or UpdateConfig())
+    state = loop_state(name, mapping, model)
+    steps = len(descriptors)
+    mode, new_mass, ent = np.zeros(steps, np.int8), np.zeros(steps), np.zeros(steps)
+    keep, kept, traced = {int(k) for k in snapshots}, [], [] if trace else None
+    for t in range(steps):
+        distance = float(inputs.travelled[t] - inputs.travelled[t - 1]) if t else 0.0
+        state = slam_step(state, t, distance, inputs, traced)
+        mode[t], new_mass[t] = state.mode, state.belief[-1]
+        ent[t] = float(entropy(state.belief))
+        if t in keep:
+            kept.append((t, state.map))
+        if progress is not None:
+            progress.update(1)
+    state = state._replace(open=(*state.open, *state.pending))
+    if state.open:
+        state = commit(state, inputs)
+    assignment = np.array([state.owner[t] for t in range(steps)], dtype=np.int64)
+    topomap = state.map
+    if loop.join is not None:
+        topomap = join_places(topomap, assignment, odometry, loop.join)
+    return SlamResult(topomap, assignment, state.events, mode, new_mass, ent, tuple(kept),
+                      tuple(traced or ()))

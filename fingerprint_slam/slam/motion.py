@@ -1,0 +1,185 @@
+"""The transition term of POMDP localization: how the robot moves over a topological map.
+
+The action of a step is the odometric distance d (metres) travelled since the previous
+reading.  The robot leaves node s with probability p_s(d) = 1 − exp(−d / ℓ_s), ℓ_s being
+the distance the robot travelled in s while mapping it (its members × Δd), to one of its
+neighbours, weighted by how often the edge was travelled; with probability κ (the *kidnap
+mass*) it is anywhere.  κ keeps every node possible, which is what lets the belief recover
+from a kidnapping within a few steps instead of after the true node's mass has climbed
+back from 10⁻³⁰⁰.
+
+With :class:`MotionConfig`'s ``phases`` and ``directed`` a state is a node, the neighbour
+it was entered from and the phase of the stay: the robot crosses a node before it leaves,
+and goes on rather than back.  The defaults are the thesis's POMDP, one state per node.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from bayesprog.errors import DomainError
+from bayesprog.transitions import SparseTransition
+from fingerprint_slam.slam.topomap import TopologicalMap
+
+__all__ = ["DEFAULT_DELTA_D", "MotionConfig", "NodeMotion", "map_delta_d", "node_extents",
+           "node_motion"]
+
+#: metres between readings when a map does not say (the thesis's 15 cm)
+DEFAULT_DELTA_D = 0.15
+
+
+@dataclass(frozen=True)
+class MotionConfig:
+    """The motion states and the transition of :func:`node_motion`.
+
+    kidnap: the kidnap mass κ in [0, 1); min_extent: ℓ_min in metres; phases: the phases
+    of a node's stay (an Erlang stay, 1: the thesis's); directed: a state also holds the
+    neighbour it was entered from; u_turn: the probability of going back the way it came.
+    """
+
+    kidnap: float = 0.01
+    min_extent: float = 0.5
+    phases: int = 1
+    directed: bool = False
+    u_turn: float = 0.05
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.kidnap < 1.0:
+            raise DomainError(f"MotionConfig.kidnap = {self.kidnap!r}: must lie in [0, 1)")
+        if not self.min_extent > 0:
+            raise DomainError(f"MotionConfig.min_extent = {self.min_extent!r}: must be > 0 m")
+        if isinstance(self.phases, bool) or not isinstance(self.phases, int) or self.phases < 1:
+            raise DomainError(f"MotionConfig.phases = {self.phases!r}: must be an integer >= 1")
+        if not isinstance(self.directed, bool):
+            raise DomainError(f"MotionConfig.directed = {self.directed!r}: must be true or "
+                              "false")
+        if not 0.0 <= self.u_turn <= 1.0:
+            raise DomainError(f"MotionConfig.u_turn = {self.u_turn!r}: must lie in [0, 1]")
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class NodeMotion:
+    """The transition term P(X_t | X_{t−1}, D_t) over the motion states of a map (a pytree).
+
+    A motion state x is a node (the thesis's POMDP), or with :class:`MotionConfig`'s
+    ``phases`` and ``directed`` a node, the neighbour the robot entered it from and the
+    phase of its stay.  ``node`` holds each state's node index; ``moves`` W(x, x'), where
+    the robot goes when it leaves x (rows sum to one; a state without a way out stays);
+    ``extent`` ℓ_x in metres; ``arrival`` a(x), where a kidnapped robot lands (1/N per node,
+    shared by its states); ``kidnap`` κ.  States are ordered by node, then by the index of
+    the neighbour entered from, then by phase.  With p_x(d) = 1 − exp(−d / ℓ_x):
+
+        T(x, d, x') = (1 − κ) [(1 − p_x(d)) 1[x' = x] + p_x(d) W(x, x')] + κ a(x')
+    """
+
+    moves: SparseTransition
+    extent: jax.Array
+    kidnap: jax.Array
+    node: jax.Array
+    arrival: jax.Array
+
+    @property
+    def num_states(self) -> int:
+        return self.moves.num_states
+
+    @property
+    def num_nodes(self) -> int:
+        return int(np.asarray(self.node).max()) + 1
+
+    def _leave(self, distance: jax.Array) -> jax.Array:
+        return 1.0 - jnp.exp(-jnp.abs(distance) / self.extent)
+
+    def predict(self, belief: jax.Array, distance: jax.Array) -> jax.Array:
+        """Σ_x belief[x] T(x, distance, x') for every x' (distance in metres)."""
+        leave = self._leave(distance) * belief
+        moved = belief - leave + self.moves.predict(leave, 0)
+        return (1.0 - self.kidnap) * moved + self.kidnap * jnp.sum(belief) * self.arrival
+
+    def pullback(self, values: jax.Array, distance: jax.Array) -> jax.Array:
+        """Σ_{x'} T(x, distance, x') values[x'] for every x."""
+        p = self._leave(distance)
+        moved = (1.0 - p) * values + p * self.moves.pullback(values, 0)
+        return (1.0 - self.kidnap) * moved + self.kidnap * jnp.sum(self.arrival * values)
+
+    def matrix(self, distance: float) -> np.ndarray:
+        """T(x, distance, x') as a dense (S, S) array (for checks on small maps)."""
+        n = self.num_states
+        return np.stack([np.asarray(self.predict(jnp.eye(n)[s], jnp.asarray(distance)))
+                         for s in range(n)])
+
+    def node_belief(self, belief: np.ndarray) -> np.ndarray:
+        """P(node) from a belief over the motion states: (..., S) to (..., N)."""
+        belief = np.asarray(belief, dtype=float)
+        node = np.asarray(self.node)
+        out = np.zeros((*belief.shape[:-1], int(node.max()) + 1))
+        np.add.at(out, (..., node), belief)
+        return out
+
+
+def map_delta_d(topomap: TopologicalMap) -> float:
+    """The metres between the readings a map was built from (its ``meta``), or the default."""
+    return float(topomap.meta.get("delta_d", DEFAULT_DELTA_D))
+
+
+def node_extents(topomap: TopologicalMap, min_extent: float,
+                 delta_d: float | None = None) -> np.ndarray:
+    """ℓ_s = max(min_extent, members(s) · Δd): metres the robot travelled in each node
+    while mapping it, the mean distance before it leaves (Δd: the map's, by default)."""
+    delta_d = map_delta_d(topomap) if delta_d is None else delta_d
+    members = np.array([max(1, len(node.members)) for node in topomap.nodes], dtype=float)
+    return np.maximum(min_extent, members * delta_d)
+
+
+def node_motion(topomap: TopologicalMap, config: MotionConfig = MotionConfig(),
+                delta_d: float | None = None) -> NodeMotion:
+    """The :class:`NodeMotion` of a map (module docstring).
+
+    ℓ_s = max(min_extent, members(s) · Δd) metres (Δd: the map's by default); leaving s,
+    the robot goes to a neighbour s' with W(s, s') ∝ the traversal counts of the edge;
+    kidnap mass κ.  ``phases`` k > 1 splits a node's stay into k phases of ℓ_s / k metres
+    each (an Erlang stay of mean ℓ_s): the robot leaves a node after crossing it rather
+    than with the same chance at every step, which keeps the belief from lagging a place
+    behind in look-alike corridors.  ``directed``: a state also holds the neighbour the
+    robot came from, and it goes on to another neighbour, back only with probability
+    ``u_turn`` (a dead end sends it back).
+    """
+    if len(topomap) == 0:
+        raise DomainError(f"map {topomap.name!r} has no nodes to localize in")
+    n, phases, directed = len(topomap), config.phases, config.directed
+    weight = topomap.traversal_weights()
+    # heads: (node, the neighbour it was entered from, −1 for any)
+    heads = [(s, p) for s in range(n)
+             for p in (sorted(weight[s]) if directed and weight[s] else [-1])]
+    first: dict[int, dict[int, int]] = {}
+    for h, (s, p) in enumerate(heads):
+        first.setdefault(s, {})[p] = h * phases
+    src, dst, w = [], [], []
+    for h, (s, came) in enumerate(heads):
+        x = h * phases
+        src += range(x, x + phases - 1)
+        dst += range(x + 1, x + phases)
+        w += [1.0] * (phases - 1)
+        out = {t: float(c) for t, c in weight[s].items()}
+        if came >= 0 and len(out) > 1:
+            total = sum(c for t, c in out.items() if t != came)
+            out = {t: config.u_turn if t == came else (1.0 - config.u_turn) * c / total
+                   for t, c in out.items()}
+        for t, c in out.items():
+            if c > 0:
+                src.append(x + phases - 1)
+                dst.append(first[t][s] if directed else first[t][-1])
+                w.append(c)
+    states = len(heads) * phases
+    moves = SparseTransition.from_edges(
+        states, [(np.array(src, np.int64), np.array(dst, np.int64), np.array(w, float))])
+    node = np.repeat([s for s, _ in heads], phases)
+    per_node = np.bincount(node, minlength=n)
+    dtype = jnp.result_type(float)
+    extent = node_extents(topomap, config.min_extent, delta_d)[node] / phases
+    return NodeMotion(moves, jnp.asarray(extent, dtype), jnp.asarray(config.kidnap, dtype),
+                      jnp.asarray(node), jnp.asarray(1.0 / (n * per_node[node]), dtype))

@@ -1,0 +1,146 @@
+"""Mapping with loop closing: the loop filter against its program and a brute-force oracle,
+and loops closed (or not) on rings of places."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+
+from fingerprint_slam.place import FingerprintModel
+from fingerprint_slam.slam import LocalizerConfig, LoopConfig, MappingConfig, map_with_loops
+from fingerprint_slam.slam.loops import NEW, loop_program
+from fingerprint_slam.slam.topomap import TopologicalMap
+from tests.fingerprint_slam.slam.factories import noisy_copy, random_fingerprint
+
+MODEL = FingerprintModel()
+
+
+def _ring_drive(seed: int, per: int = 10, laps: float = 1.6):
+    rng = np.random.default_rng(seed)
+    places = [random_fingerprint(rng, 14, 20) for _ in range(6)]
+    radius = 6 * per * 0.15 / (2 * math.pi)
+    fps, odo, truth = [], [], []
+    for t in range(int(6 * per * laps)):
+        k = (t // per) % 6
+        a = 2 * math.pi * t / (6 * per)
+        fps.append(noisy_copy(places[k], rng, drop=0.1, jitter=0.02))
+        odo.append((radius * math.cos(a), radius * math.sin(a), a + math.pi / 2))
+        truth.append(k)
+    return fps, np.array(odo), np.array(truth)
+
+
+def _ring(fps, odo, beta: float = 8.0, **kwargs):
+    return map_with_loops(fps, odo, MODEL.with_sharpness(beta), MappingConfig(theta=0.6),
+                          LocalizerConfig(), LoopConfig(**kwargs.pop("loop", {})), **kwargs)
+
+
+def oracle_transition(topomap, distance, recent, consistent, loop, kidnap=0.01,
+                      min_extent=0.5, delta_d=0.15):
+    """T over [nodes, NEW] written from LoopConfig's definition, one node at a time."""
+    n = len(topomap)
+    T = np.zeros((n + 1, n + 1))
+    arrival = [(0.0 if recent[s] else 1.0) * consistent[s] for s in range(n)]
+    for s, node in enumerate(topomap.nodes):
+        leave = 1 - math.exp(-abs(distance) / max(min_extent, len(node.members) * delta_d))
+        weights = {}
+        for e in topomap.edges:
+            if node.id in (e.source, e.target):
+                other = topomap.index(e.target if e.source == node.id else e.source)
+                weights[other] = weights.get(other, 0) + e.traversals
+        total = sum(weights.values()) + loop.frontier
+        T[s, s] = 1 - leave
+        for other, w in weights.items():
+            T[s, other] += leave * w / total
+        T[s, n] = leave * loop.frontier / total
+    arrive = 1 - math.exp(-loop.arrive * abs(distance))
+    for s in range(n):
+        T[n, s] = arrive * arrival[s] / max(sum(arrival), 1.0) if sum(arrival) > 0 else 0.0
+    T[n, n] = 1 - T[n, :n].sum()
+    return (1 - kidnap) * T + kidnap * np.asarray(consistent) / np.sum(consistent)
+
+
+def test_every_loop_filter_step_is_the_programs_answer_and_the_oracles():
+    fps, odo, _ = _ring_drive(1)
+    model, loop = MODEL.with_sharpness(8.0), LoopConfig()
+    result = _ring(fps, odo, trace=True)
+    assert len(result.trace) == len(fps) and len(result.events) == 1
+    for t, step in enumerate(result.trace):
+        n = len(step.topomap)
+        T = oracle_transition(step.topomap, step.distance, step.recent, step.consistent, loop)
+        np.testing.assert_allclose(step.transition, T, atol=1e-12)
+        # the observation from its definition: NEW and the recent nodes at the reference
+        # score, an old node at its score plus the log of its odometric consistency
+        expected = np.full(n + 1, 8.0 * -math.log(2.5))  # a GA* of 1.5
+        if n:
+            scores = model.scores(model.views(step.topomap), fps[t])
+            for s in range(n):
+                if not step.recent[s]:
+                    expected[s] = 8.0 * scores[s] + math.log(max(step.consistent[s], 1e-300))
+        np.testing.assert_allclose(step.log_likelihood, expected, rtol=1e-9, atol=1e-9)
+        posterior = (step.prior @ T) * np.exp(expected - expected.max())
+        np.testing.assert_allclose(step.posterior, posterior / posterior.sum(), atol=1e-10)
+        if t % 15 == 0:  # the engine's exact question, on a sample of the steps
+            answer = loop_program(step.topomap, step.transition).ask(
+                "S", known=["SE", "D", "Fp"])({"SE": step.prior, "D": 0,
+                                               "Fp": step.log_likelihood})
+            assert answer.prob(S=NEW) == answer.probs[-1]
+            np.testing.assert_allclose(answer.probs, step.posterior, atol=1e-10)
+
+
+def test_every_reading_ends_in_a_node_when_a_split_falls_back_and_rises_again():
+    # a noisy ring (30 % of the features dropped) on which the old nodes' mass fell back
+    # during a split and rose again: the readings held meanwhile once lost their node
+    rng = np.random.default_rng(7)
+    places = [random_fingerprint(rng, 8, 12) for _ in range(6)]
+    fps, odo = [], []
+    for t in range(150):
+        a = 2 * math.pi * t / 60
+        fps.append(noisy_copy(places[(t // 10) % 6], rng, drop=0.3, jitter=0.05))
+        odo.append((60 * 0.15 / (2 * math.pi) * math.cos(a),
+                    60 * 0.15 / (2 * math.pi) * math.sin(a), a + math.pi / 2))
+    result = _ring(fps, np.array(odo), beta=4.0)
+    assert len(result.assignment) == 150
+    assert set(result.assignment.tolist()) <= set(result.topomap.ids)
+
+
+def test_a_loop_is_detected_and_closed_without_duplicates():
+    fps, odo, truth = _ring_drive(1)
+    result = _ring(fps, odo)
+    assert len(result.events) == 1
+    event = result.events[0]
+    # the old nodes gain the belief on the return to place 0 (step 60); the loop is closed
+    # once the old peak has moved along an edge with the robot, in place 1
+    assert 60 <= event.start <= 63 and truth[event.step] == 1 and event.step <= 76
+    assert len(result.topomap) == 6
+    # every real place is one node and every node one real place
+    pairs = set(zip(truth.tolist(), result.assignment.tolist(), strict=True))
+    assert len(pairs) == 6
+    assert result.topomap.hops(result.assignment[0], result.assignment[55]) == 1  # ring closed
+    assert set(result.mode[event.step + 1 :]) == {2}  # following the map after the closure
+    # every move of the drive is an edge of the map (join_places)
+    assert all(a == b or result.topomap.edge(int(a), int(b)) is not None
+               for a, b in itertools.pairwise(result.assignment))
+
+
+def test_no_loop_is_closed_on_a_drive_that_never_returns():
+    fps, odo, truth = _ring_drive(3, laps=0.95)
+    result = _ring(fps, odo)
+    assert result.events == ()
+    assert isinstance(result.topomap, TopologicalMap)
+    # one node per place, and no node holding readings of two places
+    nodes = set(result.assignment.tolist())
+    assert len(nodes) >= 6
+    assert all(len({int(p) for p, a in zip(truth, result.assignment, strict=True) if a == n}) == 1
+               for n in nodes)
+
+
+def test_a_look_alike_far_away_in_odometry_is_not_a_loop():
+    # the second lap sees the same places, but dead reckoning puts it 30 m away: a twin
+    # ring elsewhere in the building, which only the odometric gate tells apart
+    fps, odo, _ = _ring_drive(1)
+    odo = odo.copy()
+    odo[60:, 0] += 30.0
+    assert _ring(fps, odo).events == ()
+    assert len(_ring(fps, odo, loop={"gate": None}).events) == 1
