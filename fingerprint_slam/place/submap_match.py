@@ -1,0 +1,232 @@
+"""Correlative scan matching of laser submaps (Olson 2009; branch and bound, Hess et al. 2016).
+
+The reference submap a becomes a :class:`MatchGrid`: a Gaussian likelihood field of its
+endpoints, L(c) = max_k exp(−|c − p_k|² / 2σ²), in which the cells its rays crossed (free
+space seen by a) hold −``free_penalty`` instead, and cells it never observed hold 0.  The
+quality of a pose T of point set b in a's frame is the mean field value over b's points,
+q(T) = (1/P) Σ_p F(T p) ∈ [−free_penalty, 1]: +1 for a point on a's surfaces, 0 for a
+point where a saw nothing, negative for a point inside a's free space.  The best T is found
+exactly, coarse (branch and bound over a max pyramid) then fine (exhaustive around the
+coarse optimum).  See :func:`scan_match_grid` for the window and the two stages.
+
+Frames: the pose (dx, dy, dθ) of b in a's frame maps b's points by
+p_a = R(dθ) p_b + (dx, dy), metres and radians.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+
+from bayesprog.errors import DataError, DomainError
+from fingerprint_slam.place import _submap_kernels as K
+
+if TYPE_CHECKING:
+    from fingerprint_slam.place.laser_submap import SubmapConfig
+
+__all__ = ["MatchGrid", "check_points", "check_pose", "match_grid", "reverse_quality",
+           "scan_match", "scan_match_grid", "voxel_centroids"]
+
+
+class MatchGrid(NamedTuple):
+    """The fields of a reference submap.  pyramid (levels + 1, rows, cols) float32: the
+    coarse field (cells of coarse_resolution_m) and its max pyramid; fine (3, f·rows,
+    f·cols) float32: the fine field (cells of match_resolution_m, f = coarse / fine) and
+    its max pyramid of 2 levels; x0, y0 their lower-left corner (metres, the reference's
+    frame); points (P, 2) float64 the reference's voxel centroids."""
+
+    pyramid: np.ndarray
+    fine: np.ndarray
+    x0: float
+    y0: float
+    points: np.ndarray
+
+
+def check_pose(pose, name: str) -> np.ndarray:
+    """``pose`` as a finite (3,) float array; DomainError naming ``name`` otherwise."""
+    array = np.asarray(pose, dtype=float)
+    if array.shape != (3,):
+        raise DomainError(f"{name} must be (x, y, theta), got shape {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise DomainError(f"{name} must be finite, got {array.tolist()}")
+    return array
+
+
+def check_points(points, name: str) -> np.ndarray:
+    """``points`` as a finite (P, 2) float array; DomainError (shape) or DataError (NaN/inf)
+    naming ``name`` otherwise."""
+    array = np.asarray(points, dtype=float)
+    if array.ndim != 2 or array.shape[1] != 2:
+        raise DomainError(f"{name} must be (P, 2) x, y in metres, got shape {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise DataError(f"{name} contains NaN or inf")
+    return array
+
+
+def voxel_centroids(points: np.ndarray, edge: float) -> np.ndarray:
+    """(V, 2) the centroid of the points (P, 2) in each occupied square voxel of ``edge``
+    metres (axis-aligned in the points' frame)."""
+    if points.shape[0] == 0:
+        return np.zeros((0, 2))
+    ij = np.floor(points / edge).astype(np.int64)
+    code = (ij[:, 0] + (1 << 20)) * (1 << 21) + (ij[:, 1] + (1 << 20))
+    _, inverse, counts = np.unique(code, return_inverse=True, return_counts=True)
+    sums = np.zeros((counts.size, 2))
+    np.add.at(sums, inverse.ravel(), points)
+    return sums / counts[:, None]
+
+
+def _within(points: np.ndarray, radius: float) -> np.ndarray:
+    return points[np.einsum("ij,ij->i", points, points) < radius * radius]
+
+
+def match_grid(points, config: SubmapConfig, origins=None, owner=None) -> MatchGrid:
+    """The fields of a reference submap for :func:`scan_match_grid`.
+
+    Field value at a cell centre c: L(c) = max_k exp(−|c − p_k|² / 2σ²) over the voxel
+    centroids p_k (edge ``voxel_m``) of the points, set to 0 where below 0.05; the coarse
+    field has σ = ``coarse_sigma_m``, the fine one σ = ``match_sigma_m``.
+
+    Args:
+        points: (P, 2) the reference's endpoints in its frame (metres); those beyond
+            ``match_radius_m`` are left out.
+        config: resolutions, spreads, window, pyramid depth, ``free_margin_m``,
+            ``free_penalty``.
+        origins: optional (K, 2) sensor positions (metres, same frame); with ``owner``
+            (P,) int, the origin of each point: the coarse cells each ray crossed, up to
+            ``free_margin_m`` short of its endpoint, hold −free_penalty where L is 0, in
+            both fields.  Without them the fields have no free space.
+
+    Returns:
+        The :class:`MatchGrid` over the bounding box of the points and origins, widened so
+        that every cell outside it is 0 in every field and pyramid level.
+    """
+    points = check_points(points, "points")
+    keep = np.einsum("ij,ij->i", points, points) < config.match_radius_m ** 2
+    centroids = voxel_centroids(points[keep], config.voxel_m)
+    fine = config.match_resolution_m
+    factor = config.coarse_factor
+    coarse = factor * fine
+    extent = centroids if origins is None else np.concatenate(
+        [centroids, np.asarray(origins, dtype=float).reshape(-1, 2)])
+    if extent.shape[0] == 0:
+        extent = np.zeros((1, 2))
+    margin = 3.0 * max(config.coarse_sigma_m, config.match_sigma_m) + (
+        (1 << config.levels) + 2) * coarse
+    low = extent.min(axis=0) - margin
+    shape = np.ceil((extent.max(axis=0) + margin - low) / coarse).astype(int)
+    rows, cols = int(shape[1]), int(shape[0])
+    x0, y0 = float(low[0]), float(low[1])
+    fields = []
+    for res, sigma, n in ((coarse, config.coarse_sigma_m, 1), (fine, config.match_sigma_m,
+                                                                factor)):
+        grid = K.splat_likelihood(centroids, x0, y0, res, rows * n, cols * n, sigma,
+                                  math.ceil(3.0 * sigma / res))
+        grid[grid < 0.05] = 0.0
+        fields.append(grid)
+    if origins is not None and owner is not None:
+        free = K.mark_free(np.zeros((rows, cols), np.float32), np.asarray(origins, float),
+                           points[keep], np.asarray(owner, dtype=np.int64)[keep], x0, y0,
+                           coarse, config.free_margin_m, 1.0)
+        penalty = np.float32(-config.free_penalty)
+        fields[0] = np.where(fields[0] > 0, fields[0], penalty * free)
+        free = np.repeat(np.repeat(free, factor, axis=0), factor, axis=1)
+        fields[1] = np.where(fields[1] > 0, fields[1], penalty * free)
+    return MatchGrid(K.max_pyramid(fields[0], config.levels), K.max_pyramid(fields[1], 2),
+                     x0, y0, centroids)
+
+
+def _search(pyramid, points, thetas, dx, dy, grid, res, window, min_score):
+    c, s = np.cos(thetas)[:, None], np.sin(thetas)[:, None]
+    x = c * points[:, 0] - s * points[:, 1] + dx
+    y = s * points[:, 0] + c * points[:, 1] + dy
+    cells = np.stack([np.floor((x - grid.x0) / res), np.floor((y - grid.y0) / res)],
+                     axis=2).astype(np.int64)
+    counts = np.full(thetas.size, points.shape[0], dtype=np.int64)
+    return K.branch_and_bound(pyramid, cells, counts, window, float(min_score))
+
+
+def scan_match_grid(grid: MatchGrid, points_b, initial_guess, config: SubmapConfig,
+                    min_score: float = -np.inf) -> tuple[np.ndarray, float]:
+    """Correlative scan matching of points b in a reference's :class:`MatchGrid`.
+
+    The quality of a pose T of b is q(T) = (1/P) Σ_p F(T p), F a field, P b's points.
+    Coarse stage: the exact best T (branch and bound) on the coarse field for b's points
+    on a ``search_voxel_m`` voxel grid, over translations on coarse cells within ±window_m
+    of the guess on each axis and rotations within ±window_rad every angular_step_rad.
+    Fine stage: the exact best T on the fine field for every ``refine_stride``-th of b's
+    points, translations on fine cells within ±``refine_cells`` fine cells and rotations
+    within ±angular_step_rad / 2 (steps of angular_step_rad / 4) of the coarse optimum; its
+    quality is then that of all of b's points.
+
+    Args:
+        grid: the reference's fields (:func:`match_grid`).
+        points_b: (P, 2) b's points in b's frame (metres); those beyond ``match_radius_m``
+            are dropped.
+        initial_guess: (3,) (dx, dy, dθ), the centre of the search window.
+        config: the window, resolutions and pyramid depth.
+        min_score: the coarse stage only looks for poses whose coarse quality exceeds it.
+
+    Returns:
+        pose (3,) (dx, dy, dθ) of b in the reference's frame (dθ in [−π, π]) and its fine
+        quality q ∈ [−free_penalty, 1]; the guess and −free_penalty when no coarse pose
+        beats ``min_score`` or b has no point.
+    """
+    guess = check_pose(initial_guess, "initial_guess")
+    pts = _within(check_points(points_b, "points_b"), config.match_radius_m)
+    if pts.shape[0] == 0:
+        return guess, -config.free_penalty
+    fine = config.match_resolution_m
+    factor = config.coarse_factor
+    coarse = factor * fine
+    n = math.floor(config.window_rad / config.angular_step_rad + 1e-9)
+    thetas = guess[2] + config.angular_step_rad * np.arange(-n, n + 1)
+    window = round(config.window_m / coarse)
+    r, ox, oy, _ = _search(grid.pyramid, voxel_centroids(pts, config.search_voxel_m), thetas,
+                           guess[0], guess[1], grid, coarse, window, min_score)
+    if r < 0:
+        return guess, -config.free_penalty
+    dx, dy = guess[0] + ox * coarse, guess[1] + oy * coarse
+    thetas = thetas[r] + (config.angular_step_rad / 4.0) * np.arange(-2, 3)
+    r, ox, oy, _ = _search(grid.fine, pts[::config.refine_stride], thetas, dx, dy, grid, fine,
+                           config.refine_cells, -np.inf)
+    dx, dy = dx + ox * fine, dy + oy * fine
+    _, _, _, q = _search(grid.fine[:1], pts, thetas[r:r + 1], dx, dy, grid, fine, 0, -np.inf)
+    theta = math.atan2(math.sin(thetas[r]), math.cos(thetas[r]))
+    return np.array([dx, dy, theta]), float(q)
+
+
+def reverse_quality(grid: MatchGrid, points_b, pose, config: SubmapConfig) -> float:
+    """How much of the reference b explains at ``pose``: the mean over the reference's
+    voxel centroids of exp(−d² / 2σ²), d the distance to the nearest of b's points placed at
+    ``pose`` (0 beyond 3σ), σ = ``match_sigma_m``; in [0, 1]."""
+    pts = _within(check_points(points_b, "points_b"), config.match_radius_m)
+    pose = check_pose(pose, "pose")
+    if pts.shape[0] == 0 or grid.points.shape[0] == 0:
+        return 0.0
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    placed = np.stack([c * pts[:, 0] - s * pts[:, 1] + pose[0],
+                       s * pts[:, 0] + c * pts[:, 1] + pose[1]], axis=1)
+    cell = 3.0 * config.match_sigma_m
+    low = placed.min(axis=0) - cell
+    shape = np.ceil((placed.max(axis=0) + cell - low) / cell).astype(int) + 1
+    return float(K.mean_nearest_likelihood(grid.points, placed, low[0], low[1], cell,
+                                           int(shape[1]), int(shape[0]),
+                                           config.match_sigma_m))
+
+
+def scan_match(points_a, points_b, initial_guess, config: SubmapConfig
+               ) -> tuple[np.ndarray, float]:
+    """The pose (dx, dy, dθ) of point set b in a's frame and its quality q ∈ [0, 1], the
+    mean likelihood of b's points in a's Gaussian likelihood field (no free space; see
+    :func:`scan_match_grid` for the search).
+
+    Args:
+        points_a: (Pa, 2) the reference points in a's frame (metres).
+        points_b: (Pb, 2) the points to place, in b's frame (metres).
+        initial_guess: (3,) the window's centre (dx, dy, dθ).
+        config: search window and grids.
+    """
+    return scan_match_grid(match_grid(points_a, config), points_b, initial_guess, config)

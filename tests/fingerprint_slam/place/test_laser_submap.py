@@ -1,0 +1,274 @@
+"""The laser-submap place model: submap, polar descriptor, retrieval, scan matching."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from bayesprog.errors import DataError, DomainError
+from fingerprint_slam.io.carmen import read_carmen_scans
+from fingerprint_slam.place import _submap_kernels as K
+from fingerprint_slam.place.laser_submap import (
+    SubmapConfig,
+    descriptor_bank,
+    descriptor_distances,
+    descriptor_scores,
+    polar_descriptor,
+    query_grid,
+    query_images,
+    recognise,
+    retrieve,
+    ring_key,
+    scan_match,
+    submap_descriptor,
+    submap_points,
+    submap_push,
+    submap_start,
+)
+from fingerprint_slam.place.submap_match import match_grid, reverse_quality, scan_match_grid
+from fingerprint_slam.sensors import LaserScan
+from tests.conftest import shared_path
+
+CONFIG = SubmapConfig()
+SECTOR = 2 * math.pi / CONFIG.sectors
+RING = CONFIG.radius_m / CONFIG.rings
+
+
+def _relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The pose of b in a's frame."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    d = b[:2] - a[:2]
+    theta = math.atan2(math.sin(b[2] - a[2]), math.cos(b[2] - a[2]))
+    return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], theta])
+
+
+def _place(points: np.ndarray, pose) -> np.ndarray:
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    return np.stack([c * points[:, 0] - s * points[:, 1] + pose[0],
+                     s * points[:, 0] + c * points[:, 1] + pose[1]], axis=1)
+
+
+@pytest.fixture(scope="module")
+def fr079():
+    path = shared_path("carmen/freiburg-079-corrected.log.gz")
+    return list(itertools.islice(read_carmen_scans(path), 400))
+
+
+# --------------------------------------------------------------------------- descriptor
+
+
+@st.composite
+def polar_scans(draw):
+    """A scan whose endpoints lie at least 1 % of a bin away from every polar bin edge,
+    so that rounding cannot move a point across an edge, and a rotation in sectors."""
+    sectors = draw(st.lists(st.integers(0, CONFIG.sectors // 2 - 1), min_size=1, max_size=30,
+                            unique=True))
+    bearings, ranges = [], []
+    for j in sorted(sectors):
+        fraction = draw(st.floats(0.01, 0.99))
+        bearings.append((j + fraction) * SECTOR - math.pi / 2)
+        ring = draw(st.integers(0, CONFIG.rings - 1))
+        ranges.append((ring + draw(st.floats(0.01, 0.99))) * RING)
+    k = draw(st.integers(0, CONFIG.sectors - 1))
+    return np.array(bearings), np.array(ranges), k
+
+
+@settings(max_examples=60, deadline=None)
+@given(polar_scans())
+def test_rotating_the_scan_rolls_the_descriptor_by_the_reported_shift(case):
+    bearings, ranges, k = case
+    scan = LaserScan(bearings, ranges, max_range=100.0)
+    turned = LaserScan(bearings + k * SECTOR, ranges, max_range=100.0)
+    image = polar_descriptor(scan.points(), CONFIG)
+    rotated = polar_descriptor(turned.points(), CONFIG)
+    np.testing.assert_array_equal(rotated, np.roll(image, k, axis=1))
+    distance, shift = descriptor_distances(rotated, image[None])
+    assert distance[0] == pytest.approx(0.0, abs=1e-5)
+    assert shift[0] == k
+    # the key is invariant to the rotation
+    np.testing.assert_array_equal(ring_key(rotated), ring_key(image))
+    # and the heading the scores report is the rotation, reference in the query's frame
+    _, guesses = descriptor_scores(image, descriptor_bank([submap_descriptor(
+        turned.points(), CONFIG)]), CONFIG)
+    expected = math.remainder(-k * SECTOR, 2 * math.pi)
+    assert math.isclose(math.remainder(guesses[0, 2] - expected, 2 * math.pi), 0.0,
+                        abs_tol=1e-9)
+
+
+def test_fft_distances_equal_the_brute_force_over_all_shifts():
+    rng = np.random.default_rng(3)
+    query = (rng.random((CONFIG.rings, CONFIG.sectors)) < 0.2).astype(np.float32)
+    refs = (rng.random((7, CONFIG.rings, CONFIG.sectors)) < 0.2).astype(np.float32)
+    refs[3] = 0.0  # an empty reference has distance 1
+    distances, shifts = descriptor_distances(query, refs)
+    for n, ref in enumerate(refs):
+        norm = np.linalg.norm(query) * np.linalg.norm(ref)
+        corr = [np.sum(query * np.roll(ref, s, axis=1)) / norm if norm else 0.0
+                for s in range(CONFIG.sectors)]
+        assert distances[n] == pytest.approx(1.0 - max(corr), abs=1e-5)
+        if norm:
+            assert corr[shifts[n]] == pytest.approx(max(corr), abs=1e-5)
+
+
+def test_ring_key_is_the_occupied_fraction_per_ring():
+    image = np.zeros((CONFIG.rings, CONFIG.sectors), np.float32)
+    image[2, :15] = 1
+    key = ring_key(image)
+    assert key[2] == pytest.approx(0.25) and key.sum() == pytest.approx(0.25)
+
+
+# --------------------------------------------------------------------------- submap
+
+
+def _synthetic_drive(rng, n):
+    poses = np.cumsum(np.column_stack([rng.uniform(0.0, 0.6, n), rng.uniform(-0.3, 0.3, n),
+                                       rng.uniform(-0.4, 0.4, n)]), axis=0)
+    scans = []
+    for _ in range(n):
+        beams = int(rng.integers(2, 40))
+        angles = np.sort(rng.uniform(-math.pi / 2, math.pi / 2, beams)) + np.arange(beams) * 1e-9
+        ranges = rng.uniform(0.1, 60.0, beams)
+        ranges[rng.random(beams) < 0.1] = 80.0  # no return
+        scans.append(LaserScan(angles, ranges, max_range=80.0))
+    return poses, scans
+
+
+@pytest.mark.parametrize("config", [CONFIG, SubmapConfig(length_m=1.5, max_scans=4)])
+def test_incremental_submap_equals_the_brute_force_transform(config):
+    rng = np.random.default_rng(7)
+    poses, scans = _synthetic_drive(rng, 25)
+    state = submap_start(config)
+    travel = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(poses[:, :2], axis=0).T))])
+    for t, (scan, pose) in enumerate(zip(scans, poses, strict=True)):
+        state = submap_push(state, scan, pose, config)
+        kept = [k for k in range(t + 1) if travel[t] - travel[k] <= config.length_m]
+        kept = kept[-config.max_scans:]
+        # a scan keeps the endpoints within radius_m of where it was taken
+        own = [scans[k].points() for k in kept]
+        own = [p[np.hypot(p[:, 0], p[:, 1]) < config.radius_m] for p in own]
+        world = np.concatenate([_place(p, poses[k]) for p, k in zip(own, kept, strict=True)])
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        d = world - pose[:2]
+        local = np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], axis=1)
+        local = local[np.hypot(local[:, 0], local[:, 1]) < config.radius_m]
+        assert len(state.chunks) == len(kept)
+        np.testing.assert_allclose(submap_points(state, config), local, atol=1e-9)
+
+
+def test_empty_submap_has_no_points():
+    assert submap_points(submap_start(CONFIG), CONFIG).shape == (0, 2)
+
+
+# --------------------------------------------------------------------------- scan matching
+
+
+def test_branch_and_bound_is_exact():
+    rng = np.random.default_rng(11)
+    grid = rng.random((40, 48)).astype(np.float32) ** 4
+    grid[:4], grid[:, :4], grid[-4:], grid[:, -4:] = 0, 0, 0, 0
+    pyramid = K.max_pyramid(grid, 2)
+    cells = rng.integers(12, 30, size=(3, 25, 2))
+    window = 6
+    r, ox, oy, score = K.branch_and_bound(pyramid, cells, np.full(3, 25), window, -1.0)
+    best = max((grid[cells[k, :, 1] + y, cells[k, :, 0] + x].mean(), k, x, y)
+               for k in range(3) for x in range(-window, window + 1)
+               for y in range(-window, window + 1))
+    assert score == pytest.approx(best[0], rel=1e-6)
+    assert (r, ox, oy) == best[1:]
+
+
+def test_scan_match_recovers_a_known_offset_of_a_real_scan(fr079):
+    points = fr079[100].points()
+    truth = np.array([0.42, -0.31, math.radians(7.0)])
+    # b's points are a's seen from the pose `truth`: p_a = R p_b + t
+    c, s = math.cos(truth[2]), math.sin(truth[2])
+    d = points - truth[:2]
+    moved = np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], axis=1)
+    pose, quality = scan_match(points, moved, (0.0, 0.0, 0.0), CONFIG)
+    assert np.hypot(*(pose[:2] - truth[:2])) < 0.04
+    assert abs(pose[2] - truth[2]) < math.radians(0.6)
+    assert quality > 0.85
+
+
+def test_scan_match_recovers_the_offset_between_two_real_scans(fr079):
+    a, b = fr079[200], fr079[212]
+    truth = _relative(a.pose, b.pose)
+    assert np.hypot(*truth[:2]) > 0.3  # the robot moved between the two scans
+    guess = truth + np.array([0.5, -0.4, math.radians(-6.0)])
+    pose, quality = scan_match(a.points(), b.points(), guess, CONFIG)
+    assert np.hypot(*(pose[:2] - truth[:2])) < 0.08
+    assert abs(math.remainder(pose[2] - truth[2], 2 * math.pi)) < math.radians(1.5)
+    # a scan of another place matches worse
+    other = fr079[390]
+    assert np.hypot(*(other.pose[:2] - a.pose[:2])) > 5.0
+    _, worse = scan_match(a.points(), other.points(), guess, CONFIG)
+    assert worse < quality - 0.2
+
+
+def test_free_space_penalises_points_seen_through(fr079):
+    scan = fr079[50]
+    points = scan.points()
+    grid = match_grid(points, CONFIG, np.zeros((1, 2)), np.zeros(len(points), np.int64))
+    plain = match_grid(points, CONFIG)
+    half = points * 0.5  # halfway along the rays: free space seen by the scan
+    _, q_free = scan_match_grid(grid, half, (0, 0, 0), SubmapConfig(window_m=0.1,
+                                                                     window_rad=0.0))
+    _, q_plain = scan_match_grid(plain, half, (0, 0, 0), SubmapConfig(window_m=0.1,
+                                                                       window_rad=0.0))
+    assert q_free < 0 <= q_plain
+    assert reverse_quality(grid, points, (0, 0, 0), CONFIG) > 0.8
+
+
+def test_recognise_finds_the_place_seen_a_few_scans_earlier(fr079):
+    state = submap_start(CONFIG)
+    states, descriptors = [], []
+    for scan in fr079[:300]:
+        state = submap_push(state, scan, scan.pose, CONFIG)
+        states.append(state)
+        descriptors.append(submap_descriptor(submap_points(state, CONFIG), CONFIG))
+    bank = descriptor_bank(descriptors[:280])
+    query = states[290]
+    allowed = np.zeros(280, bool)
+    allowed[::3] = True
+    _, verified = recognise(query, bank, CONFIG, allowed)
+    best = verified.index[0]
+    assert allowed[best]
+    truth = _relative(fr079[290].pose, fr079[best].pose)
+    assert np.hypot(*(verified.poses[0, :2] - truth[:2])) < 0.15
+    assert verified.scores[0] <= 0 and np.all(np.diff(verified.quality) <= 0)
+    index, scores, _ = retrieve(query_images(submap_points(query, CONFIG), CONFIG), bank,
+                                CONFIG)
+    assert index.size == CONFIG.top_k and np.all(scores <= 0)
+    grid = query_grid(query, CONFIG)
+    assert grid.points.shape[1] == 2
+
+
+# --------------------------------------------------------------------------- bad input
+
+
+def test_bad_input_raises_typed_errors_naming_the_argument():
+    state = submap_start(CONFIG)
+    scan = LaserScan([0.0, 0.1], [1.0, 2.0])
+    with pytest.raises(DataError, match="scan"):
+        submap_push(state, LaserScan(np.zeros(0), np.zeros(0)), (0, 0, 0), CONFIG)
+    with pytest.raises(DomainError, match="odometric_pose"):
+        submap_push(state, scan, (0.0, float("nan"), 0.0), CONFIG)
+    with pytest.raises(DomainError, match="odometric_pose"):
+        submap_push(state, scan, (0.0, 0.0), CONFIG)
+    with pytest.raises(DataError, match="points"):
+        polar_descriptor(np.array([[0.0, np.nan]]), CONFIG)
+    with pytest.raises(DomainError, match="points"):
+        polar_descriptor(np.zeros((3, 3)), CONFIG)
+    with pytest.raises(DomainError, match="initial_guess"):
+        scan_match(np.ones((3, 2)), np.ones((3, 2)), (0.0, np.inf, 0.0), CONFIG)
+    with pytest.raises(DataError, match="descriptors"):
+        descriptor_bank([])
+    with pytest.raises(DomainError, match="length_m"):
+        SubmapConfig(length_m=0.0)
+    with pytest.raises(DomainError, match="references"):
+        descriptor_distances(np.zeros((2, 3)), np.zeros((4, 2, 5)))
