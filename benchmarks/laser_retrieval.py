@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import statistics
 import time
 from pathlib import Path
@@ -128,14 +129,14 @@ def ask(log: Log, bank: LS.DescriptorBank, grids: dict, i: int, allowed: np.ndar
     if i not in grids:
         grids[i] = LS.query_grid(log.states[i], config)
     verified = LS.verify(grids[i], bank, index, guesses, config)
-    for j, pose, quality in zip(verified.index, verified.poses, verified.quality,
+    for j, pose, support in zip(verified.index, verified.poses, verified.support,
                                 strict=True):
-        if quality <= 0:
+        if support <= 0:
             break
         k = resolve(log, int(j), pose, allowed)
         if k >= 0:
             return Answer(index, float(scores[0]) if scores.size else -np.inf, verified, k,
-                          float(quality))
+                          float(support))
     return Answer(index, float(scores[0]) if scores.size else -np.inf, verified, -1, -np.inf)
 
 
@@ -318,32 +319,43 @@ def ref_step(state, scan, pose, bank, config):
     fine, factor = config.match_resolution_m, config.coarse_factor
     coarse = fine * factor
     n = math.floor(config.window_rad / config.angular_step_rad + 1e-9)
-    best = (-np.inf, -1)
-    for j, guess in zip(index, guesses, strict=True):
-        pts = bank.points[j].astype(float)
-        pts = pts[np.hypot(pts[:, 0], pts[:, 1]) < config.match_radius_m]
+
+    def quality(pts, guess):
         thetas = guess[2] + config.angular_step_rad * np.arange(-n, n + 1)
         _, r, ox, oy = ref_search(coarse_f, SM.voxel_centroids(pts, config.search_voxel_m),
                                   thetas, guess[0], guess[1], x0, y0, coarse,
                                   round(config.window_m / coarse))
         dx, dy = guess[0] + ox * coarse, guess[1] + oy * coarse
         thetas = thetas[r] + config.angular_step_rad / 4 * np.arange(-2, 3)
-        q, r, ox, oy = ref_search(fine_f, pts, thetas, dx, dy, x0, y0, fine, factor)
+        _, r, ox, oy = ref_search(fine_f, pts[::config.refine_stride], thetas, dx, dy, x0, y0,
+                                  fine, config.refine_cells)
+        dx, dy = dx + ox * fine, dy + oy * fine
+        q = ref_search(fine_f, pts, thetas[r:r + 1], dx, dy, x0, y0, fine, 0)[0]
+        if q <= 0:
+            return 0.0
         c, s = math.cos(thetas[r]), math.sin(thetas[r])
-        placed = np.stack([c * pts[:, 0] - s * pts[:, 1] + dx + ox * fine,
-                           s * pts[:, 0] + c * pts[:, 1] + dy + oy * fine], axis=1)
+        placed = np.stack([c * pts[:, 0] - s * pts[:, 1] + dx,
+                           s * pts[:, 0] + c * pts[:, 1] + dy], axis=1)
         d, _ = cKDTree(placed).query(tree.data, distance_upper_bound=3 * config.match_sigma_m)
         rev = np.mean(np.where(np.isfinite(d), np.exp(-np.square(np.minimum(d, 1e3)) /
                                                       (2 * config.match_sigma_m ** 2)), 0.0))
-        quality = math.sqrt(q * rev) if q > 0 else 0.0
-        best = max(best, (quality, int(j)))
+        return math.sqrt(q * rev)
+
+    best = (-np.inf, -1)
+    for j, guess in zip(index, guesses, strict=True):
+        pts = bank.points[j].astype(float)
+        pts = pts[np.hypot(pts[:, 0], pts[:, 1]) < config.match_radius_m]
+        q = quality(pts, guess)
+        flipped = (quality(pts, guess + np.array([0.0, 0.0, math.pi]))
+                   if q > config.flip_floor else 0.0)
+        best = max(best, (q - config.flip_weight * flipped, int(j)))
     return best
 
 
 def lib_step(state, scan, pose, bank, config):
     state = LS.submap_push(state, scan, pose, config)
     _, verified = LS.recognise(state, bank, config)
-    return float(verified.quality[0]), int(verified.index[0])
+    return float(verified.support[0]), int(verified.index[0])
 
 
 def timing(log: Log, config: LS.SubmapConfig, repeats: int) -> dict:
@@ -351,19 +363,22 @@ def timing(log: Log, config: LS.SubmapConfig, repeats: int) -> dict:
     stored = [log.descriptors[k % n] for k in range(1000)]
     bank = LS.descriptor_bank(stored)
     steps = list(range(max(1, n - repeats), n))
-    lib, ref, agree = [], [], 0
+    lib, ref, lib_cpu, ref_cpu, agree = [], [], [], [], 0
     for i in steps:
         previous = log.states[i - 1]
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         a = lib_step(previous, log.scans[i], log.odometry[i], bank, config)
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.process_time()
         b = ref_step(previous, log.scans[i], log.odometry[i], bank, config)
-        t2 = time.perf_counter()
+        t2, c2 = time.perf_counter(), time.process_time()
         lib.append(t1 - t0)
         ref.append(t2 - t1)
-        agree += a[1] == b[1] and abs(a[0] - b[0]) < 1e-3
+        lib_cpu.append(c1 - c0)
+        ref_cpu.append(c2 - c1)
+        agree += abs(a[0] - b[0]) < 1e-3  # the bank repeats descriptors: compare supports
     return dict(step_ms=1e3 * statistics.median(lib), ref_ms=1e3 * statistics.median(ref),
-                agree=agree / len(steps))
+                step_cpu_ms=1e3 * statistics.median(lib_cpu),
+                ref_cpu_ms=1e3 * statistics.median(ref_cpu), agree=agree / len(steps))
 
 
 def main() -> None:
@@ -400,16 +415,19 @@ def main() -> None:
               f"{result['desc_r100']:.3f} at 100 %")
         print(f"    verified: recall {result['r95']:.3f} at 95 %, {result['r99']:.3f} at 99 %,"
               f" {result['r100']:.3f} at 100 % precision")
-        print(f"  step {result['step_ms']:.1f} ms, reference {result['ref_ms']:.1f} ms "
-              f"(same best candidate in {result['agree']:.0%}); {result['seconds']:.0f} s",
+        print(f"  step {result['step_ms']:.1f} ms wall ({result['step_cpu_ms']:.1f} ms CPU), "
+              f"reference {result['ref_ms']:.1f} ms wall ({result['ref_cpu_ms']:.1f} ms CPU) "
+              f"(same best support in {result['agree']:.0%}); {result['seconds']:.0f} s",
               flush=True)
-    print("\nlog            cover  top1  top10  rerank resolved  r99    r100   step ms  ref ms"
-          "  ratio")
+    print(f"\nload average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs; same "
+          "SubmapConfig defaults on every log")
+    print("log            cover chance  top1  top10 rerank resolv   r99   r100  step ms (CPU)"
+          "  ref ms (CPU)  ratio")
     for name, r in rows:
-        print(f"{name:14s} {r['coverage']:5.1%} {r['top1']:5.1%} {r['top10']:5.1%} "
-              f"{r['reranked']:6.1%} {r['resolved']:6.1%}  {r['r99']:.3f}  {r['r100']:.3f}  "
-              f"{r['step_ms']:7.1f} {r['ref_ms']:7.1f} {r['ref_ms'] / r['step_ms']:6.1f}")
-
+        print(f"{name:14s} {r['coverage']:5.1%} {r['chance']:5.1%} {r['top1']:6.1%} "
+              f"{r['top10']:6.1%} {r['reranked']:6.1%} {r['resolved']:6.1%}  {r['r99']:.3f}  "
+              f"{r['r100']:.3f} {r['step_ms']:6.1f} ({r['step_cpu_ms']:5.1f}) "
+              f"{r['ref_ms']:6.1f} ({r['ref_cpu_ms']:5.1f}) {r['ref_ms'] / r['step_ms']:5.1f}")
 
 if __name__ == "__main__":
     main()

@@ -40,12 +40,15 @@ from bayesprog.errors import DataError, DomainError
 from fingerprint_slam.place import _submap_kernels as K
 from fingerprint_slam.place.submap_match import (
     MatchGrid,
+    Verification,
     check_points,
     check_pose,
     match_grid,
-    reverse_quality,
+    query_grid,
     scan_match,
     scan_match_grid,
+    to_frame,
+    verify,
     voxel_centroids,
 )
 from fingerprint_slam.sensors import LaserScan
@@ -100,8 +103,11 @@ class SubmapConfig:
     ``search_voxel_m`` grid; window ±``window_m`` metres per axis and ±``window_rad`` radians
     around the guess, rotations every ``angular_step_rad``; ``levels`` pyramid levels;
     free space ends ``free_margin_m`` metres short of an endpoint and scores
-    −``free_penalty``; ``match_scale`` turns a quality q ∈ [−1, 1] into the score
-    −(1 − q) / match_scale.
+    −``free_penalty``; the fine stage searches ±``refine_cells`` fine cells with every
+    ``refine_stride``-th point.  Verification ranks candidates by quality −
+    ``flip_weight`` · ambiguity (the quality of the candidate turned by π, searched when the
+    quality exceeds ``flip_floor``); ``match_scale``
+    turns that support v into the score −(1 − max(v, 0)) / match_scale.
     """
 
     length_m: float = 4.0
@@ -129,6 +135,8 @@ class SubmapConfig:
     refine_stride: int = 2
     free_margin_m: float = 0.3
     free_penalty: float = 1.0
+    flip_weight: float = 0.4
+    flip_floor: float = 0.3
     match_scale: float = 0.1
 
     def __post_init__(self) -> None:
@@ -142,7 +150,8 @@ class SubmapConfig:
                      "refine_cells", "refine_stride"):
             if not getattr(self, name) >= 1:
                 raise DomainError(f"SubmapConfig.{name} must be >= 1, got {getattr(self, name)}")
-        for name in ("window_rad", "free_margin_m", "free_penalty"):
+        for name in ("window_rad", "free_margin_m", "free_penalty", "flip_weight",
+                     "flip_floor"):
             if not getattr(self, name) >= 0:
                 raise DomainError(f"SubmapConfig.{name} must be >= 0, got {getattr(self, name)}")
         if not 0 <= self.levels <= 8:
@@ -189,28 +198,7 @@ class DescriptorBank(NamedTuple):
     points: tuple[np.ndarray, ...]
 
 
-class Verification(NamedTuple):
-    """Verified candidates, best first: index (k,) into the bank; poses (k, 3) each
-    candidate's pose in the query's frame; quality (k,) ∈ [0, 1], the geometric mean of the
-    forward quality (clipped at 0) and the reverse quality; scores (k,) = −(1 − quality) /
-    match_scale ≤ 0."""
-
-    index: np.ndarray
-    poses: np.ndarray
-    quality: np.ndarray
-    scores: np.ndarray
-
-
 # --------------------------------------------------------------------------- submap
-
-
-def _to_frame(points: np.ndarray, pose: np.ndarray, inverse: bool) -> np.ndarray:
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    if inverse:
-        d = points - pose[:2]
-        return np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], axis=1)
-    return np.stack([c * points[:, 0] - s * points[:, 1] + pose[0],
-                     s * points[:, 0] + c * points[:, 1] + pose[1]], axis=1)
 
 
 def submap_start(config: SubmapConfig) -> SubmapState:
@@ -243,7 +231,7 @@ def submap_push(state: SubmapState, scan: LaserScan, odometric_pose, config: Sub
         raise DataError("scan has no beams")
     points = scan.points()
     points = points[np.einsum("ij,ij->i", points, points) < config.radius_m ** 2]
-    world = _to_frame(points, pose, inverse=False)
+    world = to_frame(points, pose, inverse=False)
     world.setflags(write=False)
     pose.setflags(write=False)
     step = 0.0 if state.pose is None else math.hypot(*(pose[:2] - state.pose[:2]))
@@ -260,7 +248,7 @@ def submap_points(state: SubmapState, config: SubmapConfig) -> np.ndarray:
     those within ``config.radius_m``, oldest scan first; (0, 2) for an empty submap."""
     if state.pose is None:
         return np.zeros((0, 2))
-    local = _to_frame(np.concatenate(state.chunks), state.pose, inverse=True)
+    local = to_frame(np.concatenate(state.chunks), state.pose, inverse=True)
     return local[np.einsum("ij,ij->i", local, local) < config.radius_m ** 2]
 
 
@@ -443,45 +431,6 @@ def retrieve(query, bank: DescriptorBank, config: SubmapConfig, allowed=None
 
 
 # --------------------------------------------------------------------------- verification
-
-
-def query_grid(state: SubmapState, config: SubmapConfig) -> MatchGrid:
-    """The matching fields of the live submap in its newest frame: the likelihood of its
-    endpoints and the free space of its rays (see :func:`match_grid`)."""
-    if state.pose is None:
-        raise DataError("state is an empty submap: push a scan first")
-    points = _to_frame(np.concatenate(state.chunks), state.pose, inverse=True)
-    owner = np.repeat(np.arange(len(state.chunks)), [c.shape[0] for c in state.chunks])
-    origins = _to_frame(np.stack(state.origins), state.pose, inverse=True)
-    return match_grid(points, config, origins, owner)
-
-
-def verify(grid: MatchGrid, bank: DescriptorBank, index, guesses, config: SubmapConfig
-           ) -> Verification:
-    """Scan-match the bank's candidates ``index`` (k,) in the query's fields ``grid``.
-
-    Each candidate's points are matched around its guess (``guesses`` (k, 3) from
-    :func:`retrieve`).  Its quality is √(max(q_f, 0) · q_r): q_f the forward quality of
-    :func:`~fingerprint_slam.place.submap_match.scan_match_grid` (the candidate's points
-    in the query's likelihood and free space), q_r the reverse quality of
-    :func:`~fingerprint_slam.place.submap_match.reverse_quality` (the query's points near
-    the placed candidate's).
-
-    Returns:
-        :class:`Verification`, re-ranked by quality (best first).
-    """
-    index = np.asarray(index, dtype=np.int64).reshape(-1)
-    guesses = np.asarray(guesses, dtype=float).reshape(-1, 3)
-    poses = np.zeros((index.size, 3))
-    quality = np.zeros(index.size)
-    for k, n in enumerate(index):
-        poses[k], forward = scan_match_grid(grid, bank.points[n], guesses[k], config)
-        if forward > 0:
-            quality[k] = math.sqrt(forward * reverse_quality(grid, bank.points[n], poses[k],
-                                                             config))
-    order = np.argsort(-quality, kind="stable")
-    q = quality[order]
-    return Verification(index[order], poses[order], q, -(1.0 - q) / config.match_scale)
 
 
 def recognise(state: SubmapState, bank: DescriptorBank, config: SubmapConfig, allowed=None

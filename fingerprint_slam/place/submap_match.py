@@ -24,10 +24,40 @@ from bayesprog.errors import DataError, DomainError
 from fingerprint_slam.place import _submap_kernels as K
 
 if TYPE_CHECKING:
-    from fingerprint_slam.place.laser_submap import SubmapConfig
+    from fingerprint_slam.place.laser_submap import DescriptorBank, SubmapConfig, SubmapState
 
-__all__ = ["MatchGrid", "check_points", "check_pose", "match_grid", "reverse_quality",
-           "scan_match", "scan_match_grid", "voxel_centroids"]
+__all__ = [
+    "MatchGrid",
+    "Verification",
+    "check_points",
+    "check_pose",
+    "match_grid",
+    "query_grid",
+    "reverse_quality",
+    "scan_match",
+    "scan_match_grid",
+    "to_frame",
+    "verify",
+    "voxel_centroids",
+]
+
+
+class Verification(NamedTuple):
+    """Verified candidates, best first.
+
+    index (k,) into the bank; poses (k, 3) each candidate's pose in the query's frame;
+    quality (k,) ∈ [0, 1] the match quality at that pose (see :func:`verify`); ambiguity
+    (k,) ∈ [0, 1] the quality of the best match with the candidate turned by π; support
+    (k,) = quality − flip_weight · ambiguity, the ranking key; scores (k,) =
+    −(1 − max(support, 0)) / match_scale ≤ 0.
+    """
+
+    index: np.ndarray
+    poses: np.ndarray
+    quality: np.ndarray
+    ambiguity: np.ndarray
+    support: np.ndarray
+    scores: np.ndarray
 
 
 class MatchGrid(NamedTuple):
@@ -63,6 +93,17 @@ def check_points(points, name: str) -> np.ndarray:
     if not np.all(np.isfinite(array)):
         raise DataError(f"{name} contains NaN or inf")
     return array
+
+
+def to_frame(points: np.ndarray, pose: np.ndarray, inverse: bool) -> np.ndarray:
+    """(P, 2) points (P, 2) mapped by the pose (x, y, θ): p' = R(θ) p + (x, y), or by its
+    inverse, p' = R(θ)ᵀ (p − (x, y)), when ``inverse`` (from the world into the pose's frame)."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    if inverse:
+        d = points - pose[:2]
+        return np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], axis=1)
+    return np.stack([c * points[:, 0] - s * points[:, 1] + pose[0],
+                     s * points[:, 0] + c * points[:, 1] + pose[1]], axis=1)
 
 
 def voxel_centroids(points: np.ndarray, edge: float) -> np.ndarray:
@@ -230,3 +271,58 @@ def scan_match(points_a, points_b, initial_guess, config: SubmapConfig
         config: search window and grids.
     """
     return scan_match_grid(match_grid(points_a, config), points_b, initial_guess, config)
+
+
+# --------------------------------------------------------------------------- verification
+
+
+def query_grid(state: SubmapState, config: SubmapConfig) -> MatchGrid:
+    """The matching fields of the live submap in its newest frame: the likelihood of its
+    endpoints and the free space of its rays (see :func:`match_grid`)."""
+    if state.pose is None:
+        raise DataError("state is an empty submap: push a scan first")
+    points = to_frame(np.concatenate(state.chunks), state.pose, inverse=True)
+    owner = np.repeat(np.arange(len(state.chunks)), [c.shape[0] for c in state.chunks])
+    origins = to_frame(np.stack(state.origins), state.pose, inverse=True)
+    return match_grid(points, config, origins, owner)
+
+
+def _match_quality(grid: MatchGrid, points: np.ndarray, guess: np.ndarray,
+                   config: SubmapConfig) -> tuple[np.ndarray, float]:
+    pose, forward = scan_match_grid(grid, points, guess, config)
+    if forward <= 0:
+        return pose, 0.0
+    return pose, math.sqrt(forward * reverse_quality(grid, points, pose, config))
+
+
+def verify(grid: MatchGrid, bank: DescriptorBank, index, guesses, config: SubmapConfig
+           ) -> Verification:
+    """Scan-match the bank's candidates ``index`` (k,) in the query's fields ``grid``.
+
+    Each candidate's points (``bank.points[n]``) are matched around its guess (``guesses``
+    (k, 3) from :func:`~fingerprint_slam.place.laser_submap.retrieve`).  Its quality is
+    √(max(q_f, 0) · q_r) ∈ [0, 1]: q_f the forward quality of :func:`scan_match_grid` (the
+    candidate's points in the query's likelihood and free space), q_r the reverse quality
+    of :func:`reverse_quality` (the query's points near the placed candidate's).  Its
+    ambiguity is the same quality for the search around the
+    guess turned by π (a corridor or a symmetric room also matches the wrong way round),
+    searched only when the quality exceeds ``flip_floor`` (else 0).
+
+    Returns:
+        :class:`Verification`, re-ranked by support (best first).
+    """
+    index = np.asarray(index, dtype=np.int64).reshape(-1)
+    guesses = np.asarray(guesses, dtype=float).reshape(-1, 3)
+    poses = np.zeros((index.size, 3))
+    quality = np.zeros(index.size)
+    ambiguity = np.zeros(index.size)
+    for k, n in enumerate(index):
+        poses[k], quality[k] = _match_quality(grid, bank.points[n], guesses[k], config)
+        if config.flip_weight > 0 and quality[k] > config.flip_floor:
+            turned = guesses[k] + np.array([0.0, 0.0, math.pi])
+            ambiguity[k] = _match_quality(grid, bank.points[n], turned, config)[1]
+    support = quality - config.flip_weight * ambiguity
+    order = np.argsort(-support, kind="stable")
+    return Verification(index[order], poses[order], quality[order], ambiguity[order],
+                        support[order],
+                        -(1.0 - np.maximum(support[order], 0.0)) / config.match_scale)

@@ -29,6 +29,7 @@ from fingerprint_slam.place.laser_submap import (
     submap_points,
     submap_push,
     submap_start,
+    verify,
 )
 from fingerprint_slam.place.submap_match import match_grid, reverse_quality, scan_match_grid
 from fingerprint_slam.sensors import LaserScan
@@ -240,12 +241,36 @@ def test_recognise_finds_the_place_seen_a_few_scans_earlier(fr079):
     assert allowed[best]
     truth = _relative(fr079[290].pose, fr079[best].pose)
     assert np.hypot(*(verified.poses[0, :2] - truth[:2])) < 0.15
-    assert verified.scores[0] <= 0 and np.all(np.diff(verified.quality) <= 0)
+    assert verified.scores[0] <= 0 and np.all(np.diff(verified.support) <= 0)
     index, scores, _ = retrieve(query_images(submap_points(query, CONFIG), CONFIG), bank,
                                 CONFIG)
     assert index.size == CONFIG.top_k and np.all(scores <= 0)
     grid = query_grid(query, CONFIG)
     assert grid.points.shape[1] == 2
+
+
+def _corridor_scan(length: float, half_width: float = 1.0) -> LaserScan:
+    """A 360° scan of two parallel walls y = ±half_width, x ∈ [−length, length]."""
+    bearings = np.linspace(-math.pi, math.pi, 720, endpoint=False)
+    with np.errstate(divide="ignore"):
+        ranges = half_width / np.abs(np.sin(bearings))
+    hit = np.abs(ranges * np.cos(bearings)) <= length
+    return LaserScan(bearings, np.where(hit, ranges, 80.0), max_range=80.0)
+
+
+def test_a_symmetric_corridor_is_ambiguous_and_loses_support():
+    state = submap_push(submap_start(CONFIG), _corridor_scan(6.0), (0.0, 0.0, 0.0), CONFIG)
+    bank = descriptor_bank([submap_descriptor(submap_points(state, CONFIG), CONFIG)])
+    verified = verify(query_grid(state, CONFIG), bank, [0], [(0.0, 0.0, 0.0)], CONFIG)
+    assert verified.quality[0] > 0.9
+    assert verified.ambiguity[0] > 0.9  # the corridor matches turned by π as well
+    assert verified.support[0] == pytest.approx(
+        verified.quality[0] - CONFIG.flip_weight * verified.ambiguity[0])
+    assert verified.scores[0] == pytest.approx(
+        -(1 - verified.support[0]) / CONFIG.match_scale)
+    alone = verify(query_grid(state, CONFIG), bank, [0], [(0.0, 0.0, 0.0)],
+                   SubmapConfig(flip_weight=0.0))
+    assert alone.ambiguity[0] == 0.0 and alone.support[0] == alone.quality[0]
 
 
 # --------------------------------------------------------------------------- bad input
