@@ -160,7 +160,7 @@ def recall_at(scores: np.ndarray, correct: np.ndarray, positives: int, precision
 def evaluate(log: Log, config: LS.SubmapConfig) -> dict:
     near, same = truth_tables(log)
     n = len(log.descriptors)
-    bank = LS.descriptor_bank(log.descriptors)
+    bank = LS.descriptor_bank(log.descriptors, config)
     grids: dict = {}
     half = n // 2
     mapped = np.arange(n) < half
@@ -320,10 +320,9 @@ def ref_step(state, scan, pose, bank, config):
     coarse = fine * factor
     n = math.floor(config.window_rad / config.angular_step_rad + 1e-9)
 
-    def quality(pts, guess):
+    def quality(pts, search, guess):
         thetas = guess[2] + config.angular_step_rad * np.arange(-n, n + 1)
-        _, r, ox, oy = ref_search(coarse_f, SM.voxel_centroids(pts, config.search_voxel_m),
-                                  thetas, guess[0], guess[1], x0, y0, coarse,
+        _, r, ox, oy = ref_search(coarse_f, search, thetas, guess[0], guess[1], x0, y0, coarse,
                                   round(config.window_m / coarse))
         dx, dy = guess[0] + ox * coarse, guess[1] + oy * coarse
         thetas = thetas[r] + config.angular_step_rad / 4 * np.arange(-2, 3)
@@ -343,10 +342,9 @@ def ref_step(state, scan, pose, bank, config):
 
     best = (-np.inf, -1)
     for j, guess in zip(index, guesses, strict=True):
-        pts = bank.points[j].astype(float)
-        pts = pts[np.hypot(pts[:, 0], pts[:, 1]) < config.match_radius_m]
-        q = quality(pts, guess)
-        flipped = (quality(pts, guess + np.array([0.0, 0.0, math.pi]))
+        pts, search = bank.points[j], bank.search_points[j]
+        q = quality(pts, search, guess)
+        flipped = (quality(pts, search, guess + np.array([0.0, 0.0, math.pi]))
                    if q > config.flip_floor else 0.0)
         best = max(best, (q - config.flip_weight * flipped, int(j)))
     return best
@@ -361,7 +359,7 @@ def lib_step(state, scan, pose, bank, config):
 def timing(log: Log, config: LS.SubmapConfig, repeats: int) -> dict:
     n = len(log.descriptors)
     stored = [log.descriptors[k % n] for k in range(1000)]
-    bank = LS.descriptor_bank(stored)
+    bank = LS.descriptor_bank(stored, config)
     steps = list(range(max(1, n - repeats), n))
     lib, ref, lib_cpu, ref_cpu, agree = [], [], [], [], 0
     for i in steps:

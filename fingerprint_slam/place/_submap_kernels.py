@@ -21,6 +21,7 @@ from numba import njit
 
 __all__ = [
     "branch_and_bound",
+    "discretise",
     "mark_free",
     "max_pyramid",
     "mean_nearest_likelihood",
@@ -111,27 +112,52 @@ def mark_free(grid, origins, points, owner, x0, y0, res, margin, value):
 
 
 @njit(cache=True)
-def mean_nearest_likelihood(query, points, x0, y0, cell, rows, cols, sigma):
+def discretise(points, thetas, dx, dy, x0, y0, res):
+    """(n_rot, P, 2) int64 column, row of each of the (P, 2) points turned by thetas[r] and
+    moved by (dx, dy) on the grid of cell ``res`` metres from (x0, y0)."""
+    out = np.empty((thetas.shape[0], points.shape[0], 2), dtype=np.int64)
+    for r in range(thetas.shape[0]):
+        c = math.cos(thetas[r])
+        s = math.sin(thetas[r])
+        for k in range(points.shape[0]):
+            x = c * points[k, 0] - s * points[k, 1] + dx
+            y = s * points[k, 0] + c * points[k, 1] + dy
+            out[r, k, 0] = math.floor((x - x0) / res)
+            out[r, k, 1] = math.floor((y - y0) / res)
+    return out
+
+
+@njit(cache=True)
+def mean_nearest_likelihood(query, points, px, py, ptheta, sigma):
     """Mean over the (Q, 2) query points of exp(−d² / 2σ²), d the distance to the nearest
-    of the (P, 2) points when it is below ``cell`` metres (else the term is 0), with the
-    points bucketed in a rows × cols grid of ``cell`` metres from (x0, y0)."""
-    n_cells = rows * cols
-    start = np.zeros(n_cells + 1, dtype=np.int64)
-    code = np.full(points.shape[0], -1, dtype=np.int64)
-    for k in range(points.shape[0]):
-        j = math.floor((points[k, 0] - x0) / cell)
-        i = math.floor((points[k, 1] - y0) / cell)
-        if 0 <= i < rows and 0 <= j < cols:
-            code[k] = i * cols + j
-            start[code[k] + 1] += 1
-    for c in range(n_cells):
-        start[c + 1] += start[c]
+    of the (P, 2) points placed at the pose (px, py, ptheta), when below 3σ (else the term
+    is 0); the placed points are bucketed in cells of 3σ."""
+    n = points.shape[0]
+    if n == 0 or query.shape[0] == 0:
+        return 0.0
+    c = math.cos(ptheta)
+    s = math.sin(ptheta)
+    placed = np.empty((n, 2))
+    for k in range(n):
+        placed[k, 0] = c * points[k, 0] - s * points[k, 1] + px
+        placed[k, 1] = s * points[k, 0] + c * points[k, 1] + py
+    cell = 3.0 * sigma
+    x0 = placed[:, 0].min() - cell
+    y0 = placed[:, 1].min() - cell
+    cols = int((placed[:, 0].max() + cell - x0) / cell) + 2
+    rows = int((placed[:, 1].max() + cell - y0) / cell) + 2
+    start = np.zeros(rows * cols + 1, dtype=np.int64)
+    code = np.empty(n, dtype=np.int64)
+    for k in range(n):
+        code[k] = int((placed[k, 1] - y0) / cell) * cols + int((placed[k, 0] - x0) / cell)
+        start[code[k] + 1] += 1
+    for b in range(rows * cols):
+        start[b + 1] += start[b]
     fill = start[:-1].copy()
-    order = np.empty(points.shape[0], dtype=np.int64)
-    for k in range(points.shape[0]):
-        if code[k] >= 0:
-            order[fill[code[k]]] = k
-            fill[code[k]] += 1
+    order = np.empty(n, dtype=np.int64)
+    for k in range(n):
+        order[fill[code[k]]] = k
+        fill[code[k]] += 1
     inv = 1.0 / (2.0 * sigma * sigma)
     limit = cell * cell
     total = 0.0
@@ -143,17 +169,17 @@ def mean_nearest_likelihood(query, points, x0, y0, cell, rows, cols, sigma):
         best = limit
         for i in range(max(i0 - 1, 0), min(i0 + 2, rows)):
             for j in range(max(j0 - 1, 0), min(j0 + 2, cols)):
-                c = i * cols + j
-                for t in range(start[c], start[c + 1]):
+                b = i * cols + j
+                for t in range(start[b], start[b + 1]):
                     k = order[t]
-                    dx = points[k, 0] - qx
-                    dy = points[k, 1] - qy
-                    d2 = dx * dx + dy * dy
+                    ddx = placed[k, 0] - qx
+                    ddy = placed[k, 1] - qy
+                    d2 = ddx * ddx + ddy * ddy
                     if d2 < best:
                         best = d2
         if best < limit:
             total += math.exp(-best * inv)
-    return total / max(query.shape[0], 1)
+    return total / query.shape[0]
 
 
 @njit(cache=True)

@@ -190,12 +190,15 @@ class SubmapDescriptor(NamedTuple):
 class DescriptorBank(NamedTuple):
     """N stored descriptors stacked for scoring: spectra (S//2 + 1, R, N) complex64 the FFT
     along sectors of the images normalised to unit Frobenius norm (zero images stay zero);
-    keys (N, R) float32 and tree, a KD-tree over them; points the N verification point sets."""
+    keys (N, R) float32 and tree, a KD-tree over them; points the N verification point sets
+    (P_n, 2) float64 within match_radius_m; search_points their voxel centroids on the
+    search_voxel_m grid."""
 
     spectra: np.ndarray
     keys: np.ndarray
     tree: cKDTree
     points: tuple[np.ndarray, ...]
+    search_points: tuple[np.ndarray, ...]
 
 
 # --------------------------------------------------------------------------- submap
@@ -340,16 +343,23 @@ def descriptor_distances(query, references) -> tuple[np.ndarray, np.ndarray]:
     return np.clip(1.0 - best[0], 0.0, 1.0), shift[0]
 
 
-def descriptor_bank(descriptors: Sequence[SubmapDescriptor]) -> DescriptorBank:
+def descriptor_bank(descriptors: Sequence[SubmapDescriptor],
+                    config: SubmapConfig | None = None) -> DescriptorBank:
     """The N descriptors stacked for :func:`descriptor_scores`, :func:`retrieve` and
-    :func:`verify` (build once per map change; O(N))."""
+    :func:`verify` (build once per map change; O(N)); ``config`` (default
+    ``SubmapConfig()``) gives match_radius_m and search_voxel_m for the stored points."""
     if len(descriptors) == 0:
         raise DataError("descriptors is empty: a bank needs at least one descriptor")
+    config = config or SubmapConfig()
     images = _normalise(np.stack([d.image for d in descriptors]).astype(np.float32))
     spectra = np.ascontiguousarray(np.fft.rfft(images, axis=2).transpose(2, 1, 0))
     keys = np.stack([d.key for d in descriptors]).astype(np.float32)
-    return DescriptorBank(spectra.astype(np.complex64), keys, cKDTree(keys),
-                          tuple(np.asarray(d.points, dtype=np.float32) for d in descriptors))
+    points = []
+    for n, d in enumerate(descriptors):
+        p = check_points(d.points, f"descriptors[{n}].points")
+        points.append(p[np.einsum("ij,ij->i", p, p) < config.match_radius_m ** 2])
+    return DescriptorBank(spectra.astype(np.complex64), keys, cKDTree(keys), tuple(points),
+                          tuple(voxel_centroids(p, config.search_voxel_m) for p in points))
 
 
 def _as_images(query, config: SubmapConfig) -> np.ndarray:

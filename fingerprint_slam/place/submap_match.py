@@ -180,13 +180,34 @@ def match_grid(points, config: SubmapConfig, origins=None, owner=None) -> MatchG
 
 
 def _search(pyramid, points, thetas, dx, dy, grid, res, window, min_score):
-    c, s = np.cos(thetas)[:, None], np.sin(thetas)[:, None]
-    x = c * points[:, 0] - s * points[:, 1] + dx
-    y = s * points[:, 0] + c * points[:, 1] + dy
-    cells = np.stack([np.floor((x - grid.x0) / res), np.floor((y - grid.y0) / res)],
-                     axis=2).astype(np.int64)
+    cells = K.discretise(points, thetas, float(dx), float(dy), grid.x0, grid.y0, res)
     counts = np.full(thetas.size, points.shape[0], dtype=np.int64)
     return K.branch_and_bound(pyramid, cells, counts, window, float(min_score))
+
+
+def _match(grid: MatchGrid, pts: np.ndarray, search: np.ndarray, guess: np.ndarray,
+           config: SubmapConfig, min_score: float) -> tuple[np.ndarray, float]:
+    """:func:`scan_match_grid` on checked points within match_radius_m and their search
+    voxel centroids."""
+    if pts.shape[0] == 0:
+        return guess, -config.free_penalty
+    fine = config.match_resolution_m
+    coarse = config.coarse_factor * fine
+    n = math.floor(config.window_rad / config.angular_step_rad + 1e-9)
+    thetas = guess[2] + config.angular_step_rad * np.arange(-n, n + 1)
+    window = round(config.window_m / coarse)
+    r, ox, oy, _ = _search(grid.pyramid, search, thetas, guess[0], guess[1], grid, coarse,
+                           window, min_score)
+    if r < 0:
+        return guess, -config.free_penalty
+    dx, dy = guess[0] + ox * coarse, guess[1] + oy * coarse
+    thetas = thetas[r] + (config.angular_step_rad / 4.0) * np.arange(-2, 3)
+    r, ox, oy, _ = _search(grid.fine, pts[::config.refine_stride], thetas, dx, dy, grid, fine,
+                           config.refine_cells, -np.inf)
+    dx, dy = dx + ox * fine, dy + oy * fine
+    _, _, _, q = _search(grid.fine[:1], pts, thetas[r:r + 1], dx, dy, grid, fine, 0, -np.inf)
+    theta = math.atan2(math.sin(thetas[r]), math.cos(thetas[r]))
+    return np.array([dx, dy, theta]), float(q)
 
 
 def scan_match_grid(grid: MatchGrid, points_b, initial_guess, config: SubmapConfig,
@@ -217,26 +238,8 @@ def scan_match_grid(grid: MatchGrid, points_b, initial_guess, config: SubmapConf
     """
     guess = check_pose(initial_guess, "initial_guess")
     pts = _within(check_points(points_b, "points_b"), config.match_radius_m)
-    if pts.shape[0] == 0:
-        return guess, -config.free_penalty
-    fine = config.match_resolution_m
-    factor = config.coarse_factor
-    coarse = factor * fine
-    n = math.floor(config.window_rad / config.angular_step_rad + 1e-9)
-    thetas = guess[2] + config.angular_step_rad * np.arange(-n, n + 1)
-    window = round(config.window_m / coarse)
-    r, ox, oy, _ = _search(grid.pyramid, voxel_centroids(pts, config.search_voxel_m), thetas,
-                           guess[0], guess[1], grid, coarse, window, min_score)
-    if r < 0:
-        return guess, -config.free_penalty
-    dx, dy = guess[0] + ox * coarse, guess[1] + oy * coarse
-    thetas = thetas[r] + (config.angular_step_rad / 4.0) * np.arange(-2, 3)
-    r, ox, oy, _ = _search(grid.fine, pts[::config.refine_stride], thetas, dx, dy, grid, fine,
-                           config.refine_cells, -np.inf)
-    dx, dy = dx + ox * fine, dy + oy * fine
-    _, _, _, q = _search(grid.fine[:1], pts, thetas[r:r + 1], dx, dy, grid, fine, 0, -np.inf)
-    theta = math.atan2(math.sin(thetas[r]), math.cos(thetas[r]))
-    return np.array([dx, dy, theta]), float(q)
+    return _match(grid, pts, voxel_centroids(pts, config.search_voxel_m), guess, config,
+                  min_score)
 
 
 def reverse_quality(grid: MatchGrid, points_b, pose, config: SubmapConfig) -> float:
@@ -245,16 +248,7 @@ def reverse_quality(grid: MatchGrid, points_b, pose, config: SubmapConfig) -> fl
     ``pose`` (0 beyond 3σ), σ = ``match_sigma_m``; in [0, 1]."""
     pts = _within(check_points(points_b, "points_b"), config.match_radius_m)
     pose = check_pose(pose, "pose")
-    if pts.shape[0] == 0 or grid.points.shape[0] == 0:
-        return 0.0
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    placed = np.stack([c * pts[:, 0] - s * pts[:, 1] + pose[0],
-                       s * pts[:, 0] + c * pts[:, 1] + pose[1]], axis=1)
-    cell = 3.0 * config.match_sigma_m
-    low = placed.min(axis=0) - cell
-    shape = np.ceil((placed.max(axis=0) + cell - low) / cell).astype(int) + 1
-    return float(K.mean_nearest_likelihood(grid.points, placed, low[0], low[1], cell,
-                                           int(shape[1]), int(shape[0]),
+    return float(K.mean_nearest_likelihood(grid.points, pts, pose[0], pose[1], pose[2],
                                            config.match_sigma_m))
 
 
@@ -287,12 +281,14 @@ def query_grid(state: SubmapState, config: SubmapConfig) -> MatchGrid:
     return match_grid(points, config, origins, owner)
 
 
-def _match_quality(grid: MatchGrid, points: np.ndarray, guess: np.ndarray,
-                   config: SubmapConfig) -> tuple[np.ndarray, float]:
-    pose, forward = scan_match_grid(grid, points, guess, config)
+def _match_quality(grid: MatchGrid, points: np.ndarray, search: np.ndarray,
+                   guess: np.ndarray, config: SubmapConfig) -> tuple[np.ndarray, float]:
+    pose, forward = _match(grid, points, search, guess, config, -np.inf)
     if forward <= 0:
         return pose, 0.0
-    return pose, math.sqrt(forward * reverse_quality(grid, points, pose, config))
+    reverse = K.mean_nearest_likelihood(grid.points, points, pose[0], pose[1], pose[2],
+                                        config.match_sigma_m)
+    return pose, math.sqrt(forward * reverse)
 
 
 def verify(grid: MatchGrid, bank: DescriptorBank, index, guesses, config: SubmapConfig
@@ -317,10 +313,11 @@ def verify(grid: MatchGrid, bank: DescriptorBank, index, guesses, config: Submap
     quality = np.zeros(index.size)
     ambiguity = np.zeros(index.size)
     for k, n in enumerate(index):
-        poses[k], quality[k] = _match_quality(grid, bank.points[n], guesses[k], config)
+        points, search = bank.points[n], bank.search_points[n]
+        poses[k], quality[k] = _match_quality(grid, points, search, guesses[k], config)
         if config.flip_weight > 0 and quality[k] > config.flip_floor:
             turned = guesses[k] + np.array([0.0, 0.0, math.pi])
-            ambiguity[k] = _match_quality(grid, bank.points[n], turned, config)[1]
+            ambiguity[k] = _match_quality(grid, points, search, turned, config)[1]
     support = quality - config.flip_weight * ambiguity
     order = np.argsort(-support, kind="stable")
     return Verification(index[order], poses[order], quality[order], ambiguity[order],
