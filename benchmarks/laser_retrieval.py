@@ -46,11 +46,11 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from fingerprint_slam.io.carmen import read_carmen_scans
-from fingerprint_slam.slam.mapping import sample_indices
-from fingerprint_slam.sim.drive import odometry_readings
 from fingerprint_slam.place import laser_submap as LS
 from fingerprint_slam.place import submap_match as SM
 from fingerprint_slam.sensors import Odometry
+from fingerprint_slam.sim.drive import odometry_readings
+from fingerprint_slam.slam.mapping import sample_indices
 
 DATA = Path(__file__).resolve().parent.parent.parent / "shared/data/carmen"
 MAIN_LOGS = ("freiburg-079", "intel")
