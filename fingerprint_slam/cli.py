@@ -76,7 +76,7 @@ def _cmd_map(args: argparse.Namespace) -> int:
 
     from fingerprint_slam.mission import LOG_SLAM, map_log
 
-    slam = LOG_SLAM
+    slam = LOG_SLAM[args.place_model]
     if args.theta is not None:
         slam = replace(slam, mapping=replace(slam.mapping, theta=args.theta))
     summary = map_log(args.log, args.out, slam=slam, start=args.start, stop=args.stop,
@@ -96,6 +96,33 @@ def _cmd_localize(args: argparse.Namespace) -> int:
                           seed=args.seed, progress=not args.no_progress)
     print(f"wrote {args.out}/report.md and report.json: localization_success "
           f"{report['localization_success']:.3f} over {report['readings']} fingerprints")
+    return 0
+
+
+def _cmd_evaluate_log(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from fingerprint_slam.mission import LOG_SLAM
+    from fingerprint_slam.mission.config import load_config
+    from fingerprint_slam.mission.log_eval import LogConfig, evaluate_log
+
+    config = LogConfig() if args.config is None else load_config(args.config, cls=LogConfig)
+    changes = {}
+    if args.place_model is not None:
+        changes["slam"] = LOG_SLAM[args.place_model]
+        changes["compare"] = tuple(m for m in LOG_SLAM if m != args.place_model)
+    for key in ("split", "seed"):
+        if getattr(args, key) is not None:
+            changes[key] = getattr(args, key)
+    if args.no_compare:
+        changes["compare"] = ()
+    config = replace(config, **changes)
+    report = evaluate_log(args.log, args.out, config, progress=not args.no_progress)
+    print(f"wrote {args.out}/report.md, report.json, config.toml and the pictures")
+    for key in ("coverage", "chance", "success_localizable", "success_same_half",
+                "descriptor_only_success", "loop_recall_at_99", "loop_recall_at_100",
+                "map_nodes", "loops_closed", "false_merges", "mean_step_ms"):
+        print(f"  {key}: {report[key]}")
     return 0
 
 
@@ -193,6 +220,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="map-building threshold θ (default: the calibrated laser-only default)")
     p.add_argument("--loops", action="store_true",
                    help="map with loop closing by the localizer (default: off-line mapping)")
+    p.add_argument("--place-model", default="laser-submap", choices=("laser-submap",
+                                                                      "fingerprint"),
+                   help="the place model (default laser-submap; fingerprint: the thesis's, "
+                   "laser-only)")
     p.add_argument("--seed", type=int, default=0, help="seed of the odometry noise (default 0)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_map)
@@ -211,6 +242,33 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=1, help="seed of the odometry noise (default 1)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_localize)
+
+    p = sub.add_parser(
+        "evaluate-log",
+        help="evaluate localization, loop closure and mapping on a real CARMEN log",
+        description="The same protocol for every log: the first part of the log maps, the "
+        "rest localizes (coverage, chance, success on the localizable steps, the place "
+        "model alone, the mapped part again); all-vs-all loop closure (recall at 99 %% and "
+        "100 %% precision); the map of the whole log with loop closing (nodes, loops, false "
+        "merges). The place models side by side. Writes DIR/report.md, report.json, "
+        "config.toml and pictures.",
+    )
+    p.add_argument("log", metavar="LOG", help="the CARMEN log (plain or .gz)")
+    p.add_argument("--out", required=True, metavar="DIR", help="folder for the report")
+    p.add_argument("--config", default=None, metavar="TOML",
+                   help="a configuration file (the tree of LogConfig; a report's config.toml "
+                   "repeats it)")
+    p.add_argument("--place-model", default=None, choices=("laser-submap", "fingerprint"),
+                   help="the primary place model (default laser-submap); the other is "
+                   "compared")
+    p.add_argument("--no-compare", action="store_true",
+                   help="evaluate the primary place model only")
+    p.add_argument("--split", type=float, default=None,
+                   help="the share of the readings that maps (default 0.5)")
+    p.add_argument("--seed", type=int, default=None, help="seed of the odometry noise "
+                   "(default 0)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_evaluate_log)
     return parser
 
 

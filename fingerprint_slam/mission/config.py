@@ -230,6 +230,8 @@ def _value(hint, value: Any, where: str) -> Any:
             return value
         if origin in (Mapping, dict) and isinstance(value, Mapping):
             return dict(value)
+        if origin is tuple and isinstance(value, list | tuple):
+            return tuple(value)
     names = " or ".join(getattr(k, "__name__", str(k)) for k in kinds)
     raise ConfigError(f"{where} = {value!r}: expected {names}{' or none' if optional else ''}")
 

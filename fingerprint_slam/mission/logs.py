@@ -43,16 +43,33 @@ from fingerprint_slam.slam.mapping import (
 )
 from fingerprint_slam.slam.topomap import TopologicalMap
 
-__all__ = ["LOG_SLAM", "localize_log", "log_drive", "map_log", "map_model"]
+__all__ = [
+    "LOG_SLAM",
+    "calibrated_sharpness",
+    "localize_log",
+    "log_drive",
+    "log_progress",
+    "map_log",
+    "map_model",
+]
 
-#: the SLAM settings of the real-log commands: laser-only fingerprints (θ calibrated on the
-#: simulated office with its laser's back half blinded) and the mission's localizer
-LOG_SLAM = SlamConfig(place=PlaceConfig("fingerprint"),
-                      mapping=MappingConfig(theta=DEFAULT_THETA_LASER),
-                      localizer=PRESETS["mission"].localizer)
+#: the SLAM settings of the real-log commands, per place model, with the mission's
+#: localizer: the laser submap, whose places are cut by their extent in space (its
+#: descriptor changes too little from one reading to the next for θ), and the thesis's
+#: fingerprints from the laser alone (θ calibrated on the simulated office with its laser's
+#: back half blinded)
+LOG_SLAM = {
+    "laser-submap": SlamConfig(place=PlaceConfig("laser-submap"),
+                               mapping=MappingConfig(theta=0.999),
+                               localizer=PRESETS["mission"].localizer),
+    "fingerprint": SlamConfig(place=PlaceConfig("fingerprint"),
+                              mapping=MappingConfig(theta=DEFAULT_THETA_LASER),
+                              localizer=PRESETS["mission"].localizer),
+}
 
 
-def _progress(enabled: bool, total: int, desc: str):
+def log_progress(enabled: bool, total: int, desc: str):
+    """A progress bar over ``total`` steps (silent when not ``enabled``)."""
     return tqdm(total=total, desc=desc, disable=not enabled, leave=False)
 
 
@@ -78,7 +95,7 @@ def log_drive(path: str | Path, model: PlaceModel, *, start: float = 0.0, stop: 
     odo = odometry_readings(poses, Odometry(), rng)
     descriptors, ms = [], []
     state = model.start()
-    with _progress(progress, len(scans), "describing") as bar:
+    with log_progress(progress, len(scans), "describing") as bar:
         for scan, pose in zip(scans, odo, strict=True):
             t0 = time.perf_counter()
             state, descriptor = model.describe(state, Reading(scan, None, pose))
@@ -88,8 +105,10 @@ def log_drive(path: str | Path, model: PlaceModel, *, start: float = 0.0, stop: 
     return Drive(poses, odo, (None,) * len(scans), tuple(descriptors), (), np.array(ms))
 
 
-def _sharpness(d: Drive, model: PlaceModel, mapping: MappingConfig) -> float:
-    """β calibrated on the map built off-line from the drive's own readings."""
+def calibrated_sharpness(d: Drive, model: PlaceModel, mapping: MappingConfig) -> float:
+    """β calibrated on the map built off-line from the drive's own readings (scores
+    against the nodes' summaries alone, :func:`~fingerprint_slam.place.model.
+    calibrate_sharpness`)."""
     offline, assignment = build_map(d.descriptors, d.odometry, model, mapping)
     views = model.views(offline, 0)
     scores = np.stack([model.scores(views, x) for x in d.descriptors])
@@ -103,7 +122,7 @@ def map_model(topomap: TopologicalMap) -> PlaceModel:
     return model.with_sharpness(float(topomap.meta.get("sharpness", model.sharpness)))
 
 
-def map_log(path: str | Path, out: str | Path, *, slam: SlamConfig = LOG_SLAM,
+def map_log(path: str | Path, out: str | Path, *, slam: SlamConfig = LOG_SLAM["laser-submap"],
             start: float = 0.0, stop: float = 1.0, seed: int = 0, loops: bool = False,
             progress: bool = True) -> dict:
     """Build a map from (part of) a CARMEN log and save it to ``out``.
@@ -116,11 +135,11 @@ def map_log(path: str | Path, out: str | Path, *, slam: SlamConfig = LOG_SLAM,
     mapping = slam.mapping
     d = log_drive(path, model, start=start, stop=stop, delta_d=mapping.delta_d, seed=seed,
                   progress=progress)
-    beta = _sharpness(d, model, mapping)
+    beta = calibrated_sharpness(d, model, mapping)
     model = model.with_sharpness(beta)
     closed = 0
     if loops:
-        with _progress(progress, len(d), "mapping") as bar:
+        with log_progress(progress, len(d), "mapping") as bar:
             result = map_with_loops(d.descriptors, d.odometry, model, mapping, slam.localizer,
                                     slam.loops, slam.update, true_poses=d.true_poses,
                                     name=Path(path).name, progress=bar)
@@ -141,7 +160,8 @@ def map_log(path: str | Path, out: str | Path, *, slam: SlamConfig = LOG_SLAM,
 
 
 def localize_log(path: str | Path, topomap: TopologicalMap, out: str | Path, *,
-                 slam: SlamConfig = LOG_SLAM, start: float = 0.0, stop: float = 1.0,
+                 slam: SlamConfig = LOG_SLAM["laser-submap"], start: float = 0.0,
+                 stop: float = 1.0,
                  seed: int = 1, progress: bool = True) -> dict:
     """Localize (part of) a CARMEN log on a saved map, globally from a uniform belief.
 

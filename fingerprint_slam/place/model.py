@@ -186,6 +186,7 @@ def place_models() -> tuple[str, ...]:
 def _load_builtin() -> None:
     # the built-in models register themselves when their modules are imported
     importlib.import_module("fingerprint_slam.place.fingerprint_model")
+    importlib.import_module("fingerprint_slam.place.laser_model")
 
 
 def resolve_place_model(name: str, options: Mapping[str, Any] | None = None) -> PlaceModel:
