@@ -87,6 +87,7 @@ class Program:
     _defining: dict = field(init=False, repr=False)
     _order: tuple[int, ...] = field(init=False, repr=False)
     _cache: dict = field(init=False, repr=False)
+    _plans: dict = field(init=False, repr=False)
 
     def __init__(
         self,
@@ -106,6 +107,9 @@ class Program:
             )
         object.__setattr__(self, "params", tuple(params))
         object.__setattr__(self, "_cache", {})
+        # Plans and contraction paths depend on the structure only: shared with the copies
+        # that identify/update make (same variables and terms), so a question is planned once.
+        object.__setattr__(self, "_plans", {})
 
     # -- validation -------------------------------------------------------------------------
 
@@ -231,7 +235,18 @@ class Program:
         return self._with_params(learn(self, new_data, incremental=True))
 
     def _with_params(self, params: tuple[dict, ...]) -> Program:
-        return Program(self.variables, self.terms, params=params, name=self.name)
+        new = Program(self.variables, self.terms, params=params, name=self.name)
+        object.__setattr__(new, "_plans", self._plans)
+        return new
+
+    def _planned(self, key: tuple, build: Any) -> Any:
+        """The structure-only object (plan, contraction) stored under ``key``, built once by
+        ``build()`` for this program and its identified copies."""
+        try:
+            return self._plans[key]
+        except KeyError:
+            value = self._plans[key] = build()
+            return value
 
     # -- questions --------------------------------------------------------------------------
 

@@ -22,10 +22,29 @@ from bayesprog.forms.base import (
     flat_config,
     single_left,
     take,
+    take_numpy,
 )
 from bayesprog.variables import Angle
 
 __all__ = ["AngleMixture"]
+
+
+_LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
+
+
+def mixture_logpdf_numpy(x: Any, weights: Any, means: Any, sigmas: Any) -> np.ndarray:
+    """:func:`bayesprog.angles.mixture_logpdf` in numpy: log Σ_k w_k η(σ_k)
+    exp(−dist_AS(μ_k, x)² / 2σ_k²) (eq. 4.3, 4.5, 4.7), components on the last axis."""
+    from scipy.special import erf
+
+    x = np.asarray(x)[..., None]
+    d = np.mod(x - means + np.pi, 2.0 * np.pi) - np.pi
+    log_eta = -_LOG_SQRT_2PI - np.log(sigmas) - np.log(erf(np.pi / (math.sqrt(2.0) * sigmas)))
+    with np.errstate(divide="ignore"):
+        lp = np.log(weights) + (log_eta - 0.5 * (d / sigmas) ** 2)
+    top = np.max(lp, axis=-1, keepdims=True)
+    top = np.where(np.isfinite(top), top, 0.0)
+    return np.log(np.sum(np.exp(lp - top), axis=-1)) + top[..., 0]
 
 
 @dataclass(frozen=True, eq=False)
@@ -134,6 +153,17 @@ class AngleMixture(Form):
     ) -> jnp.ndarray:
         w, mu, sigma = self._params(theta, term, values, layout)
         return mixture_logpdf(values[0], w, mu, sigma)
+
+    def supports_numpy(self, term: TermInfo) -> bool:
+        return True
+
+    def log_prob_numpy(
+        self, theta: Any, term: TermInfo, values: Sequence[Any], layout: Layout
+    ) -> np.ndarray:
+        positions = tuple(range(1, len(term.variables)))
+        w, mu, sigma = (take_numpy(theta[n], positions, values, layout)
+                        for n in ("weights", "means", "sigmas"))
+        return mixture_logpdf_numpy(values[0], w, mu, sigma)
 
     def sample(self, theta: Any, term: TermInfo, u: Any, values: Sequence[Any]) -> Any:
         layout = Layout((False,) * len(values), ())

@@ -31,7 +31,7 @@ import numpy as np
 from bayesprog.errors import FormError
 from bayesprog.variables import Discrete, Variable
 
-__all__ = ["Form", "Layout", "TermInfo", "take"]
+__all__ = ["Form", "Layout", "TermInfo", "take", "take_numpy"]
 
 
 @dataclass(frozen=True)
@@ -98,6 +98,19 @@ class Form:
         """log P(L = l | R = r), broadcastable to ``layout.shape`` (see the module docstring)."""
         raise NotImplementedError
 
+    def supports_numpy(self, term: TermInfo) -> bool:
+        """Whether :meth:`log_prob_numpy` computes this term (eager answers need it)."""
+        return False
+
+    def log_prob_numpy(
+        self, theta: Any, term: TermInfo, values: Sequence[Any], layout: Layout
+    ) -> np.ndarray:
+        """:meth:`log_prob` with numpy arrays in and out (``theta`` as numpy arrays), for the
+        eager answers a question gives before it is compiled; the same operations as
+        :meth:`log_prob`, so the two agree to rounding.  Forms that provide it say so in
+        :meth:`supports_numpy`."""
+        raise NotImplementedError(f"{self.describe()} has no numpy log-density")
+
     def encode_known(self, term: TermInfo, value: Any) -> Any:
         """A Known value of the (single) left variable as arrays for the compiled question."""
         return term.left[0].encode(value)
@@ -145,6 +158,21 @@ def take(
     for p, size in zip(free_positions, layout.shape, strict=True):
         local.append(size if p in kept else 1)
     return jnp.reshape(sub, (*local, *trailing))
+
+
+def take_numpy(
+    table: np.ndarray, positions: Sequence[int], values: Sequence[Any], layout: Layout
+) -> np.ndarray:
+    """:func:`take` with numpy arrays."""
+    index = tuple(slice(None) if layout.free[p] else values[p] for p in positions)
+    sub = table[index] if index else table
+    trailing = tuple(table.shape[len(positions):])
+    kept = set(p for p in positions if layout.free[p])
+    local = []
+    free_positions = [p for p, f in enumerate(layout.free) if f]
+    for p, size in zip(free_positions, layout.shape, strict=True):
+        local.append(size if p in kept else 1)
+    return np.reshape(sub, (*local, *trailing))
 
 
 def check_discrete(term: TermInfo, variables: Sequence[Variable], what: str) -> None:

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import jax.numpy as jnp
+import numpy as np
 
 from bayesprog.errors import DomainError, FormError
 from bayesprog.forms.base import Form, Layout, TermInfo, single_left
@@ -51,6 +52,14 @@ class Dirac(Form):
     ) -> jnp.ndarray:
         target = theta["index"] if self.fn is None else self.fn(*values[1:])
         return jnp.where(values[0] == target, 0.0, -jnp.inf)
+
+    def supports_numpy(self, term: TermInfo) -> bool:
+        return self.fn is None
+
+    def log_prob_numpy(
+        self, theta: Any, term: TermInfo, values: Sequence[Any], layout: Layout
+    ) -> np.ndarray:
+        return np.where(values[0] == np.asarray(theta["index"]), 0.0, -np.inf)
 
     def describe(self) -> str:
         return f"Dirac({self.value!r})" if self.fn is None else "Dirac(fn)"

@@ -20,6 +20,7 @@ from bayesprog.forms.base import (
     flat_config,
     single_left,
     take,
+    take_numpy,
 )
 from bayesprog.variables import Discrete, Real
 
@@ -154,6 +155,18 @@ class Gaussian(Form):
     ) -> jnp.ndarray:
         mean, std = self._params(theta, term, values, layout)
         return gaussian_logpdf(values[0], mean, std)
+
+    def supports_numpy(self, term: TermInfo) -> bool:
+        return not (callable(self.mean) or callable(self.std))
+
+    def log_prob_numpy(
+        self, theta: Any, term: TermInfo, values: Sequence[Any], layout: Layout
+    ) -> np.ndarray:
+        positions = term.discrete_right()
+        mean = take_numpy(theta["mean"], positions, values, layout)
+        std = take_numpy(theta["std"], positions, values, layout)
+        z = (values[0] - mean) / std
+        return -0.5 * z * z - np.log(std) - _LOG_SQRT_2PI
 
     def sample(self, theta: Any, term: TermInfo, u: Any, values: Sequence[Any]) -> Any:
         layout = Layout((False,) * len(values), ())

@@ -124,5 +124,20 @@ class SetOf(Form):
         mask = encoded["mask"].reshape((-1,) + (1,) * len(layout.shape))
         return jnp.sum(jnp.where(mask, per_element, 0.0), axis=0)
 
+    def supports_numpy(self, term: TermInfo) -> bool:
+        # Continuous elements broadcast along a leading axis of elements; discrete ones
+        # would index the inner table by an array, which only the traced path does.
+        return (not isinstance(term.left[0], Discrete)) and self.form.supports_numpy(term)
+
+    def log_prob_numpy(
+        self, theta: Any, term: TermInfo, values: Sequence[Any], layout: Layout
+    ) -> np.ndarray:
+        encoded = values[0]
+        x = np.asarray(encoded["values"]).reshape((-1,) + (1,) * len(layout.shape))
+        lp = self.form.log_prob_numpy(theta, term, (x, *values[1:]), layout)
+        per_element = np.broadcast_to(lp, (x.shape[0], *layout.shape))
+        mask = np.asarray(encoded["mask"]).reshape(x.shape)
+        return np.sum(np.where(mask, per_element, 0.0), axis=0)
+
     def describe(self) -> str:
         return f"SetOf({self.form.describe()})"

@@ -19,6 +19,7 @@ from bayesprog.forms.base import (
     config_label,
     flat_config,
     take,
+    take_numpy,
 )
 
 __all__ = ["Table"]
@@ -110,6 +111,14 @@ class Table(Form):
         self, theta: Any, term: TermInfo, values: Sequence[Any], layout: Layout
     ) -> jnp.ndarray:
         return take(theta["log_probs"], range(len(values)), values, layout)
+
+    def supports_numpy(self, term: TermInfo) -> bool:
+        return True
+
+    def log_prob_numpy(
+        self, theta: Any, term: TermInfo, values: Sequence[Any], layout: Layout
+    ) -> np.ndarray:
+        return take_numpy(theta["log_probs"], range(len(values)), values, layout)
 
     def describe(self) -> str:
         return "Table" if self.probs is not None else f"Table(learned, alpha={self.alpha:g})"

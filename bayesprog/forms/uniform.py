@@ -67,6 +67,24 @@ class Uniform(Form):
                 total = total + jnp.where(inside, -math.log(high - low), -jnp.inf)
         return total
 
+    def supports_numpy(self, term: TermInfo) -> bool:
+        return True
+
+    def log_prob_numpy(
+        self, theta: Any, term: TermInfo, values: Sequence[Any], layout: Layout
+    ) -> np.ndarray:
+        total = np.zeros(())
+        for v, x in zip(term.left, values, strict=False):
+            if isinstance(v, Discrete):
+                total = total - math.log(v.size)
+            elif isinstance(v, Angle):
+                total = total - math.log(2 * math.pi)
+            else:
+                low, high = self._bounds(v, term)
+                inside = (x >= low) & (x <= high)
+                total = total + np.where(inside, -math.log(high - low), -np.inf)
+        return total
+
     def sample(self, theta: Any, term: TermInfo, u: Any, values: Sequence[Any]) -> Any:
         v = term.left[0]
         low, high = (-math.pi, math.pi) if isinstance(v, Angle) else self._bounds(v, term)

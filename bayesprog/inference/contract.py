@@ -12,6 +12,7 @@ shapes, so it is computed once per question.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import jax.numpy as jnp
 import opt_einsum
@@ -19,13 +20,15 @@ import opt_einsum
 __all__ = ["contraction_path", "largest_step", "log_contract", "logsumexp"]
 
 
-def logsumexp(x: jnp.ndarray, axes: tuple[int, ...]) -> jnp.ndarray:
-    """log Σ exp(x) over ``axes``; −inf (not NaN) where every summed entry is −inf."""
+def logsumexp(x: Any, axes: tuple[int, ...], xp: Any = jnp) -> Any:
+    """log Σ exp(x) over ``axes``; −inf (not NaN) where every summed entry is −inf.  ``xp``
+    is the array module: ``jax.numpy`` (traced, jitted) or ``numpy`` (eager answers), the same
+    operations in the same order either way."""
     if not axes:
         return x
-    m = jnp.max(x, axis=axes, keepdims=True)
-    m = jnp.where(jnp.isfinite(m), m, 0.0)
-    return jnp.log(jnp.sum(jnp.exp(x - m), axis=axes)) + jnp.squeeze(m, axis=axes)
+    m = xp.max(x, axis=axes, keepdims=True)
+    m = xp.where(xp.isfinite(m), m, 0.0)
+    return xp.log(xp.sum(xp.exp(x - m), axis=axes)) + xp.squeeze(m, axis=axes)
 
 
 def contraction_path(
@@ -73,38 +76,42 @@ def _size(labels: set[str], sizes: dict[str, int]) -> int:
     return n
 
 
-def _align(x: jnp.ndarray, labels: str, union: str) -> jnp.ndarray:
+def _align(x: Any, labels: str, union: str, xp: Any) -> Any:
     """``x`` with axes reordered and singleton axes inserted to follow ``union``."""
     order = sorted(range(len(labels)), key=lambda i: union.index(labels[i]))
-    x = jnp.transpose(x, order) if order != list(range(len(labels))) else x
+    x = xp.transpose(x, order) if order != list(range(len(labels))) else x
     present = set(labels)
     shape = tuple(x.shape[[labels[i] for i in order].index(c)] if c in present else 1
                   for c in union)
-    return jnp.reshape(x, shape)
+    return xp.reshape(x, shape)
 
 
 def _combine(
-    operands: Sequence[tuple[jnp.ndarray, str]], keep: set[str]
-) -> tuple[jnp.ndarray, str]:
+    operands: Sequence[tuple[Any, str]], keep: set[str], xp: Any
+) -> tuple[Any, str]:
     union = ""
     for _, lab in operands:
         union += "".join(c for c in lab if c not in union)
     total = None
     for x, lab in operands:
-        aligned = _align(x, lab, union)
+        aligned = _align(x, lab, union, xp)
         total = aligned if total is None else total + aligned
     summed = tuple(i for i, c in enumerate(union) if c not in keep)
     kept = "".join(c for c in union if c in keep)
-    return logsumexp(total, summed), kept
+    return logsumexp(total, summed, xp), kept
 
 
 def log_contract(
-    factors: Sequence[jnp.ndarray],
+    factors: Sequence[Any],
     labels: Sequence[str],
     out: str,
     path: Sequence[tuple[int, ...]],
-) -> jnp.ndarray:
-    """log Σ_{labels not in out} Π_f exp(factors[f]), with axes in the order of ``out``."""
+    xp: Any = jnp,
+) -> Any:
+    """log Σ_{labels not in out} Π_f exp(factors[f]), with axes in the order of ``out``.
+
+    ``xp`` is ``jax.numpy`` (inside a jitted function) or ``numpy`` (an eager answer): the
+    same steps in the same order, so both agree to rounding."""
     ops = list(zip(factors, labels, strict=True))
     for step in path:
         chosen = [ops[i] for i in step]
@@ -112,16 +119,16 @@ def log_contract(
         needed = set(out)
         for _, lab in rest:
             needed.update(lab)
-        ops = [*rest, _combine(chosen, needed)]
+        ops = [*rest, _combine(chosen, needed, xp)]
     if not ops:
-        return jnp.zeros(())
+        return xp.zeros(())
     if len(ops) > 1:
-        ops = [_combine(ops, set(out))]
+        ops = [_combine(ops, set(out), xp)]
     x, lab = ops[0]
     extra = tuple(i for i, c in enumerate(lab) if c not in out)
     if extra:
-        x = logsumexp(x, extra)
+        x = logsumexp(x, extra, xp)
         lab = "".join(c for c in lab if c in out)
     if lab != out:
-        x = jnp.transpose(x, [lab.index(c) for c in out])
+        x = xp.transpose(x, [lab.index(c) for c in out])
     return x

@@ -1,16 +1,26 @@
 """Exact answers: every active term becomes a log-factor over its free variables given the
-Known values, and the factors are contracted in log space along a path fixed at compile
+Known values, and the factors are contracted in log space along a path fixed at planning
 time.
 
-The function built here is pure — parameters and encoded Known values in, the
-unnormalised log Σ_Unknown P(Searched Unknown Known) out — and is what a question jits
-(once) and vmaps (for batches).
+:class:`ExactInference` holds what is planned once per (program structure, Searched,
+Known): per term, the axes its form is called with; two contractions — the *answer*
+contraction over the terms an answer needs (``plan.relevant``) and the *full* one over
+every active term (for the unnormalised ``log_joint``), built on first use — each with its
+einsum-style labels, pairwise path and largest intermediate.  It holds no parameters, so a
+program and its identified copies share it.
+
+The same steps run two ways: traced with ``jax.numpy`` (what a question jits and vmaps), or
+eagerly with ``numpy`` (a question's first answers, which thus never wait for XLA), the
+latter available when every form involved has a numpy log-density
+(:meth:`~bayesprog.forms.base.Form.supports_numpy`).  Both give the same numbers up to
+floating-point rounding.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import TYPE_CHECKING
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import jax.numpy as jnp
 import numpy as np
@@ -23,7 +33,7 @@ from bayesprog.inference.plan import Plan
 if TYPE_CHECKING:
     from bayesprog.description import Program
 
-__all__ = ["diagnose", "exact_log_joint", "factor_builder"]
+__all__ = ["Contraction", "ExactInference", "diagnose", "exact_log_joint"]
 
 # Largest array (entries) an exact question may build in one contraction step: 2^26 float64
 # entries are 512 MiB.  Beyond it the question is refused with a pointer to sampling.
@@ -33,9 +43,140 @@ MAX_STEP_ENTRIES = 2**26
 ZERO, NAN = 1, 2
 
 
-def factor_builder(program: Program, plan: Plan) -> Callable[[tuple, dict], list]:
-    """A pure function (thetas of the active terms, encoded Known values) → the list of
-    log-factors of the active terms, each of shape ``plan.layouts[i].shape``."""
+@dataclass(frozen=True)
+class Contraction:
+    """The contraction of the log-factors of some active terms into the Searched axes.
+
+    ``positions``: the terms (positions in ``plan.terms``) it multiplies; ``tensors`` /
+    ``scalars``: which of those have free axes / none; ``labels``: one label string per
+    tensor factor; ``out``: the Searched labels; ``path``: the pairwise steps;
+    ``largest``: entries of the largest array a step builds.
+    """
+
+    positions: tuple[int, ...]
+    tensors: tuple[int, ...]
+    scalars: tuple[int, ...]
+    labels: tuple[str, ...]
+    out: str
+    path: tuple[tuple[int, ...], ...]
+    sizes: dict
+    largest: int
+
+    def info(self) -> dict:
+        """Facts about the contraction (path, factor labels, axis sizes, largest step)."""
+        return {"path": list(self.path), "labels": self.labels, "sizes": self.sizes,
+                "largest": self.largest, "terms": len(self.positions)}
+
+    def run(self, factors: Sequence[Any], xp: Any) -> Any:
+        """log Σ_U Π exp(factors) over the Searched axes; ``factors`` in ``positions``
+        order, ``xp`` the array module."""
+        tensors = [factors[i] for i in self.tensors]
+        result = log_contract(tensors, self.labels, self.out, self.path, xp)
+        for i in self.scalars:
+            result = result + factors[i]
+        return result
+
+
+def _contraction(program: Program, plan: Plan, positions: Sequence[int], what: str
+                 ) -> Contraction:
+    symbols = {name: opt_einsum.get_symbol(i) for i, name in enumerate(plan.free)}
+    sizes = {symbols[n]: program.variable(n).size for n in plan.free}
+    labels, tensors, scalars = [], [], []
+    for k, pos in enumerate(positions):
+        info = program.term_info(plan.terms[pos])
+        layout = plan.layouts[pos]
+        lab = "".join(symbols[v.name] for v, f in zip(info.variables, layout.free, strict=True)
+                      if f)
+        if lab:
+            labels.append(lab)
+            tensors.append(k)
+        else:
+            scalars.append(k)
+    out = "".join(symbols[n] for n in plan.searched)
+    path = contraction_path(labels, sizes, out)
+    largest = largest_step(labels, sizes, out, path)
+    if largest > MAX_STEP_ENTRIES:
+        raise QuestionError(
+            f"exact inference for {what} P({' '.join(plan.searched)} | {' '.join(plan.known)}) "
+            f"would build an array of {largest:,} entries (limit {MAX_STEP_ENTRIES:,}); use "
+            "method='likelihood_weighting'"
+        )
+    used = {c for lab in labels for c in lab} | set(out)
+    return Contraction(tuple(positions), tuple(tensors), tuple(scalars), tuple(labels), out,
+                       tuple(tuple(s) for s in path), {c: sizes[c] for c in sorted(used)},
+                       largest)
+
+
+class ExactInference:
+    """The planned, parameter-free part of an exact question (see the module docstring)."""
+
+    def __init__(self, program: Program, plan: Plan) -> None:
+        self.plan = plan
+        self._program = program
+        self.pieces = _pieces(program, plan)
+        self.answer = _contraction(program, plan, plan.relevant, "the answer of")
+        self._full: Contraction | None = None
+        self.numpy_ready = all(p[1].supports_numpy(p[0]) for p in self.pieces)
+
+    @property
+    def full(self) -> Contraction:
+        """The contraction over every active term (the unnormalised log-joint)."""
+        if self._full is None:
+            everything = tuple(range(len(self.plan.terms)))
+            if everything == self.answer.positions:
+                self._full = self.answer
+            else:
+                self._full = _contraction(self._program, self.plan, everything,
+                                          "the log-joint of")
+        return self._full
+
+    def factors(self, thetas: Sequence[Any], known: dict, positions: Sequence[int],
+                xp: Any = jnp) -> list:
+        """The log-factors of the terms at ``positions`` (of ``plan.terms``), each of shape
+        ``plan.layouts[i].shape``; ``thetas`` are those of every term of ``plan.terms``."""
+        out = []
+        eager = xp is np
+        dtype = _float_dtype() if eager else None
+        for pos in positions:
+            info, form, layout, axis_values, widths = self.pieces[pos]
+            values = [
+                axis_values[j] if j in axis_values else known[v.name]
+                for j, v in enumerate(info.variables)
+            ]
+            if eager:
+                lp = np.asarray(form.log_prob_numpy(thetas[pos], info, values, layout),
+                                dtype=dtype)
+                for w in widths:
+                    lp = lp + w.astype(dtype)
+                out.append(np.broadcast_to(lp, layout.shape))
+            else:
+                values = [jnp.asarray(x) if j in axis_values else x
+                          for j, x in enumerate(values)]
+                lp = jnp.asarray(form.log_prob(thetas[pos], info, values, layout))
+                if not jnp.issubdtype(lp.dtype, jnp.floating):
+                    lp = lp.astype(jnp.result_type(float))
+                for w in widths:
+                    lp = lp + jnp.asarray(w, lp.dtype)
+                out.append(jnp.broadcast_to(lp, layout.shape))
+        return out
+
+    def log_joint(self, thetas: Sequence[Any], known: dict, *, full: bool = False,
+                  xp: Any = jnp) -> Any:
+        """log Σ_U Π_terms P(· | ·) over the Searched axes: over every active term when
+        ``full`` (= log Σ_U P(S U K)), else over the answer's terms (the same up to a constant
+        factor in S)."""
+        c = self.full if full else self.answer
+        return c.run(self.factors(thetas, known, c.positions, xp), xp)
+
+
+def _float_dtype() -> np.dtype:
+    """The float type JAX computes in (float64 with x64, float32 otherwise)."""
+    return np.dtype(jnp.result_type(float))
+
+
+def _pieces(program: Program, plan: Plan) -> list:
+    """Per active term: (info, form, layout, the axis arrays of its free variables keyed by
+    position, the log cell widths of its free left continuous variables)."""
     pieces = []
     for t, layout in zip(plan.terms, plan.layouts, strict=True):
         info = program.term_info(t)
@@ -52,66 +193,26 @@ def factor_builder(program: Program, plan: Plan) -> Callable[[tuple, dict], list
             if j < len(info.left) and not np.all(v.log_cell_widths() == 0):
                 widths.append(np.reshape(v.log_cell_widths(), shape))
         pieces.append((info, form, layout, axis_values, tuple(widths)))
-
-    def build(thetas: tuple, known: dict) -> list:
-        factors = []
-        for theta, (info, form, layout, axis_values, widths) in zip(thetas, pieces, strict=True):
-            values = [
-                jnp.asarray(axis_values[j]) if j in axis_values else known[v.name]
-                for j, v in enumerate(info.variables)
-            ]
-            lp = jnp.asarray(form.log_prob(theta, info, values, layout))
-            if not jnp.issubdtype(lp.dtype, jnp.floating):
-                lp = lp.astype(jnp.result_type(float))
-            for w in widths:
-                lp = lp + jnp.asarray(w, lp.dtype)
-            factors.append(jnp.broadcast_to(lp, layout.shape))
-        return factors
-
-    return build
+    return pieces
 
 
-def diagnose(factors: list) -> jnp.ndarray:
+def diagnose(factors: list, xp: Any = jnp) -> Any:
     """Per factor: ZERO if it is −inf everywhere, NAN if it holds a NaN, else 0."""
     if not factors:
-        return jnp.zeros((0,), jnp.int32)
+        return xp.zeros((0,), xp.int32)
     flags = [
-        jnp.where(jnp.any(jnp.isnan(f)), NAN, jnp.where(jnp.all(f == -jnp.inf), ZERO, 0))
+        xp.where(xp.any(xp.isnan(f)), NAN, xp.where(xp.all(f == -xp.inf), ZERO, 0))
         for f in factors
     ]
-    return jnp.stack(flags).astype(jnp.int32)
+    return xp.stack(flags).astype(xp.int32)
 
 
 def exact_log_joint(program: Program, plan: Plan) -> tuple[Callable, dict]:
-    """The pure function (thetas, known) → log Σ_U P(S U K) over the Searched axes, and
-    facts about the contraction (path, factor labels, axis sizes)."""
-    build = factor_builder(program, plan)
-    symbols = {name: opt_einsum.get_symbol(i) for i, name in enumerate(plan.free)}
-    sizes = {symbols[n]: program.variable(n).size for n in plan.free}
-    labels, scalar = [], []
-    for t, layout in zip(plan.terms, plan.layouts, strict=True):
-        info = program.term_info(t)
-        lab = "".join(symbols[v.name] for v, f in zip(info.variables, layout.free, strict=True)
-                      if f)
-        labels.append(lab)
-        scalar.append(lab == "")
-    out = "".join(symbols[n] for n in plan.searched)
-    tensor_labels = [lab for lab, s in zip(labels, scalar, strict=True) if not s]
-    path = contraction_path(tensor_labels, sizes, out)
-    largest = largest_step(tensor_labels, sizes, out, path)
-    if largest > MAX_STEP_ENTRIES:
-        raise QuestionError(
-            f"exact inference for P({' '.join(plan.searched)} | {' '.join(plan.known)}) would "
-            f"build an array of {largest:,} entries (limit {MAX_STEP_ENTRIES:,}); use "
-            "method='likelihood_weighting'"
-        )
+    """The pure function (thetas, known) → log Σ_U P(S U K) over the Searched axes (every
+    active term), and facts about its contraction (path, factor labels, axis sizes)."""
+    inference = ExactInference(program, plan)
 
     def log_joint(thetas: tuple, known: dict) -> jnp.ndarray:
-        factors = build(thetas, known)
-        tensors = [f for f, s in zip(factors, scalar, strict=True) if not s]
-        constant = sum((f for f, s in zip(factors, scalar, strict=True) if s), jnp.zeros(()))
-        return log_contract(tensors, tensor_labels, out, path) + constant
+        return inference.log_joint(thetas, known, full=True)
 
-    info = {"path": path, "labels": tuple(labels), "sizes": sizes, "largest": largest}
-    return log_joint, info
-
+    return log_joint, inference.full.info()

@@ -25,7 +25,15 @@ __all__ = ["Plan", "make_plan"]
 
 @dataclass(frozen=True)
 class Plan:
-    """Searched/Known/free variables, active terms (topological order) and their layouts."""
+    """Searched/Known/free variables, active terms (topological order) and their layouts.
+
+    ``relevant`` holds the positions (in ``terms``) of the terms an answer P(S | K) needs:
+    those whose free variables are connected to a Searched one through shared free
+    variables, and those with no free variable (scalars, cheap, kept so that a Known value
+    of probability zero is still caught).  The other terms only multiply the joint by a
+    constant that the normalisation removes (Known values d-separated from the Searched
+    ones), so answers skip them; ``log_joint`` contracts every active term.
+    """
 
     searched: tuple[str, ...]
     known: tuple[str, ...]
@@ -33,6 +41,7 @@ class Plan:
     terms: tuple[int, ...]
     pruned: tuple[int, ...]
     layouts: tuple[Layout, ...]
+    relevant: tuple[int, ...] = ()
 
     def layout(self, term: int) -> Layout:
         return self.layouts[self.terms.index(term)]
@@ -46,7 +55,8 @@ def make_plan(
     continuous_free: bool = False,
 ) -> Plan:
     """Check the question and plan it.  ``continuous_free`` lets Unknown continuous
-    variables without a grid stay free (sampled by likelihood weighting)."""
+    variables without a grid stay free (sampled by likelihood weighting).  Linear in the
+    size of the decomposition."""
     if not searched:
         raise QuestionError("a question needs at least one Searched variable")
     for group, names in (("Searched", searched), ("Known", known)):
@@ -69,15 +79,19 @@ def make_plan(
                 f"Searched variable {name} has no finite axis: give it a grid (Real) or bins "
                 "(Angle)"
             )
+    for name in known:
+        program.variable(name)
     relevant = set(searched) | set(known)
+    consumers: dict[str, list[int]] = {}
+    for u, term in enumerate(program.terms):
+        for name in term.given:
+            consumers.setdefault(name, []).append(u)
     active = set(range(len(program.terms)))
     for t in reversed(program.term_order):
         term = program.terms[t]
         if any(n in relevant for n in term.left):
             continue
-        consumers = [u for u in active if u != t and any(n in program.terms[u].given
-                                                         for n in term.left)]
-        if not consumers:
+        if not any(u in active for n in term.left for u in consumers.get(n, ())):
             active.discard(t)
     terms = tuple(t for t in program.term_order if t in active)
     free: list[str] = list(searched)
@@ -86,24 +100,60 @@ def make_plan(
             if name in relevant:
                 continue
             v = program.variable(name)
-            users = [program.terms[u].label for u in terms if name in program.terms[u].given]
-            user = users[0] if users else program.terms[t].label
             if isinstance(v, Observation) or program.terms[t].form.known_only:
                 raise QuestionError(
-                    f"variable {name} is Unknown but {user} needs it; an observation must be "
-                    "Known"
+                    f"variable {name} is Unknown but {_user(program, terms, t, name)} needs "
+                    "it; an observation must be Known"
                 )
             if not v.enumerable and not continuous_free:
                 raise QuestionError(
-                    f"Unknown variable {name} must be summed over for {user}: give it a grid "
-                    "(Real) or bins (Angle), or use method='likelihood_weighting'"
+                    f"Unknown variable {name} must be summed over for "
+                    f"{_user(program, terms, t, name)}: give it a grid (Real) or bins (Angle), "
+                    "or use method='likelihood_weighting'"
                 )
             free.append(name)
+    free_set = set(free)
     layouts = []
     for t in terms:
         info = program.term_info(t)
-        flags = tuple(v.name in free for v in info.variables)
+        flags = tuple(v.name in free_set for v in info.variables)
         shape = tuple(v.size or 1 for v, f in zip(info.variables, flags, strict=True) if f)
         layouts.append(Layout(flags, shape))
     pruned = tuple(t for t in program.term_order if t not in active)
-    return Plan(tuple(searched), tuple(known), tuple(free), terms, pruned, tuple(layouts))
+    return Plan(tuple(searched), tuple(known), tuple(free), terms, pruned, tuple(layouts),
+                _relevant(program, terms, layouts, searched))
+
+
+def _user(program: Program, terms: tuple[int, ...], t: int, name: str) -> str:
+    """The label of the first active term that has ``name`` on its right (for messages)."""
+    for u in terms:
+        if name in program.terms[u].given:
+            return program.terms[u].label
+    return program.terms[t].label
+
+
+def _relevant(program: Program, terms: tuple[int, ...], layouts: list[Layout],
+              searched: tuple[str, ...]) -> tuple[int, ...]:
+    """Positions of the terms connected to a Searched variable by shared free variables, and
+    of the terms without free variables (union-find over the free variables)."""
+    parent: dict[str, str] = {}
+
+    def find(x: str) -> str:
+        root = x
+        while parent.setdefault(root, root) != root:
+            root = parent[root]
+        while parent[x] != root:
+            parent[x], x = root, parent[x]
+        return root
+
+    scopes = []
+    for t, layout in zip(terms, layouts, strict=True):
+        info = program.term_info(t)
+        scope = [v.name for v, f in zip(info.variables, layout.free, strict=True) if f]
+        scopes.append(scope)
+        for name in scope[1:]:
+            a, b = find(scope[0]), find(name)
+            if a != b:
+                parent[a] = b
+    roots = {find(n) for n in searched}
+    return tuple(i for i, scope in enumerate(scopes) if not scope or find(scope[0]) in roots)

@@ -54,10 +54,14 @@ AXES = {"Loc": LOC.values, "Door": DOOR.values}
 def test_continuous_known_variables(searched) -> None:
     program = _continuous_program()
     q = program.ask(searched, ["Y1", "Y2"])
-    for y1, y2 in [(0.3, 11.0), (2.5, 12.2), (-4.0, 6.0), (40.0, -30.0)]:
-        d = q({"Y1": y1, "Y2": y2})
-        ref = enumerate_posterior(AXES, _continuous_log_joint(y1, y2), searched)
-        np.testing.assert_allclose(d.probs, ref, rtol=1e-9, atol=1e-12)
+    for mode in ("eager", "jit"):
+        if mode == "jit":
+            q.compile()
+        for y1, y2 in [(0.3, 11.0), (2.5, 12.2), (-4.0, 6.0), (40.0, -30.0)]:
+            d = q({"Y1": y1, "Y2": y2})
+            assert q.mode == mode
+            ref = enumerate_posterior(AXES, _continuous_log_joint(y1, y2), searched)
+            np.testing.assert_allclose(d.probs, ref, rtol=1e-9, atol=1e-12)
     assert q.traces == 1
 
 
@@ -199,10 +203,15 @@ SETS = [
 
 def test_set_of_mixtures_in_angle_space() -> None:
     q = _localization().ask("Loc", ["VE", "C"])
-    for ve, c in SETS:
-        d = q({"VE": ve, "C": c})
-        ref = enumerate_posterior({"Loc": LOC.values}, _localization_oracle(ve, c), ["Loc"])
-        np.testing.assert_allclose(d.probs, ref, rtol=1e-9)
+    for mode in ("eager", "jit"):
+        if mode == "jit":
+            q.compile()
+        for ve, c in SETS:
+            d = q({"VE": ve, "C": c})
+            assert q.mode == mode
+            ref = enumerate_posterior({"Loc": LOC.values}, _localization_oracle(ve, c),
+                                      ["Loc"])
+            np.testing.assert_allclose(d.probs, ref, rtol=1e-9)
     # sets of 0..8 elements share one padded size: one trace; 9 elements pad to 16
     assert q.traces == 2
 

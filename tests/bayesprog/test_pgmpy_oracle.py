@@ -21,8 +21,8 @@ from tests.conftest import shared_path
 
 NETWORKS = ["asia", "cancer", "earthquake", "survey", "sachs", "child", "alarm", "insurance"]
 QUESTIONS = 100
-# Compiling a question is the cost (0.1–0.9 s on this machine), answering is not (< 1 ms):
-# ten evidence rows per signature keep the test near ten compiles per network.
+# Answers are eager (numpy) until compiling pays, so a signature costs its planning and its
+# rows; one signature per network is also compiled and checked against its eager answers.
 ROWS_PER_SIGNATURE = 10
 TOLERANCE = 1e-9
 
@@ -78,6 +78,7 @@ def test_random_questions_equal_pgmpy_variable_elimination(name: str) -> None:
     samples = _forward_sample(model, rng, 400)
     names = [v.name for v in program.variables]
     checked, signatures, worst = 0, 0, 0.0
+    compiled = False
     while checked < QUESTIONS:
         n_searched = int(rng.integers(1, 3))
         n_known = int(rng.integers(0, min(5, len(names) - n_searched) + 1))
@@ -98,8 +99,15 @@ def test_random_questions_equal_pgmpy_variable_elimination(name: str) -> None:
             )
             worst = max(worst, err)
             checked += 1
-        # Known values changed between rows, the compiled function did not.
-        assert question.traces == 1
+        # First answers are eager; a question is compiled at most once whatever its rows.
+        assert question.traces <= 1
+        if known and not compiled:
+            # The jitted function gives the eager answers, to rounding.
+            question.compile()
+            np.testing.assert_allclose(question(evidence).probs, d.probs, rtol=1e-12,
+                                       atol=1e-15)
+            assert question.traces == 1 and question.mode == "jit"
+            compiled = True
     assert checked >= QUESTIONS
     print(f"{name}: {checked} questions in {signatures} signatures, worst |Δp| = {worst:.2e}")
 

@@ -102,7 +102,12 @@ def test_questions_are_cached_and_compiled_once() -> None:
     for s in SPRINKLER.values:
         for g in GRASS.values:
             q({"Sprinkler": s, "Grass": g})
-    assert q.traces == 1
+    assert q.traces == 0 and q.mode == "eager"  # first answers do not wait for XLA
+    q.compile()
+    for s in SPRINKLER.values:
+        for g in GRASS.values:
+            q({"Sprinkler": s, "Grass": g})
+    assert q.traces == 1 and q.mode == "jit"
     q.batch({"Sprinkler": ["on"] * 5, "Grass": ["wet"] * 5})
     q.batch({"Sprinkler": ["off"] * 5, "Grass": ["dry"] * 5})
     assert q.traces == 2  # one trace for the vmapped function, none for new values
