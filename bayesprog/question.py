@@ -45,7 +45,7 @@ METHODS = ("exact", "likelihood_weighting")
 # Rent-or-buy: expected XLA compilation time of an exact question, in seconds per factor of
 # its answer contraction, updated from the compilations seen in this process (a prior until
 # the first one); never less than MIN_COMPILE_SECONDS.
-_COMPILE_SECONDS_PER_FACTOR = [0.03]
+_COMPILE_SECONDS_PER_FACTOR = [0.1]
 MIN_COMPILE_SECONDS = 0.05
 # An eager answer faster than this is not worth compiling for (a jitted call costs about
 # this in dispatch and transfers).
@@ -106,6 +106,8 @@ class Question:
             )
             self.contraction = self._inference.answer.info()
             self._eager_ok = self._inference.numpy_ready
+            self._modes = self._step_modes(self._inference.answer)
+            self._full_modes = None
         else:
             self._inference = None
             self._sampler = likelihood_weighting(program, self.plan, samples)
@@ -116,7 +118,7 @@ class Question:
 
     def _exact_answer(self, thetas: tuple, known: dict):
         self.traces += 1  # counts traces (Python side effect runs only while tracing)
-        lj = self._inference.log_joint(thetas, known)
+        lj = self._inference.log_joint(thetas, known, modes=self._modes)
         total = logsumexp(lj, tuple(range(lj.ndim)))
         log_p = jnp.where(jnp.isfinite(total), lj - total, -jnp.inf)
         # Per-term diagnostics are computed only on the (rare) error path, see _diagnose.
@@ -125,7 +127,8 @@ class Question:
     def _eager_answer(self, known: dict) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`_exact_answer` evaluated with numpy (no tracing, no XLA)."""
         with np.errstate(divide="ignore", invalid="ignore", over="ignore", under="ignore"):
-            lj = self._inference.log_joint(self._thetas_numpy(), known, xp=np)
+            lj = self._inference.log_joint(self._thetas_numpy(), known, xp=np,
+                                           modes=self._modes)
             total = logsumexp(lj, tuple(range(lj.ndim)), np)
             log_p = np.where(np.isfinite(total), lj - total, -np.inf)
             return np.exp(log_p), np.asarray(total)
@@ -137,7 +140,8 @@ class Question:
         return jnp.exp(log_p), total, se, diag
 
     def log_joint_impl(self, thetas: tuple, known: dict, key: Any = None) -> jnp.ndarray:
-        """log Σ_U P(S U K) from explicit parameters (the thetas of ``plan.terms``)."""
+        """log Σ_U P(S U K) from explicit parameters (the thetas of ``plan.terms``); every
+        step in log space, right for any parameters."""
         if self.method == "exact":
             return self._inference.log_joint(thetas, known, full=True)
         if key is None:
@@ -147,7 +151,27 @@ class Question:
     def log_joint_fn(self, known: dict, key: Any = None) -> jnp.ndarray:
         """log Σ_Unknown P(Searched Unknown Known) as a pure, jittable function of the
         encoded Known pytree (:meth:`encode_known`); axes in the order of ``searched``."""
+        if self.method == "exact":
+            return self._inference.log_joint(self.thetas, known, full=True,
+                                             modes=self._modes_full())
         return self.log_joint_impl(self.thetas, known, key)
+
+    def _step_modes(self, contraction) -> tuple[str, ...]:
+        """The kinds of the contraction's steps for this question's parameters."""
+        cache = self.program._cache
+        spreads = []
+        for t, theta in zip(self.plan.terms, self.thetas, strict=True):
+            key = ("log_spread", t)
+            if key not in cache:
+                cache[key] = self._inference.spreads_of(t, theta)
+            spreads.append(cache[key])
+        chosen = [spreads[i] for i in contraction.positions]
+        return contraction.modes(chosen, _float_dtype())
+
+    def _modes_full(self) -> tuple[str, ...]:
+        if self._full_modes is None:
+            self._full_modes = self._step_modes(self._inference.full)
+        return self._full_modes
 
     # -- eager or jitted ----------------------------------------------------------------------
 
@@ -367,12 +391,20 @@ class Question:
         if k is None and self._prefer_eager():
             start = time.perf_counter()
             with np.errstate(divide="ignore", invalid="ignore", over="ignore", under="ignore"):
-                lj = self._inference.log_joint(self._thetas_numpy(), encoded, full=True, xp=np)
+                lj = self._inference.log_joint(self._thetas_numpy(), encoded, full=True, xp=np,
+                                               modes=self._modes_full())
             self._eager_seconds += time.perf_counter() - start
             self._eager_calls += 1
             return jnp.asarray(lj)
         if self._log_joint_jit is None:
-            self._log_joint_jit = jax.jit(self.log_joint_impl)
+            if self.method == "exact":
+                modes = self._modes_full()
+                inference = self._inference
+                self._log_joint_jit = jax.jit(
+                    lambda thetas, known, key: inference.log_joint(thetas, known, full=True,
+                                                                   modes=modes))
+            else:
+                self._log_joint_jit = jax.jit(self.log_joint_impl)
         return self._log_joint_jit(self.thetas, encoded, k)
 
     def _out(self, probs: Any) -> np.ndarray:
@@ -462,6 +494,11 @@ class Question:
     def __repr__(self) -> str:
         extra = "" if self.method == "exact" else f", samples={self.samples}"
         return f"Question({self.label}, method={self.method}{extra})"
+
+
+def _float_dtype() -> np.dtype:
+    """The float type JAX computes in (float64 with x64, float32 otherwise)."""
+    return np.dtype(np.float64 if jax.config.jax_enable_x64 else np.float32)
 
 
 def _to_numpy(tree: Any) -> Any:

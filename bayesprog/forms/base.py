@@ -21,6 +21,7 @@ held by the program, never by the form.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
@@ -110,6 +111,12 @@ class Form:
         :meth:`log_prob`, so the two agree to rounding.  Forms that provide it say so in
         :meth:`supports_numpy`."""
         raise NotImplementedError(f"{self.describe()} has no numpy log-density")
+
+    def log_spread(self, theta: Any, term: TermInfo) -> float:
+        """An upper bound on max − min of the finite entries of any log-factor this term can
+        give (whatever the Known values), or ``math.inf``; it lets the contraction work in
+        probability space where that is exact (see :mod:`bayesprog.inference.contract`)."""
+        return math.inf
 
     def encode_known(self, term: TermInfo, value: Any) -> Any:
         """A Known value of the (single) left variable as arrays for the compiled question."""

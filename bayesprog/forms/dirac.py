@@ -56,6 +56,9 @@ class Dirac(Form):
     def supports_numpy(self, term: TermInfo) -> bool:
         return self.fn is None
 
+    def log_spread(self, theta: Any, term: TermInfo) -> float:
+        return 0.0  # 0 or −inf
+
     def log_prob_numpy(
         self, theta: Any, term: TermInfo, values: Sequence[Any], layout: Layout
     ) -> np.ndarray:

@@ -115,6 +115,11 @@ class Table(Form):
     def supports_numpy(self, term: TermInfo) -> bool:
         return True
 
+    def log_spread(self, theta: Any, term: TermInfo) -> float:
+        lp = np.asarray(theta["log_probs"])
+        finite = lp[np.isfinite(lp)]
+        return float(finite.max() - finite.min()) if finite.size else 0.0
+
     def log_prob_numpy(
         self, theta: Any, term: TermInfo, values: Sequence[Any], layout: Layout
     ) -> np.ndarray:

@@ -70,6 +70,9 @@ class Uniform(Form):
     def supports_numpy(self, term: TermInfo) -> bool:
         return True
 
+    def log_spread(self, theta: Any, term: TermInfo) -> float:
+        return 0.0  # a constant, or −inf outside [low, high]
+
     def log_prob_numpy(
         self, theta: Any, term: TermInfo, values: Sequence[Any], layout: Layout
     ) -> np.ndarray:

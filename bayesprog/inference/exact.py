@@ -27,7 +27,13 @@ import numpy as np
 import opt_einsum
 
 from bayesprog.errors import QuestionError
-from bayesprog.inference.contract import contraction_path, largest_step, log_contract
+from bayesprog.inference.contract import (
+    contraction_path,
+    exp_budget,
+    largest_step,
+    log_contract,
+    step_modes,
+)
 from bayesprog.inference.plan import Plan
 
 if TYPE_CHECKING:
@@ -67,11 +73,17 @@ class Contraction:
         return {"path": list(self.path), "labels": self.labels, "sizes": self.sizes,
                 "largest": self.largest, "terms": len(self.positions)}
 
-    def run(self, factors: Sequence[Any], xp: Any) -> Any:
+    def modes(self, spreads: Sequence[float], dtype: Any) -> tuple[str, ...]:
+        """The kind of each step ("exp" or "log") given bounds on the spreads of the factors
+        (in ``positions`` order), see :func:`~bayesprog.inference.contract.step_modes`."""
+        return step_modes(self.labels, self.sizes, self.out, self.path,
+                          [spreads[i] for i in self.tensors], exp_budget(dtype))
+
+    def run(self, factors: Sequence[Any], xp: Any, modes: Sequence[str] | None = None) -> Any:
         """log Σ_U Π exp(factors) over the Searched axes; ``factors`` in ``positions``
-        order, ``xp`` the array module."""
+        order, ``xp`` the array module, ``modes`` the kinds of the steps (default: log)."""
         tensors = [factors[i] for i in self.tensors]
-        result = log_contract(tensors, self.labels, self.out, self.path, xp)
+        result = log_contract(tensors, self.labels, self.out, self.path, xp, modes)
         for i in self.scalars:
             result = result + factors[i]
         return result
@@ -161,17 +173,29 @@ class ExactInference:
         return out
 
     def log_joint(self, thetas: Sequence[Any], known: dict, *, full: bool = False,
-                  xp: Any = jnp) -> Any:
+                  xp: Any = jnp, modes: Sequence[str] | None = None) -> Any:
         """log Σ_U Π_terms P(· | ·) over the Searched axes: over every active term when
         ``full`` (= log Σ_U P(S U K)), else over the answer's terms (the same up to a constant
-        factor in S)."""
+        factor in S).  ``modes``: the steps' kinds, from :meth:`spreads` of these very
+        ``thetas`` (default: every step in log space, right for any parameters)."""
         c = self.full if full else self.answer
-        return c.run(self.factors(thetas, known, c.positions, xp), xp)
+        return c.run(self.factors(thetas, known, c.positions, xp), xp, modes)
+
+    def spreads_of(self, term: int, theta: Any) -> float:
+        """A bound on max − min of the finite entries of term ``term``'s log-factor whatever
+        the Known values (``math.inf`` when its form gives none), cell widths included."""
+        info, form, _, _, widths = self.pieces[self.plan.terms.index(term)]
+        spread = form.log_spread(theta, info)
+        for w in widths:
+            spread += float(np.max(w) - np.min(w))
+        return spread
 
 
 def _float_dtype() -> np.dtype:
     """The float type JAX computes in (float64 with x64, float32 otherwise)."""
-    return np.dtype(jnp.result_type(float))
+    import jax
+
+    return np.dtype(np.float64 if jax.config.jax_enable_x64 else np.float32)
 
 
 def _pieces(program: Program, plan: Plan) -> list:

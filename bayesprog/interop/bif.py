@@ -179,6 +179,13 @@ def _split_states(raw: str) -> list[str]:
     return raw.split()
 
 
+def _skip_blanks(text: str, pos: int) -> int:
+    """The position of the first non-blank character at or after ``pos``."""
+    while pos < len(text) and text[pos].isspace():
+        pos += 1
+    return pos
+
+
 def _describe_found(text: str, pos: int) -> str:
     snippet = text[pos:pos + 30].strip().split("\n")[0]
     return repr(snippet) if snippet else "the end of the file"
@@ -276,7 +283,8 @@ def _parse_variable(src: _Source, start: int, pos: int, variables: dict) -> int:
         t = _TYPE.match(text, pos)
         if t is not None:
             if states is not None:
-                raise src.error(t.start(), f"variable {name} has two type declarations")
+                raise src.error(_skip_blanks(text, t.start()),
+                                f"variable {name} has two type declarations")
             states = _parse_states(src, t, name)
             pos = t.end()
             continue
@@ -294,24 +302,25 @@ def _parse_variable(src: _Source, start: int, pos: int, variables: dict) -> int:
 
 
 def _parse_states(src: _Source, t: re.Match, name: str) -> tuple[str, ...]:
+    at = _skip_blanks(src.text, t.start())
     count_text = t.group(1)
     if not count_text.isdigit():
-        raise src.error(t.start(), f"variable {name}: the number of states [{count_text}] is "
+        raise src.error(at, f"variable {name}: the number of states [{count_text}] is "
                                    "not a non-negative integer")
     count = int(count_text)
     if count > MAX_STATES:
-        raise src.error(t.start(), f"variable {name} declares {count:,} states, more than the "
+        raise src.error(at, f"variable {name} declares {count:,} states, more than the "
                                    f"{MAX_STATES:,} a variable may have (MAX_STATES)")
     states = _split_states(t.group(2))
     if any(not s for s in states) or not states:
-        raise src.error(t.start(), f"variable {name}: an empty state name in "
+        raise src.error(at, f"variable {name}: an empty state name in "
                                    f"{{{t.group(2).strip()}}}")
     if len(states) != count:
-        raise src.error(t.start(), f"variable {name} declares [{count}] states but lists "
+        raise src.error(at, f"variable {name} declares [{count}] states but lists "
                                    f"{len(states)}: {', '.join(states[:10])}")
     if len(set(states)) != len(states):
         dup = next(s for s in states if states.count(s) > 1)
-        raise src.error(t.start(), f"variable {name}: state {dup} is listed twice")
+        raise src.error(at, f"variable {name}: state {dup} is listed twice")
     return tuple(states)
 
 
@@ -387,11 +396,14 @@ def _numbers(src: _Source, tokens: list[str], where: Sequence[tuple[int, str]],
             return values
     for i, t in enumerate(tokens):
         pos, what = where[i // per]
-        if not _NUMBER.fullmatch(t):
-            raise src.error(pos, f"{what}: {t!r} is not a number")
-        v = float(t)
-        if not math.isfinite(v):
+        try:
+            v = float(t)
+        except ValueError:
+            v = None
+        if v is not None and not math.isfinite(v):
             raise src.error(pos, f"{what}: the probability {t} is not finite")
+        if v is None or not _NUMBER.fullmatch(t):
+            raise src.error(pos, f"{what}: {t!r} is not a number")
         if v < 0:
             raise src.error(pos, f"{what}: the probability {t} is negative")
     raise AssertionError("unreachable")  # pragma: no cover
@@ -439,6 +451,7 @@ def _parse_table(src: _Source, start: int, child: str, ps: list[str], variables:
                                                                                  strict=True))
                                     + ")")
             table = values.reshape(n_child, n_cols)
+            table_at = at
         elif stripped.startswith("default") and (len(stripped) == 7
                                                  or not stripped[7].isalnum()):
             if default is not None or table is not None:
@@ -502,7 +515,7 @@ def _parse_table(src: _Source, start: int, child: str, ps: list[str], variables:
             table[:, ~given_cols] = default[0][:, None]
         positions = {c: p for c, p in zip(columns, row_pos, strict=True)}
     else:
-        positions = {}
+        positions = dict.fromkeys(range(n_cols), table_at)
     sums = table.sum(axis=0)
     bad = np.flatnonzero(np.abs(sums - 1.0) > SUM_TOLERANCE)
     if bad.size:

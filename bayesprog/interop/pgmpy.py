@@ -1,6 +1,7 @@
 """Conversion between fully discrete programs and pgmpy Bayesian networks.
 
-pgmpy is imported lazily (it takes seconds), so ``import bayesprog`` stays fast.  A
+pgmpy is imported lazily (it takes seconds), so ``import bayesprog`` stays fast; BIF files
+are read by :mod:`bayesprog.interop.bif`, without pgmpy.  A
 Discrete variable keeps pgmpy's state names as its values, in pgmpy's order; a CPD's
 axes are (variable, evidence...) in the CPD's own order, which becomes the term's
 (left, given...) order, and a CPD that lists a parent's states in another order than the
@@ -69,11 +70,11 @@ def _digraph(model: Any) -> nx.DiGraph:
 
 
 def read_bif(path: str | Path, name: str | None = None) -> Program:
-    """The program of a BIF file, read with pgmpy's BIFReader."""
-    from pgmpy.readwrite import BIFReader
+    """The program of a BIF file: :func:`bayesprog.interop.bif.read_bif` (kept here for
+    the callers that import it from this module)."""
+    from bayesprog.interop.bif import read_bif as read
 
-    model = BIFReader(str(path)).get_model()
-    return from_pgmpy(model, name=name or Path(path).stem)
+    return read(path, name=name)
 
 
 def to_pgmpy(program: Program):

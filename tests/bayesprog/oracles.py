@@ -3,6 +3,7 @@ programs in plain numpy/scipy (no bayesprog inference)."""
 
 from __future__ import annotations
 
+import functools
 import itertools
 from collections.abc import Callable, Mapping, Sequence
 
@@ -28,3 +29,36 @@ def enumerate_posterior(
     kept = [n for n in names if n in searched]
     log_p = np.transpose(log_p, [kept.index(n) for n in searched])
     return np.exp(log_p - logsumexp(log_p))
+
+
+@functools.cache
+def _reader_class():
+    """pgmpy's BIFReader with its two pyparsing grammars built once per session instead of
+    once per file (building them costs 0.5 s; parsing with them is pgmpy's own code)."""
+    from pgmpy.readwrite import BIFReader
+
+    grammars: dict[str, object] = {}
+
+    class OnceBuiltGrammarBIFReader(BIFReader):
+        def get_variable_grammar(self):
+            if "variable" not in grammars:
+                grammars["variable"] = BIFReader.get_variable_grammar(self)
+            return grammars["variable"]
+
+        def get_probability_grammar(self):
+            if "probability" not in grammars:
+                grammars["probability"] = BIFReader.get_probability_grammar(self)
+            return grammars["probability"]
+
+    return OnceBuiltGrammarBIFReader
+
+
+@functools.cache
+def pgmpy_bif_reader(path: str):
+    """pgmpy's BIFReader of a BIF file (plain or .gz), parsed once per session and shared by
+    the oracle tests of several modules."""
+    import gzip
+
+    opener = gzip.open if path.endswith(".gz") else open
+    with opener(path, "rt") as f:
+        return _reader_class()(string=f.read())

@@ -14,9 +14,9 @@ import functools
 import numpy as np
 import pytest
 from pgmpy.inference import VariableElimination
-from pgmpy.readwrite import BIFReader
 
 import bayesprog as bp
+from tests.bayesprog.oracles import pgmpy_bif_reader
 from tests.conftest import shared_path
 
 NETWORKS = ["asia", "cancer", "earthquake", "survey", "sachs", "child", "alarm", "insurance"]
@@ -29,7 +29,7 @@ TOLERANCE = 1e-9
 
 @functools.cache
 def _read(path: str):
-    return BIFReader(path).get_model()
+    return pgmpy_bif_reader(path).get_model()
 
 
 def _model(name: str):
