@@ -10,7 +10,7 @@ that learns returns a new program.
 from __future__ import annotations
 
 import html
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -220,14 +220,15 @@ class Program:
 
     # -- identification ---------------------------------------------------------------------
 
-    def identify(self, data: Mapping[str, Any]) -> Program:
-        """A new program whose free parameters are learned from ``data`` (name → column; a
-        column of sets, one per row, for a SetOf term)."""
+    def identify(self, data: Any) -> Program:
+        """A new program whose free parameters are learned from ``data``: a mapping name →
+        column (a column of sets, one per row, for a SetOf term) or a pandas DataFrame whose
+        columns are named after variables (a column that names no variable is an error)."""
         from bayesprog.identification import learn
 
         return self._with_params(learn(self, data, incremental=False))
 
-    def update(self, new_data: Mapping[str, Any]) -> Program:
+    def update(self, new_data: Any) -> Program:
         """A new program whose parameters are learned from the previous data plus
         ``new_data`` (exact incremental learning from the kept sufficient statistics)."""
         from bayesprog.identification import learn

@@ -1,7 +1,8 @@
 """Identification: learning the free parameters of a description from a data set δ.
 
 A data set is a mapping from variable names to columns of equal length (one entry per
-observation; for a SetOf term, one set of elements per row).  Every learnable term turns
+observation; for a SetOf term, one set of elements per row), or a pandas DataFrame whose
+columns are named after the variables.  Every learnable term turns
 its columns into sufficient statistics (counts for tables, count/mean/squared deviations
 for Gaussians, the angles for mixtures), vectorised over the values of its Discrete
 right-hand variables; incremental learning merges the kept statistics with those of the
@@ -13,25 +14,75 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from bayesprog.errors import DataError, DomainError
-from bayesprog.variables import Observation
+from bayesprog.variables import Discrete, Observation
 
 if TYPE_CHECKING:
     from bayesprog.description import Program
 
-__all__ = ["encode_data", "learn"]
+__all__ = ["data_columns", "encode_data", "learn"]
 
 
-def encode_data(program: Program, data: Mapping[str, Any]) -> dict[str, Any]:
+def data_columns(data: Any) -> Mapping[str, Any]:
+    """A data set as a mapping name → column: a mapping as it is, a pandas DataFrame as its
+    columns (numpy arrays; a categorical column as its categories' labels)."""
+    if isinstance(data, Mapping):
+        return data
+    if type(data).__name__ == "DataFrame" and hasattr(data, "columns"):
+        return {str(c): _frame_column(data[c]) for c in data.columns}
+    raise DataError(
+        f"identification data must be a mapping name → column or a pandas DataFrame, got "
+        f"{type(data).__name__}"
+    )
+
+
+def _frame_column(series: Any) -> Any:
+    if getattr(series.dtype, "name", "") == "category":
+        return _Categorical(series)
+    return series.to_numpy()
+
+
+class _Categorical:
+    """A pandas categorical column: its labels, and its codes for a Discrete variable whose
+    values are the categories in the same order (encoded without a lookup per row)."""
+
+    def __init__(self, series: Any) -> None:
+        self.series = series
+
+    def __len__(self) -> int:
+        return len(self.series)
+
+    def __iter__(self):
+        return iter(self.series.to_numpy())
+
+    def codes_for(self, variable: Discrete) -> np.ndarray | None:
+        """The value indices of the rows, or None when a row is missing or holds a label
+        that is not a value of ``variable`` (the per-row path then names it)."""
+        lookup = {v: i for i, v in enumerate(variable.values)}
+        index = np.array([lookup.get(c, -1) for c in self.series.cat.categories.tolist()],
+                         dtype=np.int32)
+        codes = np.asarray(self.series.cat.codes)
+        if codes.size and codes.min() < 0:
+            return None
+        out = index[codes] if index.size else np.zeros(len(codes), np.int32)
+        return None if out.size and out.min() < 0 else out
+
+
+def encode_data(program: Program, data: Any) -> dict[str, Any]:
     """The data columns encoded (Discrete values → indices, sets → arrays), checked: every
-    name a variable of the program, all columns of one length, no NaN or inf."""
-    if not isinstance(data, Mapping):
-        raise DataError(f"identification data must be a mapping name → column, got {type(data)}")
+    name a variable of the program, all columns of one length, no NaN or inf.  ``data`` is a
+    mapping name → column or a pandas DataFrame (columns by name)."""
+    data = data_columns(data)
     lengths: dict[str, int] = {}
     encoded: dict[str, Any] = {}
     for name, column in data.items():
         if name not in program._by_name:
-            raise DataError(f"data column {name!r} is not a variable of the program")
+            shown = ", ".join(list(program._by_name)[:20])
+            raise DataError(
+                f"data column {name!r} is not a variable of the program (variables: {shown})"
+            )
         variable = program._by_name[name]
         if isinstance(variable, Observation):
             continue
@@ -41,6 +92,13 @@ def encode_data(program: Program, data: Mapping[str, Any]) -> dict[str, Any]:
             raise DataError(f"data column {name!r} is not a sequence") from None
         term = program.defining_term(name)
         info = program.term_info(term)
+        if isinstance(column, _Categorical):
+            codes = column.codes_for(variable) if isinstance(variable, Discrete) else None
+            if codes is not None and not (
+                    len(info.left) == 1 and program.terms[term].form.known_only):
+                encoded[name] = codes
+                continue
+            column = column.series.to_numpy()
         try:
             if len(info.left) == 1:
                 encoded[name] = program.terms[term].form.encode_data(info, column)
@@ -54,7 +112,7 @@ def encode_data(program: Program, data: Mapping[str, Any]) -> dict[str, Any]:
     return encoded
 
 
-def learn(program: Program, data: Mapping[str, Any], *, incremental: bool) -> tuple[dict, ...]:
+def learn(program: Program, data: Any, *, incremental: bool) -> tuple[dict, ...]:
     """New per-term parameters: every term whose form was not given is learned from
     ``data`` (merged with the kept statistics when ``incremental``)."""
     columns = encode_data(program, data)

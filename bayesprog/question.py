@@ -34,6 +34,7 @@ from bayesprog.inference.contract import logsumexp
 from bayesprog.inference.exact import NAN, ZERO, ExactInference, diagnose
 from bayesprog.inference.plan import make_plan
 from bayesprog.inference.sampling import likelihood_weighting
+from bayesprog.variables import Discrete
 
 if TYPE_CHECKING:
     from bayesprog.description import Program
@@ -285,7 +286,17 @@ class Question:
         for v in self.known:
             info, form = self._encoder(v.name)
             value = known[v.name]
-            out[v.name] = form.encode_known(info, value) if form else v.encode(value)
+            try:
+                out[v.name] = form.encode_known(info, value) if form else v.encode(value)
+            except DomainError as exc:
+                many = isinstance(value, list | np.ndarray) and np.ndim(value) > 0
+                if (many and isinstance(v, Discrete) and not (form and form.known_only)
+                        and "batch" not in str(exc)):
+                    raise DomainError(
+                        f"{v.name}: expected one value, got a {type(value).__name__} of "
+                        f"{len(value)}; use `.batch(...)` for many rows"
+                    ) from None
+                raise
         return out
 
     def encode_known_many(self, columns: Mapping[str, Any]) -> tuple[dict, int]:

@@ -249,6 +249,13 @@ class Observation(Variable):
 
     def encode(self, value: Any) -> Any:
         if self.encoder is None:
+            if isinstance(value, str | bytes) or (
+                isinstance(value, np.ndarray) and value.dtype.kind in "USO"
+            ):
+                raise DomainError(
+                    f"Observation {self.name}: {value!r} is not numeric; give encode= to turn "
+                    "it into arrays"
+                )
             try:
                 arr = np.asarray(value, dtype=float)
             except (TypeError, ValueError):
@@ -303,23 +310,55 @@ def _check_grid(name: str, grid: Any) -> tuple[float, ...]:
     return tuple(float(v) for v in g)
 
 
+def _not_numeric(value: Any) -> str | None:
+    """Why ``value`` is not a number (or array of numbers), or None if it is one: bools and
+    strings are refused even where numpy would convert them ("1.5" → 1.5, True → 1.0)."""
+    if isinstance(value, bool | np.bool_):
+        return f"{value!r} is not a number (a bool)"
+    if isinstance(value, str | bytes):
+        return f"{value!r} is not a number (a string; convert it with float() if you mean it)"
+    if isinstance(value, np.ndarray) and value.dtype.kind not in "iuf":
+        return f"an array of {value.dtype} is not numeric"
+    return None
+
+
 def _finite_scalar(name: str, value: Any) -> float:
+    why = _not_numeric(value)
+    if why is not None:
+        raise DomainError(f"{name}: {why}")
+    if isinstance(value, list | tuple) or np.ndim(value) > 0:
+        raise DomainError(
+            f"{name}: expected a scalar, got shape {np.shape(value)} (a "
+            f"{type(value).__name__}); use `.batch(...)` for many rows"
+        )
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
         raise DomainError(f"{name}: {value!r} is not a number") from None
     if arr.shape != ():
         raise DomainError(f"{name}: expected a scalar, got shape {arr.shape}")
+    if np.asarray(value).dtype.kind not in "iuf":
+        raise DomainError(f"{name}: {value!r} is not a number")
     if not np.isfinite(arr):
         raise DomainError(f"{name}: value {float(arr)} is not finite")
     return float(arr)
 
 
 def _finite_column(name: str, values: Any) -> np.ndarray:
+    raw = values if isinstance(values, np.ndarray) else None
+    if raw is None and isinstance(values, list | tuple):
+        for i, v in enumerate(values):
+            why = _not_numeric(v)
+            if why is not None:
+                raise DomainError(f"{name}: row {i}: {why}")
     try:
-        arr = np.asarray(values, dtype=float)
+        arr = np.asarray(values)
+        if arr.dtype.kind not in "iuf":
+            raise TypeError
+        arr = arr.astype(float)
     except (TypeError, ValueError):
-        raise DomainError(f"{name}: the column is not numeric") from None
+        kind = "" if raw is None else f" ({raw.dtype})"
+        raise DomainError(f"{name}: the column is not numeric{kind}") from None
     if arr.ndim != 1:
         raise DomainError(f"{name}: expected a 1-D column of scalars, got shape {arr.shape}")
     bad = np.flatnonzero(~np.isfinite(arr))

@@ -129,6 +129,14 @@ class AngleMixture(Form):
                 f"term {term.label}: no angles of {term.left[0].name} when {where}; its mixture "
                 "cannot be learned (give it, or add data)"
             )
+        few = np.flatnonzero(counts < self.k)
+        if few.size:
+            where = config_label(term, positions, int(few[0]))
+            raise DataError(
+                f"term {term.label}: {int(counts[few[0]])} angles of {term.left[0].name} when "
+                f"{where}, fewer than the k={self.k} components of its mixture (give at least "
+                f"{self.k}, or a smaller k)"
+            )
         n_max = int(counts.max())
         x = np.zeros((len(stats), n_max))
         mask = np.arange(n_max)[None, :] < counts[:, None]

@@ -298,6 +298,52 @@ def test_angle_mixture_conditioning_value_without_data_is_refused() -> None:
         program.identify({"A": ["a0", "a1"], "F": [[0.1, 0.5, 1.0], []]})
 
 
+def test_angle_mixture_with_fewer_angles_than_components_names_the_term_and_case() -> None:
+    ang = bp.Angle("F")
+    program = bp.Program([A, ang], [bp.P(A, form=bp.Uniform()),
+                                    bp.P(ang, given=A, form=bp.AngleMixture(5))])
+    angles = [*np.linspace(-3.0, 3.0, 10), 0.1, 0.2, 0.3]
+    with pytest.raises(bp.DataError, match=r"P\(F \| A\): 3 angles of F when A='a1', fewer "
+                                           r"than the k=5 components"):
+        program.identify({"A": ["a0"] * 10 + ["a1"] * 3, "F": angles})
+
+
+# -- Known values that are not numbers ------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("value", "why"),
+    [(True, "a bool"), (np.bool_(False), "a bool"), ("1.5", "a string"),
+     (np.str_("1.5"), "a string"), (None, "is not a number")],
+)
+def test_known_real_must_be_a_number(value, why) -> None:
+    with pytest.raises(bp.DomainError, match=rf"Y: .* is not a number.*{why}|Y: .*{why}"):
+        _gaussian_program().ask(A, Y)({"Y": value})
+
+
+def test_an_uncertainty_given_as_a_string_is_refused_by_name() -> None:
+    u = bp.Real("Uncertainty")
+    program = bp.Program([A, u], [bp.P(A, form=bp.Uniform()),
+                                  bp.P(u, given=A, form=bp.Gaussian(mean=[0.5, 0.9], std=0.1))])
+    with pytest.raises(bp.DomainError, match=r"Uncertainty: '0\.5' is not a number"):
+        program.ask(A, u)({"Uncertainty": "0.5"})
+    with pytest.raises(bp.DomainError, match=r"Uncertainty: row 1: '0\.5' is not a number"):
+        program.ask(A, u).batch({"Uncertainty": [0.5, "0.5"]})
+    with pytest.raises(bp.DomainError, match=r"Uncertainty: the column is not numeric \(bool\)"):
+        program.ask(A, u).batch({"Uncertainty": np.array([True, False])})
+
+
+def test_many_values_where_one_is_expected_point_to_batch() -> None:
+    with pytest.raises(bp.DomainError, match=r"Y: .*; use `\.batch\(\.\.\.\)` for many "
+                                             r"rows"):
+        _gaussian_program().ask(A, Y)({"Y": np.array([0.1, 0.2])})
+    q = _ab_program(probs=np.full((3, 2), 1 / 3)).ask("A", "B")
+    with pytest.raises(bp.DomainError, match=r"B: expected one value, got a list of 2; use "
+                                             r"`\.batch\(\.\.\.\)` for many rows"):
+        q({"B": ["b0", "b1"]})
+    assert q.batch({"B": ["b0", "b1"]}).probs.shape == (2, 2)
+
+
 # -- evidence of probability zero ---------------------------------------------------------
 
 
