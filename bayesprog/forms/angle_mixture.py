@@ -11,7 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bayesprog.angles import angle_diff, fit_mixture, mixture_logpdf
+from bayesprog.angles import angle_diff, mixture_logpdf
 from bayesprog.errors import DataError, FormError
 from bayesprog.forms.base import (
     Form,
@@ -53,8 +53,9 @@ class AngleMixture(Form):
     (eq. 4.3, 4.5, 4.7), one mixture per configuration of the Discrete right-hand variables.
 
     Given: ``weights``, ``means`` (radians), ``sigmas`` (radians) of shape (value counts of
-    the right-hand variables..., k).  Learned: EM in angle space (eq. 4.12–4.14), all
-    configurations in one vectorised call of :func:`bayesprog.angles.fit_mixture`.  EM has
+    the right-hand variables..., k).  Learned: EM in angle space (eq. 4.12–4.14), the
+    algorithm of :func:`bayesprog.angles.fit_mixture` run by a fused kernel over each
+    configuration's angles (:mod:`bayesprog.forms._angle_em`).  EM has
     no finite sufficient statistic, so the statistics are the angles themselves and
     :meth:`merge` refits on the union: ``update`` equals ``identify`` on all the data.
     """
@@ -137,12 +138,10 @@ class AngleMixture(Form):
                 f"{where}, fewer than the k={self.k} components of its mixture (give at least "
                 f"{self.k}, or a smaller k)"
             )
-        n_max = int(counts.max())
-        x = np.zeros((len(stats), n_max))
-        mask = np.arange(n_max)[None, :] < counts[:, None]
-        x[mask] = np.concatenate(stats)
-        fit = fit_mixture(
-            x, self.k, mask=mask, max_iter=self.max_iter, tol=self.tol,
+        from bayesprog.forms._angle_em import fit_groups
+
+        fit = fit_groups(
+            list(stats), self.k, max_iter=self.max_iter, tol=self.tol,
             min_sigma=self.min_sigma, n_init=self.n_init, seed=self.seed,
         )
         shape = (*(v.size for v in term.right), self.k)

@@ -204,10 +204,36 @@ def test_angle_mixture_is_fitted_by_the_angle_space_em_and_never_decreases() -> 
     program = bp.Program([feature], [bp.P(feature, form=bp.AngleMixture(3))])
     theta = program.identify({"F": x}).params[0]["theta"]
     fit = fit_mixture(x[None], 3)
-    np.testing.assert_allclose(np.asarray(theta["means"]), fit.means[0], rtol=1e-12)
+    # identify runs the same EM in a fused kernel: the same iterates to rounding, so the
+    # same fit up to where rounding moves the stopping test (tol = 1e-8) by an iteration.
+    np.testing.assert_allclose(np.asarray(theta["means"]), fit.means[0], rtol=1e-8)
     history = fit.history[0][np.isfinite(fit.history[0])]
     assert history.size > 2
     assert np.all(np.diff(history) >= -1e-9 * np.abs(history[1:]))
+
+
+def test_the_fused_em_kernel_equals_fit_mixture_on_ragged_groups_with_restarts() -> None:
+    from bayesprog.forms._angle_em import fit_groups
+
+    rng = np.random.default_rng(7)
+    w, m, s = TRUE["a"]
+    x = _sample_mixture(rng, w, m, s, 900)
+    groups = [x[:40], x[40:700], x[700:]]
+    padded = np.zeros((3, 660))
+    mask = np.zeros((3, 660), dtype=bool)
+    for i, g in enumerate(groups):
+        padded[i, : len(g)], mask[i, : len(g)] = g, True
+    ref = fit_mixture(padded, 3, mask=mask, n_init=3, seed=2)
+    got = fit_groups(groups, 3, max_iter=200, tol=1e-8, min_sigma=math.radians(0.5), n_init=3,
+                     seed=2)
+    np.testing.assert_allclose(got.log_likelihood, ref.log_likelihood, rtol=1e-10)
+    # Restarts that reach one optimum with its components in another order tie to rounding:
+    # compare the mixtures, components sorted by mean.
+    for i in range(3):
+        a, b = np.argsort(got.means[i]), np.argsort(ref.means[i])
+        for key in ("weights", "means", "sigmas"):
+            np.testing.assert_allclose(getattr(got, key)[i][a], getattr(ref, key)[i][b],
+                                       rtol=1e-7, atol=1e-9)
 
 
 @pytest.mark.parametrize("sigma", [0.03, 0.5, 3.0, 20.0])
