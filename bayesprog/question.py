@@ -93,6 +93,7 @@ class Question:
         self.thetas = program.thetas(self.plan.terms)
         self.traces = 0
         self._numpy_thetas = None
+        self._device = None
         self._answer = None
         self._batch = None
         self._log_joint_jit = None
@@ -160,13 +161,13 @@ class Question:
     def _step_modes(self, contraction) -> tuple[str, ...]:
         """The kinds of the contraction's steps for this question's parameters."""
         cache = self.program._cache
-        spreads = []
-        for t, theta in zip(self.plan.terms, self.thetas, strict=True):
+        chosen = []
+        for i in contraction.positions:
+            t = self.plan.terms[i]
             key = ("log_spread", t)
             if key not in cache:
-                cache[key] = self._inference.spreads_of(t, theta)
-            spreads.append(cache[key])
-        chosen = [spreads[i] for i in contraction.positions]
+                cache[key] = self._inference.spreads_of(t, self._thetas_numpy()[i])
+            chosen.append(cache[key])
         return contraction.modes(chosen, _float_dtype())
 
     def _modes_full(self) -> tuple[str, ...]:
@@ -189,13 +190,20 @@ class Question:
         if known is not None or not self.known:
             encoded = self.encode_known({} if known is None else known)
             if self.method == "exact":
-                jax.block_until_ready(self._jitted_single()(self.thetas, encoded))
+                jax.block_until_ready(self._jitted_single()(self._thetas_device(), encoded))
         return self
 
     def _thetas_numpy(self) -> tuple:
         if self._numpy_thetas is None:
             self._numpy_thetas = _to_numpy(self.thetas)
         return self._numpy_thetas
+
+    def _thetas_device(self) -> tuple:
+        """The parameters as device arrays, moved once (jitted calls take them as
+        arguments: numpy leaves would be copied at every call)."""
+        if self._device is None:
+            self._device = jax.device_put(self.thetas)
+        return self._device
 
     def _compile_estimate(self) -> float:
         factors = max(1, len(self._inference.answer.positions))
@@ -340,7 +348,8 @@ class Question:
             self._eager_calls += 1
             sampled = []
         else:
-            args = (self.thetas, encoded) if k is None else (self.thetas, encoded, k)
+            thetas = self._thetas_device()
+            args = (thetas, encoded) if k is None else (thetas, encoded, k)
             probs, total, *sampled = self._timed_first_call(self._jitted_single(), *args)
         if not np.isfinite(total):
             diag = self._diagnose(encoded, sampled[1] if sampled else None, None)
@@ -365,9 +374,10 @@ class Question:
         else:
             fn = self._jitted_batch()
             if k is None:
-                out = self._timed_first_call(fn, self.thetas, encoded)
+                out = self._timed_first_call(fn, self._thetas_device(), encoded)
             else:
-                out = self._timed_first_call(fn, self.thetas, encoded, jax.random.split(k, rows))
+                out = self._timed_first_call(fn, self._thetas_device(), encoded,
+                                             jax.random.split(k, rows))
             probs, total, *sampled = out
         total = np.asarray(total)
         if not np.all(np.isfinite(total)):
@@ -382,7 +392,7 @@ class Question:
         probs, totals = [], []
         for i in range(rows):
             if i and not self._prefer_eager(rows - i):
-                out = self._timed_first_call(self._jitted_batch(), self.thetas,
+                out = self._timed_first_call(self._jitted_batch(), self._thetas_device(),
                                              _rows(encoded, slice(i, rows)))
                 return (np.concatenate([np.stack(probs), np.asarray(out[0])]),
                         np.concatenate([np.asarray(totals), np.asarray(out[1])]))
@@ -416,7 +426,7 @@ class Question:
                                                                    modes=modes))
             else:
                 self._log_joint_jit = jax.jit(self.log_joint_impl)
-        return self._log_joint_jit(self.thetas, encoded, k)
+        return self._log_joint_jit(self._thetas_device(), encoded, k)
 
     def _out(self, probs: Any) -> np.ndarray:
         return np.asarray(probs)

@@ -156,6 +156,7 @@ def take(
 
     Known evidence enters by slicing, never by one-hot products.
     """
+    table = jnp.asarray(table)
     index = tuple(slice(None) if layout.free[p] else values[p] for p in positions)
     sub = table[index] if index else table
     trailing = tuple(table.shape[len(positions):])

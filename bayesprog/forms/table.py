@@ -29,11 +29,19 @@ __all__ = ["Table"]
 SUM_TOLERANCE = 1e-6
 
 
+def _frozen(a: np.ndarray) -> np.ndarray:
+    """Parameters are never mutated: a read-only numpy array (JAX takes it as it is)."""
+    a.setflags(write=False)
+    return a
+
+
 @dataclass(frozen=True, eq=False)
 class Table(Form):
     """P(L | R) as a table with axes (left variables..., right variables...), in term order.
 
-    Given: ``probs`` sums to one over the left axes for every right-hand configuration.
+    Parameters are ``{"log_probs": array}`` (numpy, read-only; the compiled question moves
+    them to the device once).  Given: ``probs`` sums to one over the left axes for every
+    right-hand configuration.
     Learned (``probs=None``): the posterior mean under a symmetric Dirichlet(α) prior,
     P(l | r) = (n(l, r) + α) / (n(r) + α |L|) (Laplace for α = 1, Lidstone otherwise); a
     right-hand configuration without data falls back to the uniform distribution when
@@ -80,7 +88,7 @@ class Table(Form):
         if self.probs is None:
             return None
         with np.errstate(divide="ignore"):
-            return {"log_probs": jnp.asarray(np.log(self._checked_probs(term)))}
+            return {"log_probs": _frozen(np.log(self._checked_probs(term)))}
 
     def statistics(self, term: TermInfo, columns: dict[str, Any]) -> np.ndarray:
         positions = range(len(term.variables))
@@ -105,7 +113,7 @@ class Table(Form):
             )
         probs = (counts + self.alpha) / (totals + self.alpha * left_size)
         with np.errstate(divide="ignore"):
-            return {"log_probs": jnp.asarray(np.log(probs.reshape(stats.shape)))}
+            return {"log_probs": _frozen(np.log(probs.reshape(stats.shape)))}
 
     def log_prob(
         self, theta: Any, term: TermInfo, values: Sequence[Any], layout: Layout

@@ -14,8 +14,10 @@ of two kinds:
   (no entry underflows) when the factors' spreads — max minus min over their finite
   entries — add up to less than what the float type can hold (:func:`exp_budget`).
 
-Which kind each step is comes from bounds on the factors' spreads known before any
-evidence is seen (:func:`step_modes`; a table's spread bounds that of any of its slices,
+When the spreads of all the factors together fit, the whole contraction is done in
+probability space (``"prob"``): each factor is shifted and exponentiated once, and one log
+is taken at the end.  Which kind each step is comes from bounds on the factors' spreads known
+before any evidence is seen (:func:`step_modes`; a table's spread bounds that of any of its slices,
 and a step's result spreads at most by the sum of its operands' spreads plus the log of the
 number of summed entries); without bounds every step is ``"log"``.
 
@@ -30,7 +32,7 @@ from __future__ import annotations
 import heapq
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
@@ -43,6 +45,8 @@ __all__ = [
     "largest_step",
     "log_contract",
     "logsumexp",
+    "plan_prob",
+    "prob_contract",
     "step_modes",
 ]
 
@@ -188,9 +192,16 @@ def step_modes(
     path: Sequence[tuple[int, ...]],
     spreads: Sequence[float],
     budget: float,
-) -> tuple[str, ...]:
+) -> tuple[str, ...] | str:
     """The kind of each step of ``path`` ("exp" or "log", see the module docstring) given
-    upper bounds ``spreads`` on the spread of each factor (``math.inf`` where unknown)."""
+    upper bounds ``spreads`` on the spread of each factor (``math.inf`` where unknown); or
+    "prob" when the whole contraction can be done in probability space
+    (:func:`prob_contract`): the spreads add up to less than ``budget``, and so do the logs of
+    the sizes of the summed labels (the most the shifted products can grow)."""
+    summed_all = set().union(*(set(lab) for lab in labels)) - set(out)
+    growth = sum(math.log(sizes[c]) for c in summed_all)
+    if sum(float(s) for s in spreads) <= budget and growth <= budget:
+        return "prob"
     ops = [(set(lab), float(s)) for lab, s in zip(labels, spreads, strict=True)]
     modes = []
     for step in path:
@@ -214,12 +225,26 @@ def largest_step(
     of the axes of the factors it combines), for memory checks before compiling."""
     ops = [set(lab) for lab in labels]
     largest = max((_size(op, sizes) for op in ops), default=1)
+    count: dict[str, int] = {}
+    for op in ops:
+        for c in op:
+            count[c] = count.get(c, 0) + 1
+    outs = set(out)
     for step in path:
-        union = set().union(*(ops[i] for i in step))
-        rest = [op for i, op in enumerate(ops) if i not in step]
-        needed = set(out).union(*rest)
+        chosen = [ops[i] for i in step]
+        union = set().union(*chosen)
         largest = max(largest, _size(union, sizes))
-        ops = [*rest, union & needed]
+        inside: dict[str, int] = {}
+        for op in chosen:
+            for c in op:
+                inside[c] = inside.get(c, 0) + 1
+        result = {c for c in union if c in outs or count[c] > inside[c]}
+        for c, k in inside.items():
+            count[c] -= k
+        for c in result:
+            count[c] += 1
+        ops = [op for i, op in enumerate(ops) if i not in step]
+        ops.append(result)
     if len(ops) > 1:
         largest = max(largest, _size(set().union(*ops), sizes))
     return largest
@@ -263,30 +288,25 @@ def _combine(
     return logsumexp(total, summed, xp), kept
 
 
-def _combine_exp(
+def _product(
     operands: Sequence[tuple[Any, str]], keep: set[str], xp: Any
 ) -> tuple[Any, str]:
-    """An ``"exp"`` step: log Σ exp(f − max f)·exp(g − max g) + max f + max g, the sum
-    done as a batched matrix product (see the module docstring).  One or two operands."""
+    """Σ over the labels not kept of the product of one or two non-negative arrays, as a
+    batched matrix product (labels summed out of one operand alone are summed first)."""
     union = _union(operands)
     kept = "".join(c for c in union if c in keep)
-    scaled, offset = [], None
-    for x, lab in operands:
-        m = xp.max(x)
-        m = xp.where(xp.isfinite(m), m, 0.0)
-        g = xp.exp(x - m)
-        others = set().union(*(set(lb) for _, lb in operands if lb is not lab))
-        own = tuple(i for i, c in enumerate(lab) if c not in keep and c not in others)
-        if own:  # labels summed out of this operand alone
+    reduced = []
+    for i, (g, lab) in enumerate(operands):
+        others = set().union(*(set(lb) for j, (_, lb) in enumerate(operands) if j != i))
+        own = tuple(n for n, c in enumerate(lab) if c not in keep and c not in others)
+        if own:
             g = xp.sum(g, axis=own)
             lab = "".join(c for c in lab if c in keep or c in others)
-        scaled.append((g, lab))
-        offset = m if offset is None else offset + m
-    if len(scaled) == 1:
-        (g, lab), = scaled
-        product = g if lab == kept else xp.transpose(g, [lab.index(c) for c in kept])
-        return xp.log(product) + offset, kept
-    (g, la), (h, lb) = scaled
+        reduced.append((g, lab))
+    if len(reduced) == 1:
+        (g, lab), = reduced
+        return (g if lab == kept else xp.transpose(g, [lab.index(c) for c in kept])), kept
+    (g, la), (h, lb) = reduced
     batch = [c for c in la if c in lb and c in keep]
     summed = [c for c in la if c in lb and c not in keep]
     left = [c for c in la if c not in lb]
@@ -302,6 +322,27 @@ def _combine_exp(
     done = "".join(batch + left + right)
     if done != kept:
         product = xp.transpose(product, [done.index(c) for c in kept])
+    return product, kept
+
+
+def _shifted(x: Any, xp: Any) -> tuple[Any, Any]:
+    """exp(x − max x) and max x (0 where x is −inf everywhere)."""
+    m = xp.max(x)
+    m = xp.where(xp.isfinite(m), m, 0.0)
+    return xp.exp(x - m), m
+
+
+def _combine_exp(
+    operands: Sequence[tuple[Any, str]], keep: set[str], xp: Any
+) -> tuple[Any, str]:
+    """An ``"exp"`` step: log Σ exp(f − max f)·exp(g − max g) + max f + max g, the sum
+    done as a batched matrix product (see the module docstring).  One or two operands."""
+    scaled, offset = [], None
+    for x, lab in operands:
+        g, m = _shifted(x, xp)
+        scaled.append((g, lab))
+        offset = m if offset is None else offset + m
+    product, kept = _product(scaled, keep, xp)
     return xp.log(product) + offset, kept
 
 
@@ -310,19 +351,167 @@ def _order(x: Any, lab: str, order: list[str], xp: Any) -> Any:
     return x if perm == list(range(len(lab))) else xp.transpose(x, perm)
 
 
+class _ProductSpec(NamedTuple):
+    """The array operations of one :func:`_product`, planned from labels and sizes."""
+
+    sums: tuple[tuple[int, ...], ...]  # per operand: axes summed out of it alone
+    perms: tuple[tuple[int, ...] | None, ...]  # per operand: transpose before reshaping
+    shapes: tuple[tuple[int, ...], ...]  # per operand: (batch, rows, inner) / (batch, inner, cols)
+    out_shape: tuple[int, ...]
+    out_perm: tuple[int, ...] | None
+
+
+def _plan_product(labels: Sequence[str], keep: set[str], sizes: dict[str, int],
+                  target: str | None = None) -> tuple[_ProductSpec, str]:
+    """:func:`_product` planned once (one or two operands): its operations and the labels
+    of its result (in the order ``target`` when given)."""
+    union = "".join(dict.fromkeys("".join(labels)))
+    kept = target if target is not None else "".join(c for c in union if c in keep)
+    reduced, sums = [], []
+    for i, lab in enumerate(labels):
+        others = set(labels[1 - i]) if len(labels) == 2 else set()
+        own = tuple(n for n, c in enumerate(lab) if c not in keep and c not in others)
+        sums.append(own)
+        reduced.append("".join(c for c in lab if c in keep or c in others) if own else lab)
+    if len(reduced) == 1:
+        (lab,) = reduced
+        perm = None if lab == kept else tuple(lab.index(c) for c in kept)
+        return _ProductSpec(tuple(sums), (None,), ((),), (), perm), kept
+    la, lb = reduced
+    batch = [c for c in la if c in lb and c in keep]
+    summed = [c for c in la if c in lb and c not in keep]
+    left = [c for c in la if c not in lb]
+    right = [c for c in lb if c not in la]
+
+    def n(cs: list[str]) -> int:
+        return math.prod(sizes[c] for c in cs)
+
+    def perm(lab: str, order: list[str]) -> tuple[int, ...] | None:
+        p = tuple(lab.index(c) for c in order)
+        return None if p == tuple(range(len(lab))) else p
+
+    done = "".join(batch + left + right)
+    spec = _ProductSpec(
+        tuple(sums),
+        (perm(la, batch + left + summed), perm(lb, batch + summed + right)),
+        ((n(batch), n(left), n(summed)), (n(batch), n(summed), n(right))),
+        tuple(sizes[c] for c in done),
+        None if done == kept else tuple(done.index(c) for c in kept),
+    )
+    return spec, kept
+
+
+def _apply_product(arrays: Sequence[Any], spec: _ProductSpec, xp: Any) -> Any:
+    ops = []
+    for x, axes, perm in zip(arrays, spec.sums, spec.perms, strict=True):
+        if axes:
+            x = xp.sum(x, axis=axes)
+        if perm is not None:
+            x = xp.transpose(x, perm)
+        ops.append(x)
+    if len(ops) == 1:
+        return ops[0] if spec.out_perm is None else xp.transpose(ops[0], spec.out_perm)
+    g = xp.reshape(ops[0], spec.shapes[0])
+    h = xp.reshape(ops[1], spec.shapes[1])
+    product = xp.reshape(xp.matmul(g, h), spec.out_shape)
+    return product if spec.out_perm is None else xp.transpose(product, spec.out_perm)
+
+
+class ProbPlan(NamedTuple):
+    """:func:`prob_contract` planned once: per step, the positions it takes and the
+    operations of its product; the final steps combine what is left."""
+
+    steps: tuple[tuple[tuple[int, ...], _ProductSpec], ...]
+
+
+def plan_prob(labels: Sequence[str], sizes: dict[str, int], out: str,
+              path: Sequence[tuple[int, ...]]) -> ProbPlan:
+    """The operations of :func:`prob_contract` along ``path`` (pairs or single operands);
+    what is left after the path is combined pairwise, then summed to ``out``."""
+    ops = list(labels)
+    steps = []
+    count: dict[str, int] = {}  # how many current operands hold each label
+    for lab in ops:
+        for c in lab:
+            count[c] = count.get(c, 0) + 1
+    outs = set(out)
+
+    def add(step: tuple[int, ...], target: str | None = None) -> None:
+        nonlocal ops
+        chosen = [ops[i] for i in step]
+        inside: dict[str, int] = {}
+        for lab in chosen:
+            for c in lab:
+                inside[c] = inside.get(c, 0) + 1
+        needed = {c for c, k in inside.items() if c in outs or count[c] > k}
+        spec, result = _plan_product(chosen, needed, sizes, target)
+        for c, k in inside.items():
+            count[c] -= k
+        for c in result:
+            count[c] += 1
+        steps.append((tuple(step), spec))
+        ops = [lab for i, lab in enumerate(ops) if i not in step]
+        ops.append(result)
+
+    for step in path:
+        add(tuple(step))
+    while len(ops) > 1:
+        add((0, 1))
+    if ops:
+        add((0,), out)
+    return ProbPlan(tuple(steps))
+
+
+def prob_contract(
+    factors: Sequence[Any],
+    labels: Sequence[str],
+    out: str,
+    path: Sequence[tuple[int, ...]],
+    xp: Any = jnp,
+    plan: ProbPlan | None = None,
+    sizes: dict[str, int] | None = None,
+) -> Any:
+    """:func:`log_contract` done in probability space from start to end: every factor shifted
+    by its maximum and exponentiated once, the path's products and sums on the shifted
+    probabilities (as batched matrix products planned once, :func:`plan_prob`), one log at
+    the end.  Exact (no entry under- or overflows) when the factors' spreads and the log of
+    the number of summed entries each add up to less than :func:`exp_budget` (``"prob"``
+    in :func:`step_modes`)."""
+    if not factors:
+        return xp.zeros(())
+    if plan is None:
+        if sizes is None:
+            sizes = {c: n for x, lab in zip(factors, labels, strict=True)
+                     for c, n in zip(lab, x.shape, strict=True)}
+        plan = plan_prob(labels, sizes, out, path)
+    ops, offset = [], None
+    for x in factors:
+        g, m = _shifted(x, xp)
+        ops.append(g)
+        offset = m if offset is None else offset + m
+    for step, spec in plan.steps:
+        chosen = [ops[i] for i in step]
+        ops = [x for i, x in enumerate(ops) if i not in step]
+        ops.append(_apply_product(chosen, spec, xp))
+    return xp.log(ops[0]) + offset
+
+
 def log_contract(
     factors: Sequence[Any],
     labels: Sequence[str],
     out: str,
     path: Sequence[tuple[int, ...]],
     xp: Any = jnp,
-    modes: Sequence[str] | None = None,
+    modes: Sequence[str] | str | None = None,
+    plan: ProbPlan | None = None,
 ) -> Any:
     """log Σ_{labels not in out} Π_f exp(factors[f]), with axes in the order of ``out``.
 
     ``xp`` is ``jax.numpy`` (inside a jitted function) or ``numpy`` (an eager answer): the
     same steps in the same order, so both agree to rounding.  ``modes`` gives each step's
-    kind (default: every step ``"log"``)."""
+    kind (default: every step ``"log"``), or is ``"prob"`` for :func:`prob_contract`."""
+    if isinstance(modes, str) and modes == "prob":
+        return prob_contract(factors, labels, out, path, xp, plan)
     ops = list(zip(factors, labels, strict=True))
     for n, step in enumerate(path):
         chosen = [ops[i] for i in step]

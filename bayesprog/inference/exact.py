@@ -18,6 +18,7 @@ floating-point rounding.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -28,13 +29,16 @@ import opt_einsum
 
 from bayesprog.errors import QuestionError
 from bayesprog.inference.contract import (
+    ProbPlan,
     contraction_path,
     exp_budget,
     largest_step,
     log_contract,
+    plan_prob,
     step_modes,
 )
 from bayesprog.inference.plan import Plan
+from bayesprog.variables import Discrete
 
 if TYPE_CHECKING:
     from bayesprog.description import Program
@@ -49,7 +53,7 @@ MAX_STEP_ENTRIES = 2**26
 ZERO, NAN = 1, 2
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Contraction:
     """The contraction of the log-factors of some active terms into the Searched axes.
 
@@ -79,11 +83,18 @@ class Contraction:
         return step_modes(self.labels, self.sizes, self.out, self.path,
                           [spreads[i] for i in self.tensors], exp_budget(dtype))
 
-    def run(self, factors: Sequence[Any], xp: Any, modes: Sequence[str] | None = None) -> Any:
+    @functools.cached_property
+    def prob_plan(self) -> ProbPlan:
+        """The array operations of the contraction done in probability space."""
+        return plan_prob(self.labels, self.sizes, self.out, self.path)
+
+    def run(self, factors: Sequence[Any], xp: Any, modes: Sequence[str] | str | None = None
+            ) -> Any:
         """log Σ_U Π exp(factors) over the Searched axes; ``factors`` in ``positions``
         order, ``xp`` the array module, ``modes`` the kinds of the steps (default: log)."""
         tensors = [factors[i] for i in self.tensors]
-        result = log_contract(tensors, self.labels, self.out, self.path, xp, modes)
+        plan = self.prob_plan if modes == "prob" else None
+        result = log_contract(tensors, self.labels, self.out, self.path, xp, modes, plan)
         for i in self.scalars:
             result = result + factors[i]
         return result
@@ -125,10 +136,12 @@ class ExactInference:
     def __init__(self, program: Program, plan: Plan) -> None:
         self.plan = plan
         self._program = program
-        self.pieces = _pieces(program, plan)
+        self.pieces = _Pieces(program, plan)
         self.answer = _contraction(program, plan, plan.relevant, "the answer of")
         self._full: Contraction | None = None
-        self.numpy_ready = all(p[1].supports_numpy(p[0]) for p in self.pieces)
+        self.numpy_ready = all(
+            program.terms[plan.terms[i]].form.supports_numpy(program.term_info(plan.terms[i]))
+            for i in range(len(plan.terms)))
 
     @property
     def full(self) -> Contraction:
@@ -184,7 +197,7 @@ class ExactInference:
     def spreads_of(self, term: int, theta: Any) -> float:
         """A bound on max − min of the finite entries of term ``term``'s log-factor whatever
         the Known values (``math.inf`` when its form gives none), cell widths included."""
-        info, form, _, _, widths = self.pieces[self.plan.terms.index(term)]
+        info, form, _, _, widths = self.pieces[self.pieces.position[term]]
         spread = form.log_spread(theta, info)
         for w in widths:
             spread += float(np.max(w) - np.min(w))
@@ -198,26 +211,54 @@ def _float_dtype() -> np.dtype:
     return np.dtype(np.float64 if jax.config.jax_enable_x64 else np.float32)
 
 
-def _pieces(program: Program, plan: Plan) -> list:
-    """Per active term: (info, form, layout, the axis arrays of its free variables keyed by
-    position, the log cell widths of its free left continuous variables)."""
-    pieces = []
-    for t, layout in zip(plan.terms, plan.layouts, strict=True):
-        info = program.term_info(t)
-        form = program.terms[t].form
-        free_axes = [j for j, f in enumerate(layout.free) if f]
-        axis_values = {}
-        widths = []
-        for pos, j in enumerate(free_axes):
-            v = info.variables[j]
-            shape = [1] * len(free_axes)
-            shape[pos] = v.size
-            axis_values[j] = np.reshape(v.axis_array(), shape)
-            # A free left continuous variable is a density on grid cells: weigh by width.
-            if j < len(info.left) and not np.all(v.log_cell_widths() == 0):
-                widths.append(np.reshape(v.log_cell_widths(), shape))
-        pieces.append((info, form, layout, axis_values, tuple(widths)))
-    return pieces
+class _Pieces:
+    """Per active term (by position in ``plan.terms``), built on first use: (info, form,
+    layout, the axis arrays of its free variables keyed by position, the log cell widths
+    of its free left continuous variables)."""
+
+    def __init__(self, program: Program, plan: Plan) -> None:
+        self._program = program
+        self._plan = plan
+        self._built: dict[int, tuple] = {}
+        self.position = {t: i for i, t in enumerate(plan.terms)}
+
+    def __len__(self) -> int:
+        return len(self._plan.terms)
+
+    def __getitem__(self, pos: int) -> tuple:
+        piece = self._built.get(pos)
+        if piece is None:
+            piece = self._built[pos] = _piece(self._program, self._plan, pos)
+        return piece
+
+
+def _piece(program: Program, plan: Plan, pos: int) -> tuple:
+    t, layout = plan.terms[pos], plan.layouts[pos]
+    info = program.term_info(t)
+    form = program.terms[t].form
+    free_axes = [j for j, f in enumerate(layout.free) if f]
+    axis_values = {}
+    widths = []
+    n_free = len(free_axes)
+    for k, j in enumerate(free_axes):
+        v = info.variables[j]
+        shape = [1] * n_free
+        shape[k] = v.size
+        axis_values[j] = np.reshape(_axis(v), shape)
+        # A free left continuous variable is a density on grid cells: weigh by width.
+        if j < len(info.left) and not isinstance(v, Discrete):
+            w = v.log_cell_widths()
+            if not np.all(w == 0):
+                widths.append(np.reshape(w, shape))
+    return info, form, layout, axis_values, tuple(widths)
+
+
+@functools.lru_cache(maxsize=4096)
+def _axis(v: Any) -> np.ndarray:
+    """A variable's axis array (cached: variables are frozen and hashable)."""
+    a = v.axis_array()
+    a.setflags(write=False)
+    return a
 
 
 def diagnose(factors: list, xp: Any = jnp) -> Any:

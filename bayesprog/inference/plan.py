@@ -82,18 +82,17 @@ def make_plan(
     for name in known:
         program.variable(name)
     relevant = set(searched) | set(known)
-    consumers: dict[str, list[int]] = {}
-    for u, term in enumerate(program.terms):
-        for name in term.given:
-            consumers.setdefault(name, []).append(u)
-    active = set(range(len(program.terms)))
-    for t in reversed(program.term_order):
-        term = program.terms[t]
-        if any(n in relevant for n in term.left):
-            continue
-        if not any(u in active for n in term.left for u in consumers.get(n, ())):
-            active.discard(t)
-    terms = tuple(t for t in program.term_order if t in active)
+    # Pruning barren terms from the leaves up keeps exactly the terms with a left variable
+    # among the ancestors of the Searched and Known variables (or those variables): walk up.
+    parent_terms, position = program._planned(("structure",), lambda: _structure(program))
+    active: set[int] = set()
+    stack = [program.defining_term(n) for n in relevant]
+    while stack:
+        t = stack.pop()
+        if t not in active:
+            active.add(t)
+            stack.extend(parent_terms[t])
+    terms = tuple(sorted(active, key=position.__getitem__))
     free: list[str] = list(searched)
     for t in terms:
         for name in program.terms[t].left:
@@ -122,6 +121,14 @@ def make_plan(
     pruned = tuple(t for t in program.term_order if t not in active)
     return Plan(tuple(searched), tuple(known), tuple(free), terms, pruned, tuple(layouts),
                 _relevant(program, terms, layouts, searched))
+
+
+def _structure(program: Program) -> tuple[list[tuple[int, ...]], dict[int, int]]:
+    """Per term, the terms that define its right-hand variables; each term's position in
+    the topological order."""
+    parent_terms = [tuple({program.defining_term(n) for n in term.given})
+                    for term in program.terms]
+    return parent_terms, {t: i for i, t in enumerate(program.term_order)}
 
 
 def _user(program: Program, terms: tuple[int, ...], t: int, name: str) -> str:

@@ -41,7 +41,7 @@ def _both(q: bp.Question, rows: list[dict]) -> tuple[np.ndarray, np.ndarray]:
 def test_eager_and_jitted_answers_agree_on_a_bnlearn_network() -> None:
     program = bp.read_bif(shared_path("bif/asia.bif"))
     q = program.ask(["lung", "bronc"], ["smoke", "xray", "dysp"])
-    assert set(q._modes) == {"exp"}  # table spreads allow probability-space steps
+    assert q._modes == "prob"  # the tables' spreads allow probability space throughout
     rows = [{"smoke": s, "xray": x, "dysp": d}
             for s in ("yes", "no") for x in ("yes", "no") for d in ("yes", "no")]
     eager, jitted = _both(q, rows)
@@ -111,7 +111,8 @@ def test_plans_are_cached_per_question_and_shared_by_identified_copies() -> None
     q = learned.ask("L", "Y")
     again = learned.update({"L": ["a"], "Y": [0.1]}).ask("L", "Y")
     assert again is not q and again.plan is q.plan and again._inference is q._inference
-    assert len(learned._plans) == 2  # the plan and the exact contraction, once
+    # the program's structure, the plan and the exact contraction, each once
+    assert sorted(key[0] for key in learned._plans) == ["exact", "plan", "structure"]
 
 
 # -- the contraction ------------------------------------------------------------------------
@@ -138,9 +139,11 @@ def test_elimination_path_contractions_equal_a_direct_sum(seed: int) -> None:
     # the reference: exp, one einsum, log
     ref = np.log(np.einsum(",".join(labels) + "->" + out, *[np.exp(f) for f in factors]))
     assert largest_step(labels, sizes, out, path) <= math.prod(sizes.values())
-    modes = step_modes(labels, sizes, out, path, [5.0] * len(labels), 600.0)
-    assert set(modes) == {"exp"}
-    for kinds in (None, modes):  # every step in log space, every step in probability space
+    whole = step_modes(labels, sizes, out, path, [5.0] * len(labels), 600.0)
+    steps = step_modes(labels, sizes, out, path, [5.0] * len(labels), 12.0)
+    assert whole == "prob" and set(steps) == {"exp", "log"}
+    # every step in log space; probability space throughout; step by step, mixed
+    for kinds in (None, whole, steps):
         got = log_contract(factors, labels, out, path, np, kinds)
         np.testing.assert_allclose(got, ref, rtol=1e-12)
 
