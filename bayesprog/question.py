@@ -289,7 +289,9 @@ class Question:
     def encode_known(self, known: Mapping[str, Any]) -> dict:
         """The Known values as the pytree the compiled function takes (DomainError naming
         the variable for a value outside its domain or of the wrong shape)."""
-        known = self._named(known)
+        return self._encode_named(self._named(known))
+
+    def _encode_named(self, known: dict) -> dict:
         out = {}
         for v in self.known:
             info, form = self._encoder(v.name)
@@ -339,7 +341,7 @@ class Question:
     def __call__(self, known: Mapping[str, Any] | None = None, *, key: Any = None) -> Distribution:
         """P(Searched | Known = known): a Distribution over the Searched variables."""
         known = self._named({} if known is None else known)
-        encoded = self.encode_known(known)
+        encoded = self._encode_named(known)
         k = self._key(key)
         if k is None and self._prefer_eager():
             start = time.perf_counter()
@@ -524,6 +526,8 @@ def _float_dtype() -> np.dtype:
 
 def _to_numpy(tree: Any) -> Any:
     """A pytree of parameters with every array leaf as a numpy array."""
+    if isinstance(tree, np.ndarray):
+        return tree
     if isinstance(tree, dict):
         return {k: _to_numpy(v) for k, v in tree.items()}
     if isinstance(tree, tuple | list):

@@ -12,7 +12,7 @@ are the last lines, one per acceptance check, with whether it holds.
   the program's caches are emptied before each run) and the *compiled single row*
   (``Question.compile``, one call per row, labels in, Distribution out), against one
   ``VariableElimination.query`` of pgmpy (its VariableElimination built once, outside the
-  timing) for the same evidence.
+  timing) for the same evidence, the two called alternately.
 - alarm batch: ``question.batch`` on 10,000 rows per row, against pgmpy per question.
 - EM: ``AngleMixture(k=8)`` identification on 100,000 angles (30 iterations, tol = 0)
   against a plain numpy EM written from eq. 4.12–4.14 with the erf normalisation of eq. 4.7.
@@ -62,6 +62,19 @@ def ratio(label: str, value: float, holds: bool | None = None, rule: str = "") -
     """Record a ratio line (printed last); ``holds`` for an acceptance check."""
     verdict = "" if holds is None else f"  [{rule}: {'holds' if holds else 'FAILS'}]"
     RATIOS.append(f"ratio {label}: {value:.2f}{verdict}")
+
+
+def interleaved(ours, theirs, repeats: int) -> tuple[float, float]:
+    """Median times of two functions called alternately (ours first, then theirs)."""
+    a, b = [], []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        ours()
+        a.append(time.perf_counter() - start)
+        start = time.perf_counter()
+        theirs()
+        b.append(time.perf_counter() - start)
+    return float(np.median(a)), float(np.median(b))
 
 
 def network_path(name: str) -> Path:
@@ -185,9 +198,11 @@ def bench_questions(repeats: int, quick: bool, names: list[str] | None = None,
 
         d = first()
         assert np.max(np.abs(d.probs - pgmpy_answer(ve, searched, values, rows[0]))) < TOLERANCE
-        t_first = median_time(first, repeats)
-        t_pgmpy = median_time(lambda ve=ve, s=searched, r=rows[0]: ve.query(
-            s, evidence=r, joint=True, show_progress=False), repeats)
+        # Interleaved, so that both see the same load of the shared machine; three times
+        # the repeats (a run takes milliseconds).
+        t_first, t_pgmpy = interleaved(
+            first, lambda ve=ve, s=searched, r=rows[0]: ve.query(
+                s, evidence=r, joint=True, show_progress=False), 3 * repeats)
         q = program.ask(searched, known)
         line = (f"  {name:10s} {len(q.plan.relevant):3d} of {len(program.terms):4d} terms: "
                 f"first answer {t_first * 1e3:7.2f} ms, pgmpy {t_pgmpy * 1e3:7.2f} ms")
@@ -203,11 +218,13 @@ def bench_questions(repeats: int, quick: bool, names: list[str] | None = None,
             for row in rows[:n_check]:
                 got = q(row).probs
                 assert np.max(np.abs(got - pgmpy_answer(ve, searched, values, row))) < TOLERANCE
-            t_jit = median_time(lambda q=q, rows=rows: [q(r) for r in rows], repeats) / len(rows)
             few = rows[:15]
-            t_ve = median_time(lambda ve=ve, s=searched, few=few: [
-                ve.query(s, evidence=r, joint=True, show_progress=False) for r in few],
-                max(1, repeats // 2)) / len(few)
+            t_jit, t_ve = interleaved(
+                lambda q=q, few=few: [q(r) for r in few],
+                lambda ve=ve, s=searched, few=few: [
+                    ve.query(s, evidence=r, joint=True, show_progress=False) for r in few],
+                repeats)
+            t_jit, t_ve = t_jit / len(few), t_ve / len(few)
             line += (f"; compiled (XLA {t_compile:.1f} s) one row {t_jit * 1e3:7.3f} ms, "
                      f"pgmpy {t_ve * 1e3:7.2f} ms")
             ratio(f"compiled single row pgmpy/bayesprog, {name}", t_ve / t_jit, t_jit <= t_ve,

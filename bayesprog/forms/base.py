@@ -174,13 +174,15 @@ def take_numpy(
     """:func:`take` with numpy arrays."""
     index = tuple(slice(None) if layout.free[p] else values[p] for p in positions)
     sub = table[index] if index else table
-    trailing = tuple(table.shape[len(positions):])
     kept = set(p for p in positions if layout.free[p])
-    local = []
     free_positions = [p for p, f in enumerate(layout.free) if f]
+    if len(kept) == len(free_positions):
+        return sub  # every free variable is an axis of the table, in order: the local grid
+    trailing = tuple(table.shape[len(positions):])
+    local = []
     for p, size in zip(free_positions, layout.shape, strict=True):
         local.append(size if p in kept else 1)
-    return np.reshape(sub, (*local, *trailing))
+    return np.asarray(sub).reshape((*local, *trailing))
 
 
 def check_discrete(term: TermInfo, variables: Sequence[Variable], what: str) -> None:

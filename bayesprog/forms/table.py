@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -30,9 +31,28 @@ SUM_TOLERANCE = 1e-6
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
-    """Parameters are never mutated: a read-only numpy array (JAX takes it as it is)."""
+    """Parameters are never mutated: a read-only numpy array (JAX takes it as it is), whose
+    spread is computed now, with the table, rather than by the first question."""
     a.setflags(write=False)
+    _spread_of(a)
     return a
+
+
+# The spread (max − min of the finite entries) of each log-probability table made here,
+# by id, dropped with the array.
+_SPREADS: dict[int, float] = {}
+
+
+def _spread_of(lp: np.ndarray) -> float:
+    key = id(lp)
+    spread = _SPREADS.get(key)
+    if spread is None:
+        finite = lp[np.isfinite(lp)]
+        spread = float(finite.max() - finite.min()) if finite.size else 0.0
+        if not lp.flags.writeable:  # only tables that cannot change are remembered
+            _SPREADS[key] = spread
+            weakref.finalize(lp, _SPREADS.pop, key, None)
+    return spread
 
 
 @dataclass(frozen=True, eq=False)
@@ -124,9 +144,7 @@ class Table(Form):
         return True
 
     def log_spread(self, theta: Any, term: TermInfo) -> float:
-        lp = np.asarray(theta["log_probs"])
-        finite = lp[np.isfinite(lp)]
-        return float(finite.max() - finite.min()) if finite.size else 0.0
+        return _spread_of(np.asarray(theta["log_probs"]))
 
     def log_prob_numpy(
         self, theta: Any, term: TermInfo, values: Sequence[Any], layout: Layout

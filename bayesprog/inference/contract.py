@@ -89,49 +89,75 @@ def elimination_path(
     fewest factors, then label order), combining a variable's factors pairwise, smallest
     first; what remains (factors over ``out`` only, or disconnected ones) is combined
     last, smallest first.  Ends with a single operand."""
+    return plan_elimination(labels, sizes, out).path
+
+
+class Elimination(NamedTuple):
+    """:func:`plan_elimination`'s result: the path, the entries of the largest union a
+    step spans (:func:`largest_step`), and the probability-space program of the path
+    (:func:`plan_prob`)."""
+
+    path: list[tuple[int, ...]]
+    largest: int
+    prob: ProbPlan
+
+
+def plan_elimination(labels: Sequence[str], sizes: dict[str, int], out: str) -> Elimination:
+    """The path of :func:`elimination_path` with, planned in the same pass, its largest
+    step and its probability-space program."""
     keep = set(out)
-    factors: dict[int, frozenset[str]] = {i: frozenset(lab) for i, lab in enumerate(labels)}
+    scopes: dict[int, str] = dict(enumerate(labels))  # operand id → its labels, in order
     holders: dict[str, set[int]] = {}
-    for i, lab in factors.items():
+    for i, lab in scopes.items():
         for c in lab:
             holders.setdefault(c, set()).add(i)
     ops = list(range(len(labels)))  # ids in the current operand list, opt_einsum style
     path: list[tuple[int, ...]] = []
+    steps: list[tuple[tuple[int, ...], _ProductSpec]] = []
+    largest = max((math.prod(sizes[c] for c in lab) for lab in labels), default=1)
     next_id = len(labels)
 
-    def entries(scope: frozenset[str] | set[str]) -> int:
+    def entries(lab: str) -> int:
         n = 1
-        for c in scope:
+        for c in lab:
             n *= sizes[c]
         return n
 
     def cost(c: str) -> tuple[int, int, str]:
         union: set[str] = set()
         for i in holders[c]:
-            union |= factors[i]
-        return (entries(union), len(holders[c]), c)
+            union.update(scopes[i])
+        n = 1
+        for x in union:
+            n *= sizes[x]
+        return (n, len(holders[c]), c)
 
-    def combine(a: int, b: int) -> int:
-        nonlocal next_id
-        path.append(tuple(sorted((ops.index(a), ops.index(b)))))
-        ops.remove(a)
-        ops.remove(b)
-        scope = factors.pop(a) | factors.pop(b)
-        for c in scope:
-            holders[c].discard(a)
-            holders[c].discard(b)
+    def run(chosen: list[int]) -> int:
+        nonlocal next_id, largest
+        pairs = sorted((ops.index(i), i) for i in chosen)
+        positions = tuple(p for p, _ in pairs)
+        ordered = [i for _, i in pairs]
+        labs = [scopes.pop(i) for i in ordered]
+        for i in ordered:
+            ops.remove(i)
+        for lab, i in zip(labs, ordered, strict=True):
+            for c in lab:
+                holders[c].discard(i)
+        # Labels no other operand holds and not searched are summed out by this step.
+        needed = {c for lab in labs for c in lab if c in keep or holders[c]}
+        spec, result = _plan_product(labs, needed, sizes)
+        largest = max(largest, math.prod(sizes[c] for c in set("".join(labs))))
+        path.append(positions)
+        steps.append((positions, spec))
         new = next_id
         next_id += 1
-        # Labels no other factor holds and not searched are summed out by this step.
-        scope = frozenset(c for c in scope if c in keep or holders[c])
-        factors[new] = scope
-        for c in scope:
+        scopes[new] = result
+        for c in result:
             holders[c].add(new)
         ops.append(new)
         return new
 
-    summed = {c for c in holders if c not in keep}
-    heap = [cost(c) for c in summed]
+    heap = [cost(c) for c in holders if c not in keep]
     heapq.heapify(heap)
     done: set[str] = set()
     while heap:
@@ -147,36 +173,23 @@ def elimination_path(
             heapq.heappush(heap, fresh)
             continue
         done.add(c)
-        bucket = sorted(holders[c], key=lambda i: (entries(factors[i]), i))
+        bucket = sorted(holders[c], key=lambda i: (entries(scopes[i]), i))
         if len(bucket) == 1:
-            # Sum the variable out of its only factor (a single-operand step).
-            (a,) = bucket
-            path.append((ops.index(a),))
-            ops.remove(a)
-            scope = factors.pop(a)
-            for x in scope:
-                holders[x].discard(a)
-            new = next_id
-            next_id += 1
-            scope = frozenset(x for x in scope if x != c and (x in keep or holders[x]))
-            factors[new] = scope
-            for x in scope:
-                holders[x].add(new)
-            ops.append(new)
-            neighbours = scope
+            new = run(bucket)  # sum the variable out of its only factor
         else:
             while len(bucket) > 1:
-                a, b = bucket[0], bucket[1]
-                new = combine(a, b)
-                bucket = sorted([new, *bucket[2:]], key=lambda i: (entries(factors[i]), i))
-            neighbours = factors[bucket[0]]
-        for x in neighbours:
+                new = run(bucket[:2])
+                bucket = sorted([new, *bucket[2:]], key=lambda i: (entries(scopes[i]), i))
+            new = bucket[0]
+        for x in scopes[new]:
             if x not in keep and x not in done:
                 heapq.heappush(heap, cost(x))
     while len(ops) > 1:
-        a, b = sorted(ops, key=lambda i: (entries(factors[i]), i))[:2]
-        combine(a, b)
-    return path
+        run(sorted(ops, key=lambda i: (entries(scopes[i]), i))[:2])
+    if ops:
+        # The last operand holds the Searched labels only: put them in the order of out.
+        steps.append(((0,), _plan_product([scopes[ops[0]]], keep, sizes, out)[0]))
+    return Elimination(path, largest, ProbPlan(tuple(steps)))
 
 
 def exp_budget(dtype: Any) -> float:
@@ -327,6 +340,10 @@ def _product(
 
 def _shifted(x: Any, xp: Any) -> tuple[Any, Any]:
     """exp(x − max x) and max x (0 where x is −inf everywhere)."""
+    if xp is np:  # the same numbers, without array operations on a scalar
+        m = float(np.max(x)) if x.size else 0.0
+        m = m if math.isfinite(m) else 0.0
+        return np.exp(x - m), m
     m = xp.max(x)
     m = xp.where(xp.isfinite(m), m, 0.0)
     return xp.exp(x - m), m
@@ -365,56 +382,74 @@ def _plan_product(labels: Sequence[str], keep: set[str], sizes: dict[str, int],
                   target: str | None = None) -> tuple[_ProductSpec, str]:
     """:func:`_product` planned once (one or two operands): its operations and the labels
     of its result (in the order ``target`` when given)."""
-    union = "".join(dict.fromkeys("".join(labels)))
-    kept = target if target is not None else "".join(c for c in union if c in keep)
-    reduced, sums = [], []
-    for i, lab in enumerate(labels):
-        others = set(labels[1 - i]) if len(labels) == 2 else set()
-        own = tuple(n for n, c in enumerate(lab) if c not in keep and c not in others)
-        sums.append(own)
-        reduced.append("".join(c for c in lab if c in keep or c in others) if own else lab)
-    if len(reduced) == 1:
-        (lab,) = reduced
-        perm = None if lab == kept else tuple(lab.index(c) for c in kept)
-        return _ProductSpec(tuple(sums), (None,), ((),), (), perm), kept
-    la, lb = reduced
-    batch = [c for c in la if c in lb and c in keep]
-    summed = [c for c in la if c in lb and c not in keep]
-    left = [c for c in la if c not in lb]
-    right = [c for c in lb if c not in la]
-
-    def n(cs: list[str]) -> int:
-        return math.prod(sizes[c] for c in cs)
-
-    def perm(lab: str, order: list[str]) -> tuple[int, ...] | None:
-        p = tuple(lab.index(c) for c in order)
-        return None if p == tuple(range(len(lab))) else p
-
+    if len(labels) == 1:
+        (lab,) = labels
+        own = tuple(n for n, c in enumerate(lab) if c not in keep)
+        reduced = "".join(c for c in lab if c in keep) if own else lab
+        kept = reduced if target is None else target
+        perm = None if reduced == kept else tuple(reduced.index(c) for c in kept)
+        return _ProductSpec((own,), (None,), ((),), (), perm), kept
+    la, lb = labels
+    in_a, in_b = set(la), set(lb)
+    own_a = tuple(n for n, c in enumerate(la) if c not in keep and c not in in_b)
+    own_b = tuple(n for n, c in enumerate(lb) if c not in keep and c not in in_a)
+    if own_a:
+        la = "".join(c for c in la if c in keep or c in in_b)
+    if own_b:
+        lb = "".join(c for c in lb if c in keep or c in in_a)
+    batch, summed, left = [], [], []
+    nb = ns = nl = nr = 1
+    for c in la:
+        if c in in_b:
+            if c in keep:
+                batch.append(c)
+                nb *= sizes[c]
+            else:
+                summed.append(c)
+                ns *= sizes[c]
+        else:
+            left.append(c)
+            nl *= sizes[c]
+    right = []
+    for c in lb:
+        if c not in in_a:
+            right.append(c)
+            nr *= sizes[c]
+    order_a = batch + left + summed
+    order_b = batch + summed + right
+    perm_a = tuple(la.index(c) for c in order_a)
+    perm_b = tuple(lb.index(c) for c in order_b)
     done = "".join(batch + left + right)
+    if target is None:
+        union = la + "".join(c for c in lb if c not in in_a)
+        kept = "".join(c for c in union if c in keep)
+    else:
+        kept = target
     spec = _ProductSpec(
-        tuple(sums),
-        (perm(la, batch + left + summed), perm(lb, batch + summed + right)),
-        ((n(batch), n(left), n(summed)), (n(batch), n(summed), n(right))),
+        (own_a, own_b),
+        (None if perm_a == tuple(range(len(la))) else perm_a,
+         None if perm_b == tuple(range(len(lb))) else perm_b),
+        ((nb, nl, ns), (nb, ns, nr)),
         tuple(sizes[c] for c in done),
         None if done == kept else tuple(done.index(c) for c in kept),
     )
     return spec, kept
 
 
-def _apply_product(arrays: Sequence[Any], spec: _ProductSpec, xp: Any) -> Any:
+def _apply_product(arrays: Sequence[Any], spec: _ProductSpec, xp: Any = None) -> Any:
+    """The operations of ``spec`` on one or two arrays (numpy or JAX: array methods only)."""
     ops = []
     for x, axes, perm in zip(arrays, spec.sums, spec.perms, strict=True):
         if axes:
-            x = xp.sum(x, axis=axes)
+            x = x.sum(axis=axes)
         if perm is not None:
-            x = xp.transpose(x, perm)
+            x = x.transpose(perm)
         ops.append(x)
     if len(ops) == 1:
-        return ops[0] if spec.out_perm is None else xp.transpose(ops[0], spec.out_perm)
-    g = xp.reshape(ops[0], spec.shapes[0])
-    h = xp.reshape(ops[1], spec.shapes[1])
-    product = xp.reshape(xp.matmul(g, h), spec.out_shape)
-    return product if spec.out_perm is None else xp.transpose(product, spec.out_perm)
+        return ops[0] if spec.out_perm is None else ops[0].transpose(spec.out_perm)
+    product = (ops[0].reshape(spec.shapes[0]) @ ops[1].reshape(spec.shapes[1])).reshape(
+        spec.out_shape)
+    return product if spec.out_perm is None else product.transpose(spec.out_perm)
 
 
 class ProbPlan(NamedTuple):

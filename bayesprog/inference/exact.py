@@ -30,11 +30,9 @@ import opt_einsum
 from bayesprog.errors import QuestionError
 from bayesprog.inference.contract import (
     ProbPlan,
-    contraction_path,
     exp_budget,
-    largest_step,
     log_contract,
-    plan_prob,
+    plan_elimination,
     step_modes,
 )
 from bayesprog.inference.plan import Plan
@@ -60,7 +58,8 @@ class Contraction:
     ``positions``: the terms (positions in ``plan.terms``) it multiplies; ``tensors`` /
     ``scalars``: which of those have free axes / none; ``labels``: one label string per
     tensor factor; ``out``: the Searched labels; ``path``: the pairwise steps;
-    ``largest``: entries of the largest array a step builds.
+    ``largest``: entries of the largest array a step builds; ``prob_plan``: the array
+    operations of the contraction done in probability space.
     """
 
     positions: tuple[int, ...]
@@ -71,6 +70,7 @@ class Contraction:
     path: tuple[tuple[int, ...], ...]
     sizes: dict
     largest: int
+    prob_plan: ProbPlan
 
     def info(self) -> dict:
         """Facts about the contraction (path, factor labels, axis sizes, largest step)."""
@@ -82,11 +82,6 @@ class Contraction:
         (in ``positions`` order), see :func:`~bayesprog.inference.contract.step_modes`."""
         return step_modes(self.labels, self.sizes, self.out, self.path,
                           [spreads[i] for i in self.tensors], exp_budget(dtype))
-
-    @functools.cached_property
-    def prob_plan(self) -> ProbPlan:
-        """The array operations of the contraction done in probability space."""
-        return plan_prob(self.labels, self.sizes, self.out, self.path)
 
     def run(self, factors: Sequence[Any], xp: Any, modes: Sequence[str] | str | None = None
             ) -> Any:
@@ -116,8 +111,8 @@ def _contraction(program: Program, plan: Plan, positions: Sequence[int], what: s
         else:
             scalars.append(k)
     out = "".join(symbols[n] for n in plan.searched)
-    path = contraction_path(labels, sizes, out)
-    largest = largest_step(labels, sizes, out, path)
+    planned = plan_elimination(labels, sizes, out)
+    path, largest = planned.path, planned.largest
     if largest > MAX_STEP_ENTRIES:
         raise QuestionError(
             f"exact inference for {what} P({' '.join(plan.searched)} | {' '.join(plan.known)}) "
@@ -127,7 +122,7 @@ def _contraction(program: Program, plan: Plan, positions: Sequence[int], what: s
     used = {c for lab in labels for c in lab} | set(out)
     return Contraction(tuple(positions), tuple(tensors), tuple(scalars), tuple(labels), out,
                        tuple(tuple(s) for s in path), {c: sizes[c] for c in sorted(used)},
-                       largest)
+                       largest, planned.prob)
 
 
 class ExactInference:
@@ -173,7 +168,7 @@ class ExactInference:
                                 dtype=dtype)
                 for w in widths:
                     lp = lp + w.astype(dtype)
-                out.append(np.broadcast_to(lp, layout.shape))
+                out.append(lp if lp.shape == layout.shape else np.broadcast_to(lp, layout.shape))
             else:
                 values = [jnp.asarray(x) if j in axis_values else x
                           for j, x in enumerate(values)]
@@ -244,7 +239,7 @@ def _piece(program: Program, plan: Plan, pos: int) -> tuple:
         v = info.variables[j]
         shape = [1] * n_free
         shape[k] = v.size
-        axis_values[j] = np.reshape(_axis(v), shape)
+        axis_values[j] = _axis(v).reshape(shape)
         # A free left continuous variable is a density on grid cells: weigh by width.
         if j < len(info.left) and not isinstance(v, Discrete):
             w = v.log_cell_widths()
