@@ -355,15 +355,20 @@ def _finite_column(name: str, values: Any) -> np.ndarray:
         arr = np.asarray(values)
         if arr.dtype.kind not in "iuf":
             raise TypeError
-        arr = arr.astype(float)
+        arr = np.asarray(arr, dtype=float)
     except (TypeError, ValueError):
         kind = "" if raw is None else f" ({raw.dtype})"
         raise DomainError(f"{name}: the column is not numeric{kind}") from None
     if arr.ndim != 1:
         raise DomainError(f"{name}: expected a 1-D column of scalars, got shape {arr.shape}")
-    bad = np.flatnonzero(~np.isfinite(arr))
-    if bad.size:
-        raise DomainError(f"{name}: row {int(bad[0])} is {arr[bad[0]]}, not finite")
+    # One pass: a NaN or an infinity makes the sum non-finite (so may an overflow, which
+    # the exact check then clears).
+    with np.errstate(over="ignore", invalid="ignore"):
+        total = arr.sum()
+    if not np.isfinite(total):
+        bad = np.flatnonzero(~np.isfinite(arr))
+        if bad.size:
+            raise DomainError(f"{name}: row {int(bad[0])} is {arr[bad[0]]}, not finite")
     return arr
 
 

@@ -35,6 +35,13 @@ def gaussian_logpdf(x: jax.Array, mean: jax.Array, std: jax.Array) -> jax.Array:
     return -0.5 * z * z - jnp.log(std) - _LOG_SQRT_2PI
 
 
+def _frozen(a: np.ndarray) -> np.ndarray:
+    """Parameters are never mutated: read-only numpy arrays (JAX takes them as they are)."""
+    a = np.asarray(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
 @dataclass(frozen=True, eq=False)
 class Gaussian(Form):
     """P(L | R) = N(L; μ(R), σ(R)²) for one Real left variable.
@@ -92,7 +99,7 @@ class Gaussian(Form):
             raise FormError(f"term {term.label}: Gaussian {what} contains NaN or inf")
         if what == "std" and np.any(arr <= 0):
             raise FormError(f"term {term.label}: Gaussian std must be > 0")
-        return jnp.asarray(np.broadcast_to(arr, shape))
+        return _frozen(np.array(np.broadcast_to(arr, shape)))
 
     def given(self, term: TermInfo) -> Any | None:
         if self.mean is None:
@@ -106,6 +113,12 @@ class Gaussian(Form):
     def statistics(self, term: TermInfo, columns: dict[str, Any]) -> dict[str, np.ndarray]:
         x = np.asarray(columns[term.left[0].name], dtype=float)
         positions = term.discrete_right()
+        if not positions:  # one configuration: plain sums, no grouping
+            n = float(x.size)
+            mean = float(np.sum(x)) / n if x.size else 0.0
+            d = x - mean
+            m2 = float(np.sum(d * d))
+            return {"n": np.asarray(n), "mean": np.asarray(mean), "m2": np.asarray(m2)}
         flat, size, shape = flat_config(term, positions, columns, len(x))
         n = np.bincount(flat, minlength=size).astype(float)
         total = np.bincount(flat, weights=x, minlength=size)
@@ -138,8 +151,8 @@ class Gaussian(Form):
                 f"term {term.label}: {term.left[0].name} has zero spread when {where} (fewer than "
                 "two distinct values); give min_std > 0"
             )
-        std = np.maximum(std, self.min_std).reshape(stats["n"].shape)
-        return {"mean": jnp.asarray(stats["mean"]), "std": jnp.asarray(std)}
+        std = np.maximum(std, self.min_std).reshape(np.shape(stats["n"]))
+        return {"mean": _frozen(np.array(stats["mean"], dtype=float)), "std": _frozen(std)}
 
     def _params(self, theta: Any, term: TermInfo, values: Sequence[Any], layout: Layout):
         out = []
