@@ -86,6 +86,8 @@ class Program:
     _by_name: dict = field(init=False, repr=False)
     _defining: dict = field(init=False, repr=False)
     _order: tuple[int, ...] = field(init=False, repr=False)
+    _parent_terms: tuple[tuple[int, ...], ...] = field(init=False, repr=False)
+    _order_position: dict = field(init=False, repr=False)
     _cache: dict = field(init=False, repr=False)
     _plans: dict = field(init=False, repr=False)
 
@@ -173,7 +175,12 @@ class Program:
         object.__setattr__(self, "_by_name", by_name)
         object.__setattr__(self, "_defining", defining)
         object.__setattr__(self, "_infos", tuple(infos))
-        object.__setattr__(self, "_order", _term_order(self.terms, defining))
+        order = _term_order(self.terms, defining)
+        object.__setattr__(self, "_order", order)
+        # Per term, the terms defining its right-hand variables (for planning questions).
+        object.__setattr__(self, "_parent_terms", tuple(
+            tuple({defining[n] for n in t.given}) for t in self.terms))
+        object.__setattr__(self, "_order_position", {t: i for i, t in enumerate(order)})
         for term, info in zip(self.terms, infos, strict=True):
             if not isinstance(term.form, Form):
                 raise FormError(f"term {term.label}: {term.form!r} is not a parametric form")

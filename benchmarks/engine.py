@@ -28,6 +28,7 @@ are the last lines, one per acceptance check, with whether it holds.
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import os
 import subprocess
@@ -65,15 +66,23 @@ def ratio(label: str, value: float, holds: bool | None = None, rule: str = "") -
 
 
 def interleaved(ours, theirs, repeats: int) -> tuple[float, float]:
-    """Median times of two functions called alternately (ours first, then theirs)."""
+    """Median times of two functions called alternately (ours first, then theirs), with
+    Python's garbage collector paused during the calls as ``timeit`` does."""
     a, b = [], []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        ours()
-        a.append(time.perf_counter() - start)
-        start = time.perf_counter()
-        theirs()
-        b.append(time.perf_counter() - start)
+    gc.collect()
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        for _ in range(repeats):
+            start = time.perf_counter()
+            ours()
+            a.append(time.perf_counter() - start)
+            start = time.perf_counter()
+            theirs()
+            b.append(time.perf_counter() - start)
+    finally:
+        if enabled:
+            gc.enable()
     return float(np.median(a)), float(np.median(b))
 
 
@@ -198,11 +207,11 @@ def bench_questions(repeats: int, quick: bool, names: list[str] | None = None,
 
         d = first()
         assert np.max(np.abs(d.probs - pgmpy_answer(ve, searched, values, rows[0]))) < TOLERANCE
-        # Interleaved, so that both see the same load of the shared machine; three times
+        # Interleaved, so that both see the same load of the shared machine; five times
         # the repeats (a run takes milliseconds).
         t_first, t_pgmpy = interleaved(
             first, lambda ve=ve, s=searched, r=rows[0]: ve.query(
-                s, evidence=r, joint=True, show_progress=False), 3 * repeats)
+                s, evidence=r, joint=True, show_progress=False), 5 * repeats)
         q = program.ask(searched, known)
         line = (f"  {name:10s} {len(q.plan.relevant):3d} of {len(program.terms):4d} terms: "
                 f"first answer {t_first * 1e3:7.2f} ms, pgmpy {t_pgmpy * 1e3:7.2f} ms")

@@ -39,9 +39,15 @@ class Plan:
     known: tuple[str, ...]
     free: tuple[str, ...]
     terms: tuple[int, ...]
-    pruned: tuple[int, ...]
     layouts: tuple[Layout, ...]
     relevant: tuple[int, ...] = ()
+    order: tuple[int, ...] = ()  # every term of the program, in topological order
+
+    @property
+    def pruned(self) -> tuple[int, ...]:
+        """The terms left out (barren: they sum to one), in topological order."""
+        active = set(self.terms)
+        return tuple(t for t in self.order if t not in active)
 
     def layout(self, term: int) -> Layout:
         return self.layouts[self.terms.index(term)]
@@ -84,7 +90,7 @@ def make_plan(
     relevant = set(searched) | set(known)
     # Pruning barren terms from the leaves up keeps exactly the terms with a left variable
     # among the ancestors of the Searched and Known variables (or those variables): walk up.
-    parent_terms, position = program._planned(("structure",), lambda: _structure(program))
+    parent_terms, position = program._parent_terms, program._order_position
     active: set[int] = set()
     stack = [program.defining_term(n) for n in relevant]
     while stack:
@@ -118,17 +124,8 @@ def make_plan(
         flags = tuple(v.name in free_set for v in info.variables)
         shape = tuple(v.size or 1 for v, f in zip(info.variables, flags, strict=True) if f)
         layouts.append(Layout(flags, shape))
-    pruned = tuple(t for t in program.term_order if t not in active)
-    return Plan(tuple(searched), tuple(known), tuple(free), terms, pruned, tuple(layouts),
-                _relevant(program, terms, layouts, searched))
-
-
-def _structure(program: Program) -> tuple[list[tuple[int, ...]], dict[int, int]]:
-    """Per term, the terms that define its right-hand variables; each term's position in
-    the topological order."""
-    parent_terms = [tuple({program.defining_term(n) for n in term.given})
-                    for term in program.terms]
-    return parent_terms, {t: i for i, t in enumerate(program.term_order)}
+    return Plan(tuple(searched), tuple(known), tuple(free), terms, tuple(layouts),
+                _relevant(program, terms, layouts, searched), program.term_order)
 
 
 def _user(program: Program, terms: tuple[int, ...], t: int, name: str) -> str:

@@ -130,3 +130,29 @@ def test_read_bif_names_the_program_after_the_file() -> None:
     assert program.name == "cancer"
     assert program.variable("Smoker").values == ("True", "False")
     assert program.decomposition_string().startswith("P(Pollution Smoker Cancer Xray Dyspnoea)")
+
+
+def test_import_bayesprog_loads_neither_jax_nor_pgmpy_and_keeps_its_names() -> None:
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = (
+        "import sys, bayesprog as bp\n"
+        "heavy = sorted(m for m in ('jax', 'pgmpy', 'numba', 'pandas', 'networkx', 'scipy')"
+        " if m in sys.modules)\n"
+        "assert not heavy, heavy\n"
+        "assert set(bp.__all__) <= set(dir(bp))\n"
+        "missing = [n for n in bp.__all__ if getattr(bp, n, None) is None]\n"
+        "assert not missing, missing\n"
+        "print('ok')\n"
+    )
+    root = Path(__file__).resolve().parents[2]
+    result = subprocess.run([sys.executable, "-c", script], cwd=root, capture_output=True,
+                            text=True, timeout=120)
+    assert result.returncode == 0, result.stderr[-2000:]
+    names = {}
+    exec("from bayesprog import *", names)  # the star import resolves every public name
+    assert set(bp.__all__) <= set(names)
+    with pytest.raises(AttributeError, match="no attribute 'Nope'"):
+        bp.Nope  # noqa: B018

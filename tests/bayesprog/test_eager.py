@@ -111,8 +111,8 @@ def test_plans_are_cached_per_question_and_shared_by_identified_copies() -> None
     q = learned.ask("L", "Y")
     again = learned.update({"L": ["a"], "Y": [0.1]}).ask("L", "Y")
     assert again is not q and again.plan is q.plan and again._inference is q._inference
-    # the program's structure, the plan and the exact contraction, each once
-    assert sorted(key[0] for key in learned._plans) == ["exact", "plan", "structure"]
+    # the plan and the exact contraction, each once
+    assert sorted(key[0] for key in learned._plans) == ["exact", "plan"]
 
 
 # -- the contraction ------------------------------------------------------------------------
