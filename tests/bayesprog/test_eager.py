@@ -180,3 +180,24 @@ def test_the_exp_budget_keeps_products_normal() -> None:
     for dtype in (np.float64, np.float32):
         budget = exp_budget(dtype)
         assert np.exp(np.asarray(-budget, dtype)) > np.finfo(dtype).tiny
+
+
+def test_answers_skip_the_terms_d_separated_from_the_searched_variables() -> None:
+    # X is independent of A, C, E; given A, the factors over C form their own component.
+    x, a, c = (bp.Discrete(n, ["0", "1"]) for n in "XAC")
+    e = bp.Discrete("E", ["no", "yes"])
+    table = np.zeros((2, 2, 2))
+    for i in range(2):
+        for j in range(2):
+            table[int(i or j), i, j] = 1.0  # E = A or C
+    program = bp.Program([x, a, c, e], [
+        bp.P(x, form=bp.Table([0.3, 0.7])), bp.P(a, form=bp.Table([0.5, 0.5])),
+        bp.P(c, form=bp.Table([0.2, 0.8])), bp.P(e, given=[a, c], form=bp.Table(table))])
+    q = program.ask("X", ["A", "E"])
+    assert [program.terms[q.plan.terms[i]].label for i in q.plan.relevant] == [
+        "P(X)", "P(A)"]  # P(C) and P(E | A C) only scale P(X, A, E)
+    d = q({"A": "0", "E": "yes"})
+    np.testing.assert_allclose(d.probs, [0.3, 0.7])
+    # log_joint contracts every active term: log P(X, A=0, E=yes) = log P(X) + log 0.5 + log 0.8
+    np.testing.assert_allclose(np.asarray(q.log_joint({"A": "0", "E": "yes"})),
+                               np.log([0.3, 0.7]) + math.log(0.5 * 0.8), rtol=1e-12)
