@@ -8,18 +8,18 @@ of two kinds:
   the variables no later step needs.  Exact in log space whatever the values (no underflow
   of products whose terms are individually tiny), which matters for continuous evidence
   whose log-densities reach −10³.
-- ``"exp"``: shift each factor by its maximum m_f, exponentiate, and contract with an
-  sum the products as a batched matrix product, then take the log and add Σ m_f back.  This never
-  builds the union of the axes and costs no exponential per union entry; it is exact
-  (no entry underflows) when the factors' spreads — max minus min over their finite
-  entries — add up to less than what the float type can hold (:func:`exp_budget`).
+- ``"exp"``: shift each factor by its maximum m_f, exponentiate, sum the products as a
+  batched matrix product, then take the log and add Σ m_f back.  This never builds the
+  union of the axes and costs no exponential per union entry; it is exact (no entry
+  underflows) when the factors' spreads — max minus min over their finite entries — add
+  up to less than what the float type can hold (:func:`exp_budget`).
 
 When the spreads of all the factors together fit, the whole contraction is done in
 probability space (``"prob"``): each factor is shifted and exponentiated once, and one log
-is taken at the end.  Which kind each step is comes from bounds on the factors' spreads known
-before any evidence is seen (:func:`step_modes`; a table's spread bounds that of any of its slices,
-and a step's result spreads at most by the sum of its operands' spreads plus the log of the
-number of summed entries); without bounds every step is ``"log"``.
+is taken at the end.  Which kind each step is comes from bounds on the factors' spreads
+known before any evidence is seen (:func:`step_modes`; a table's spread bounds that of any
+of its slices, and a step's result spreads at most by the sum of its operands' spreads
+plus the log of the number of summed entries); without bounds every step is ``"log"``.
 
 The order of the steps is a greedy variable-elimination order (:func:`elimination_path`):
 eliminate next the variable whose factors' union is smallest, combining its factors
@@ -39,16 +39,20 @@ import numpy as np
 import opt_einsum
 
 __all__ = [
+    "Elimination",
+    "ProbPlan",
     "contraction_path",
     "elimination_path",
     "exp_budget",
     "largest_step",
     "log_contract",
     "logsumexp",
+    "plan_elimination",
     "plan_prob",
     "prob_contract",
     "step_modes",
 ]
+
 
 def logsumexp(x: Any, axes: tuple[int, ...], xp: Any = jnp) -> Any:
     """log Σ exp(x) over ``axes``; −inf (not NaN) where every summed entry is −inf.  ``xp``
