@@ -10,7 +10,7 @@ that learns returns a new program.
 from __future__ import annotations
 
 import html
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -86,7 +86,10 @@ class Program:
     _by_name: dict = field(init=False, repr=False)
     _defining: dict = field(init=False, repr=False)
     _order: tuple[int, ...] = field(init=False, repr=False)
+    _parent_terms: tuple[tuple[int, ...], ...] = field(init=False, repr=False)
+    _order_position: dict = field(init=False, repr=False)
     _cache: dict = field(init=False, repr=False)
+    _plans: dict = field(init=False, repr=False)
 
     def __init__(
         self,
@@ -106,6 +109,9 @@ class Program:
             )
         object.__setattr__(self, "params", tuple(params))
         object.__setattr__(self, "_cache", {})
+        # Plans and contraction paths depend on the structure only: shared with the copies
+        # that identify/update make (same variables and terms), so a question is planned once.
+        object.__setattr__(self, "_plans", {})
 
     # -- validation -------------------------------------------------------------------------
 
@@ -169,7 +175,12 @@ class Program:
         object.__setattr__(self, "_by_name", by_name)
         object.__setattr__(self, "_defining", defining)
         object.__setattr__(self, "_infos", tuple(infos))
-        object.__setattr__(self, "_order", _term_order(self.terms, defining))
+        order = _term_order(self.terms, defining)
+        object.__setattr__(self, "_order", order)
+        # Per term, the terms defining its right-hand variables (for planning questions).
+        object.__setattr__(self, "_parent_terms", tuple(
+            tuple({defining[n] for n in t.given}) for t in self.terms))
+        object.__setattr__(self, "_order_position", {t: i for i, t in enumerate(order)})
         for term, info in zip(self.terms, infos, strict=True):
             if not isinstance(term.form, Form):
                 raise FormError(f"term {term.label}: {term.form!r} is not a parametric form")
@@ -216,14 +227,15 @@ class Program:
 
     # -- identification ---------------------------------------------------------------------
 
-    def identify(self, data: Mapping[str, Any]) -> Program:
-        """A new program whose free parameters are learned from ``data`` (name → column; a
-        column of sets, one per row, for a SetOf term)."""
+    def identify(self, data: Any) -> Program:
+        """A new program whose free parameters are learned from ``data``: a mapping name →
+        column (a column of sets, one per row, for a SetOf term) or a pandas DataFrame whose
+        columns are named after variables (a column that names no variable is an error)."""
         from bayesprog.identification import learn
 
         return self._with_params(learn(self, data, incremental=False))
 
-    def update(self, new_data: Mapping[str, Any]) -> Program:
+    def update(self, new_data: Any) -> Program:
         """A new program whose parameters are learned from the previous data plus
         ``new_data`` (exact incremental learning from the kept sufficient statistics)."""
         from bayesprog.identification import learn
@@ -231,7 +243,18 @@ class Program:
         return self._with_params(learn(self, new_data, incremental=True))
 
     def _with_params(self, params: tuple[dict, ...]) -> Program:
-        return Program(self.variables, self.terms, params=params, name=self.name)
+        new = Program(self.variables, self.terms, params=params, name=self.name)
+        object.__setattr__(new, "_plans", self._plans)
+        return new
+
+    def _planned(self, key: tuple, build: Any) -> Any:
+        """The structure-only object (plan, contraction) stored under ``key``, built once by
+        ``build()`` for this program and its identified copies."""
+        try:
+            return self._plans[key]
+        except KeyError:
+            value = self._plans[key] = build()
+            return value
 
     # -- questions --------------------------------------------------------------------------
 

@@ -11,7 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bayesprog.angles import angle_diff, fit_mixture, mixture_logpdf
+from bayesprog.angles import angle_diff, mixture_logpdf
 from bayesprog.errors import DataError, FormError
 from bayesprog.forms.base import (
     Form,
@@ -22,10 +22,29 @@ from bayesprog.forms.base import (
     flat_config,
     single_left,
     take,
+    take_numpy,
 )
 from bayesprog.variables import Angle
 
 __all__ = ["AngleMixture"]
+
+
+_LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
+
+
+def mixture_logpdf_numpy(x: Any, weights: Any, means: Any, sigmas: Any) -> np.ndarray:
+    """:func:`bayesprog.angles.mixture_logpdf` in numpy: log Σ_k w_k η(σ_k)
+    exp(−dist_AS(μ_k, x)² / 2σ_k²) (eq. 4.3, 4.5, 4.7), components on the last axis."""
+    from scipy.special import erf
+
+    x = np.asarray(x)[..., None]
+    d = np.mod(x - means + np.pi, 2.0 * np.pi) - np.pi
+    log_eta = -_LOG_SQRT_2PI - np.log(sigmas) - np.log(erf(np.pi / (math.sqrt(2.0) * sigmas)))
+    with np.errstate(divide="ignore"):
+        lp = np.log(weights) + (log_eta - 0.5 * (d / sigmas) ** 2)
+    top = np.max(lp, axis=-1, keepdims=True)
+    top = np.where(np.isfinite(top), top, 0.0)
+    return np.log(np.sum(np.exp(lp - top), axis=-1)) + top[..., 0]
 
 
 @dataclass(frozen=True, eq=False)
@@ -34,8 +53,9 @@ class AngleMixture(Form):
     (eq. 4.3, 4.5, 4.7), one mixture per configuration of the Discrete right-hand variables.
 
     Given: ``weights``, ``means`` (radians), ``sigmas`` (radians) of shape (value counts of
-    the right-hand variables..., k).  Learned: EM in angle space (eq. 4.12–4.14), all
-    configurations in one vectorised call of :func:`bayesprog.angles.fit_mixture`.  EM has
+    the right-hand variables..., k).  Learned: EM in angle space (eq. 4.12–4.14), the
+    algorithm of :func:`bayesprog.angles.fit_mixture` run by a fused kernel over each
+    configuration's angles (:mod:`bayesprog.forms._angle_em`).  EM has
     no finite sufficient statistic, so the statistics are the angles themselves and
     :meth:`merge` refits on the union: ``update`` equals ``identify`` on all the data.
     """
@@ -110,12 +130,18 @@ class AngleMixture(Form):
                 f"term {term.label}: no angles of {term.left[0].name} when {where}; its mixture "
                 "cannot be learned (give it, or add data)"
             )
-        n_max = int(counts.max())
-        x = np.zeros((len(stats), n_max))
-        mask = np.arange(n_max)[None, :] < counts[:, None]
-        x[mask] = np.concatenate(stats)
-        fit = fit_mixture(
-            x, self.k, mask=mask, max_iter=self.max_iter, tol=self.tol,
+        few = np.flatnonzero(counts < self.k)
+        if few.size:
+            where = config_label(term, positions, int(few[0]))
+            raise DataError(
+                f"term {term.label}: {int(counts[few[0]])} angles of {term.left[0].name} when "
+                f"{where}, fewer than the k={self.k} components of its mixture (give at least "
+                f"{self.k}, or a smaller k)"
+            )
+        from bayesprog.forms._angle_em import fit_groups
+
+        fit = fit_groups(
+            list(stats), self.k, max_iter=self.max_iter, tol=self.tol,
             min_sigma=self.min_sigma, n_init=self.n_init, seed=self.seed,
         )
         shape = (*(v.size for v in term.right), self.k)
@@ -134,6 +160,17 @@ class AngleMixture(Form):
     ) -> jnp.ndarray:
         w, mu, sigma = self._params(theta, term, values, layout)
         return mixture_logpdf(values[0], w, mu, sigma)
+
+    def supports_numpy(self, term: TermInfo) -> bool:
+        return True
+
+    def log_prob_numpy(
+        self, theta: Any, term: TermInfo, values: Sequence[Any], layout: Layout
+    ) -> np.ndarray:
+        positions = tuple(range(1, len(term.variables)))
+        w, mu, sigma = (take_numpy(theta[n], positions, values, layout)
+                        for n in ("weights", "means", "sigmas"))
+        return mixture_logpdf_numpy(values[0], w, mu, sigma)
 
     def sample(self, theta: Any, term: TermInfo, u: Any, values: Sequence[Any]) -> Any:
         layout = Layout((False,) * len(values), ())

@@ -21,6 +21,7 @@ held by the program, never by the form.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
@@ -31,7 +32,7 @@ import numpy as np
 from bayesprog.errors import FormError
 from bayesprog.variables import Discrete, Variable
 
-__all__ = ["Form", "Layout", "TermInfo", "take"]
+__all__ = ["Form", "Layout", "TermInfo", "take", "take_numpy"]
 
 
 @dataclass(frozen=True)
@@ -98,6 +99,25 @@ class Form:
         """log P(L = l | R = r), broadcastable to ``layout.shape`` (see the module docstring)."""
         raise NotImplementedError
 
+    def supports_numpy(self, term: TermInfo) -> bool:
+        """Whether :meth:`log_prob_numpy` computes this term (eager answers need it)."""
+        return False
+
+    def log_prob_numpy(
+        self, theta: Any, term: TermInfo, values: Sequence[Any], layout: Layout
+    ) -> np.ndarray:
+        """:meth:`log_prob` with numpy arrays in and out (``theta`` as numpy arrays), for the
+        eager answers a question gives before it is compiled; the same operations as
+        :meth:`log_prob`, so the two agree to rounding.  Forms that provide it say so in
+        :meth:`supports_numpy`."""
+        raise NotImplementedError(f"{self.describe()} has no numpy log-density")
+
+    def log_spread(self, theta: Any, term: TermInfo) -> float:
+        """An upper bound on max − min of the finite entries of any log-factor this term can
+        give (whatever the Known values), or ``math.inf``; it lets the contraction work in
+        probability space where that is exact (see :mod:`bayesprog.inference.contract`)."""
+        return math.inf
+
     def encode_known(self, term: TermInfo, value: Any) -> Any:
         """A Known value of the (single) left variable as arrays for the compiled question."""
         return term.left[0].encode(value)
@@ -136,6 +156,7 @@ def take(
 
     Known evidence enters by slicing, never by one-hot products.
     """
+    table = jnp.asarray(table)
     index = tuple(slice(None) if layout.free[p] else values[p] for p in positions)
     sub = table[index] if index else table
     trailing = tuple(table.shape[len(positions):])
@@ -145,6 +166,23 @@ def take(
     for p, size in zip(free_positions, layout.shape, strict=True):
         local.append(size if p in kept else 1)
     return jnp.reshape(sub, (*local, *trailing))
+
+
+def take_numpy(
+    table: np.ndarray, positions: Sequence[int], values: Sequence[Any], layout: Layout
+) -> np.ndarray:
+    """:func:`take` with numpy arrays."""
+    index = tuple(slice(None) if layout.free[p] else values[p] for p in positions)
+    sub = table[index] if index else table
+    kept = set(p for p in positions if layout.free[p])
+    free_positions = [p for p, f in enumerate(layout.free) if f]
+    if len(kept) == len(free_positions):
+        return sub  # every free variable is an axis of the table, in order: the local grid
+    trailing = tuple(table.shape[len(positions):])
+    local = []
+    for p, size in zip(free_positions, layout.shape, strict=True):
+        local.append(size if p in kept else 1)
+    return np.asarray(sub).reshape((*local, *trailing))
 
 
 def check_discrete(term: TermInfo, variables: Sequence[Variable], what: str) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -19,6 +20,7 @@ from bayesprog.forms.base import (
     config_label,
     flat_config,
     take,
+    take_numpy,
 )
 
 __all__ = ["Table"]
@@ -28,11 +30,38 @@ __all__ = ["Table"]
 SUM_TOLERANCE = 1e-6
 
 
+def _frozen(a: np.ndarray) -> np.ndarray:
+    """Parameters are never mutated: a read-only numpy array (JAX takes it as it is), whose
+    spread is computed now, with the table, rather than by the first question."""
+    a.setflags(write=False)
+    _spread_of(a)
+    return a
+
+
+# The spread (max − min of the finite entries) of each log-probability table made here,
+# by id, dropped with the array.
+_SPREADS: dict[int, float] = {}
+
+
+def _spread_of(lp: np.ndarray) -> float:
+    key = id(lp)
+    spread = _SPREADS.get(key)
+    if spread is None:
+        finite = lp[np.isfinite(lp)]
+        spread = float(finite.max() - finite.min()) if finite.size else 0.0
+        if not lp.flags.writeable:  # only tables that cannot change are remembered
+            _SPREADS[key] = spread
+            weakref.finalize(lp, _SPREADS.pop, key, None)
+    return spread
+
+
 @dataclass(frozen=True, eq=False)
 class Table(Form):
     """P(L | R) as a table with axes (left variables..., right variables...), in term order.
 
-    Given: ``probs`` sums to one over the left axes for every right-hand configuration.
+    Parameters are ``{"log_probs": array}`` (numpy, read-only; the compiled question moves
+    them to the device once).  Given: ``probs`` sums to one over the left axes for every
+    right-hand configuration.
     Learned (``probs=None``): the posterior mean under a symmetric Dirichlet(α) prior,
     P(l | r) = (n(l, r) + α) / (n(r) + α |L|) (Laplace for α = 1, Lidstone otherwise); a
     right-hand configuration without data falls back to the uniform distribution when
@@ -79,7 +108,7 @@ class Table(Form):
         if self.probs is None:
             return None
         with np.errstate(divide="ignore"):
-            return {"log_probs": jnp.asarray(np.log(self._checked_probs(term)))}
+            return {"log_probs": _frozen(np.log(self._checked_probs(term)))}
 
     def statistics(self, term: TermInfo, columns: dict[str, Any]) -> np.ndarray:
         positions = range(len(term.variables))
@@ -104,12 +133,23 @@ class Table(Form):
             )
         probs = (counts + self.alpha) / (totals + self.alpha * left_size)
         with np.errstate(divide="ignore"):
-            return {"log_probs": jnp.asarray(np.log(probs.reshape(stats.shape)))}
+            return {"log_probs": _frozen(np.log(probs.reshape(stats.shape)))}
 
     def log_prob(
         self, theta: Any, term: TermInfo, values: Sequence[Any], layout: Layout
     ) -> jnp.ndarray:
         return take(theta["log_probs"], range(len(values)), values, layout)
+
+    def supports_numpy(self, term: TermInfo) -> bool:
+        return True
+
+    def log_spread(self, theta: Any, term: TermInfo) -> float:
+        return _spread_of(np.asarray(theta["log_probs"]))
+
+    def log_prob_numpy(
+        self, theta: Any, term: TermInfo, values: Sequence[Any], layout: Layout
+    ) -> np.ndarray:
+        return take_numpy(theta["log_probs"], range(len(values)), values, layout)
 
     def describe(self) -> str:
         return "Table" if self.probs is not None else f"Table(learned, alpha={self.alpha:g})"
