@@ -27,6 +27,7 @@ from bayesprog.interop.bif import (
 from tests.bayesprog.oracles import pgmpy_bif_reader
 from tests.conftest import SHARED_DATA
 
+
 def _bundled_dir() -> Path | None:
     try:
         import pgmpy
