@@ -21,6 +21,8 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
+from bayesprog import _cache  # noqa: F401 - compiled kernels cached outside the package
+
 _WHERE = {
     "enable_x64": "bayesprog.config",
     "expected_entropy": "bayesprog.decision",

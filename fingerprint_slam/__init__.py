@@ -1,5 +1,6 @@
 """Topological SLAM with fingerprints of places (A. Tapus, EPFL 2005), written with bayesprog."""
 
+from bayesprog import _cache  # noqa: F401 - compiled kernels cached outside the package
 from fingerprint_slam.cost import CostModel
 from fingerprint_slam.features.extract import extract_features, place_fingerprint
 from fingerprint_slam.fingerprint import Feature, Fingerprint

@@ -1,12 +1,82 @@
-"""The ``fpslam`` command line: one entry point, a subcommand per job, ``--help`` on each."""
+"""The ``fpslam`` command line: one entry point, a subcommand per job, ``--help`` on each.
+
+A bad argument or input prints one line to stderr, ``fpslam COMMAND: error: ...`` naming
+what is wrong (the allowed values, the file and line), and exits with status 2; ``--debug``
+shows the traceback instead.  A command writes its output folder only once its work is done.
+"""
 
 from __future__ import annotations
 
 import argparse
 import sys
+import traceback
 from collections.abc import Sequence
+from pathlib import Path
 
 __all__ = ["build_parser", "main"]
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors on one line (no usage block)."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{value} must be >= 0")
+    return value
+
+
+def _count(text: str) -> int:
+    return _seed(text)
+
+
+def _fraction(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"{value} must lie in [0, 1]")
+    return value
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"{value} must be a positive number")
+    return value
+
+
+def _world(text: str) -> str:
+    from fingerprint_slam.sim.world import BUILTIN_WORLDS
+
+    if text in BUILTIN_WORLDS or Path(text).is_file():
+        return text
+    raise argparse.ArgumentTypeError(f"{text!r} is neither a built-in world "
+                                     f"({', '.join(BUILTIN_WORLDS)}) nor a world file")
+
+
+def _existing(text: str) -> str:
+    if not Path(text).is_file():
+        raise argparse.ArgumentTypeError(f"{text}: no such file")
+    return text
+
+
+def _check_part(args: argparse.Namespace) -> None:
+    from bayesprog.errors import DomainError
+
+    if not args.start < args.stop:
+        raise DomainError(f"--start {args.start} must be below --stop {args.stop}")
 
 
 def _cmd_programs(args: argparse.Namespace) -> int:
@@ -127,20 +197,23 @@ def _cmd_evaluate_log(args: argparse.Namespace) -> int:
 
 
 def _log_part(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--start", type=float, default=0.0,
+    p.add_argument("--start", type=_fraction, default=0.0,
                    help="use the log from this fraction of its scans on (default 0)")
-    p.add_argument("--stop", type=float, default=1.0,
+    p.add_argument("--stop", type=_fraction, default=1.0,
                    help="use the log up to this fraction of its scans (default 1; 0.5 is the "
                    "first half)")
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``fpslam`` with all its subcommands."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="fpslam",
         description="Bayesian Programs and topological SLAM with fingerprints of places.",
     )
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    parser.add_argument("--debug", action="store_true",
+                        help="show the traceback of an error instead of one line")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                                parser_class=_Parser)
 
     p = sub.add_parser(
         "programs",
@@ -180,10 +253,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", default=None, metavar="TOML",
                    help="a configuration file (the tree of fingerprint_slam.mission.config; "
                    "a mission's config.toml repeats it); the flags below override it")
-    p.add_argument("--world", default=None,
+    p.add_argument("--world", default=None, type=_world,
                    help="a built-in world (office, symmetric, campus) or a world-file path "
                    "(default office)")
-    p.add_argument("--seed", type=int, default=None,
+    p.add_argument("--seed", type=_seed, default=None,
                    help="seed of every random choice: noise, paths, kidnappings (default 0)")
     p.add_argument("--place-model", default=None, metavar="NAME",
                    help="the place model: 'fingerprint' (default) or 'package.module:Name'")
@@ -192,11 +265,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true",
                    help="small sizes (4 regions explored, 2 paths of 6 m, 1 kidnapping): a "
                    "smoke run, what the tests use")
-    p.add_argument("--paths", type=int, default=None,
+    p.add_argument("--paths", type=_count, default=None,
                    help="number of localization paths (default 10, quick 2)")
-    p.add_argument("--min-length", type=float, default=None,
+    p.add_argument("--min-length", type=_positive, default=None,
                    help="shortest localization path in metres (default 25, quick 6)")
-    p.add_argument("--kidnappings", type=int, default=None,
+    p.add_argument("--kidnappings", type=_count, default=None,
                    help="paths with a kidnapping, at most one each (default 7, quick 1)")
     p.add_argument("--theta", type=float, default=None,
                    help="map-building threshold θ (default: calibrated on the first 5 m)")
@@ -213,7 +286,7 @@ def build_parser() -> argparse.ArgumentParser:
         "it (JSON, versioned, written atomically). The logged poses are kept in the nodes as "
         "ground truth.",
     )
-    p.add_argument("log", metavar="LOG", help="the CARMEN log (plain or .gz)")
+    p.add_argument("log", metavar="LOG", type=_existing, help="the CARMEN log (plain or .gz)")
     p.add_argument("--out", required=True, metavar="MAP", help="the map file to write")
     _log_part(p)
     p.add_argument("--theta", type=float, default=None,
@@ -224,7 +297,7 @@ def build_parser() -> argparse.ArgumentParser:
                                                                       "fingerprint"),
                    help="the place model (default laser-submap; fingerprint: the thesis's, "
                    "laser-only)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the odometry noise (default 0)")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the odometry noise (default 0)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_map)
 
@@ -235,11 +308,12 @@ def build_parser() -> argparse.ArgumentParser:
         "by 'fpslam map'; ground truth is the map node nearest to the logged pose. Writes "
         "DIR/report.json (with localization_success), DIR/report.md and pictures.",
     )
-    p.add_argument("log", metavar="LOG", help="the CARMEN log (plain or .gz)")
-    p.add_argument("--map", required=True, metavar="MAP", help="the map file ('fpslam map')")
+    p.add_argument("log", metavar="LOG", type=_existing, help="the CARMEN log (plain or .gz)")
+    p.add_argument("--map", required=True, metavar="MAP", type=_existing,
+                   help="the map file ('fpslam map')")
     p.add_argument("--out", required=True, metavar="DIR", help="folder for the report")
     _log_part(p)
-    p.add_argument("--seed", type=int, default=1, help="seed of the odometry noise (default 1)")
+    p.add_argument("--seed", type=_seed, default=1, help="seed of the odometry noise (default 1)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_localize)
 
@@ -253,7 +327,7 @@ def build_parser() -> argparse.ArgumentParser:
         "merges). The place models side by side. Writes DIR/report.md, report.json, "
         "config.toml and pictures.",
     )
-    p.add_argument("log", metavar="LOG", help="the CARMEN log (plain or .gz)")
+    p.add_argument("log", metavar="LOG", type=_existing, help="the CARMEN log (plain or .gz)")
     p.add_argument("--out", required=True, metavar="DIR", help="folder for the report")
     p.add_argument("--config", default=None, metavar="TOML",
                    help="a configuration file (the tree of LogConfig; a report's config.toml "
@@ -263,9 +337,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "compared")
     p.add_argument("--no-compare", action="store_true",
                    help="evaluate the primary place model only")
-    p.add_argument("--split", type=float, default=None,
+    p.add_argument("--split", type=_fraction, default=None,
                    help="the share of the readings that maps (default 0.5)")
-    p.add_argument("--seed", type=int, default=None, help="seed of the odometry noise "
+    p.add_argument("--seed", type=_seed, default=None, help="seed of the odometry noise "
                    "(default 0)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_evaluate_log)
@@ -273,10 +347,31 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``fpslam`` with ``argv`` (default: the process arguments); returns the exit code."""
+    """Run ``fpslam`` with ``argv`` (default: the process arguments); returns the exit code:
+    0, or 2 for a bad argument or input (one line on stderr, see the module docstring)."""
+    from bayesprog.errors import BayesProgError
+
     parser = build_parser()
     args = parser.parse_args(argv)
-    return int(args.func(args) or 0)
+    try:
+        if hasattr(args, "start"):
+            _check_part(args)
+        return int(args.func(args) or 0)
+    except (BayesProgError, OSError) as error:
+        if args.debug:
+            traceback.print_exc()
+        else:
+            print(f"fpslam {args.command}: error: {_one_line(error)}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"fpslam {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+def _one_line(error: BaseException) -> str:
+    if isinstance(error, OSError) and error.filename is not None:
+        return f"{error.filename}: {error.strerror or error}"
+    return " ".join(str(error).split())
 
 
 if __name__ == "__main__":

@@ -125,6 +125,14 @@ def plot_fingerprints(fingerprints: Sequence[Fingerprint], labels: Sequence[str]
     ax.set_xlim(-180, 180)
     ax.set_xlabel("bearing (degrees, robot frame)")
     ax.set_title(title)
+    seen = sorted({f.symbol for fp in fingerprints for f in fp.features})
+    names = {"c": "c: laser corner", "v": "v: vertical edge", "f": "f: corner and edge",
+             "n": "n: empty space"}
+    for symbol in seen:
+        ax.plot([], [], color=_symbol_colour(symbol), lw=3,
+                label=names.get(symbol, f"{symbol}: colour patch"))
+    if seen:
+        ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=6, frameon=False)
     return ax
 
 

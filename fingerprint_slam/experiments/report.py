@@ -60,14 +60,14 @@ def plot_confusion(matrix: np.ndarray, labels: Sequence[str], title: str = "", a
 
     m = np.asarray(matrix, dtype=float)
     if ax is None:
-        _, ax = plt.subplots(figsize=(1.0 + 0.7 * len(labels), 0.8 + 0.6 * len(labels)))
+        _, ax = plt.subplots(figsize=(2.0 + 0.9 * len(labels), 1.5 + 0.7 * len(labels)))
     ax.imshow(m, cmap="Blues", vmin=0.0, vmax=1.0)
     for i in range(m.shape[0]):
         for j in range(m.shape[1]):
             if m[i, j] > 0:
                 ax.text(j, i, f"{100 * m[i, j]:.0f}", ha="center", va="center",
                         color="white" if m[i, j] > 0.6 else "black", fontsize=8)
-    ax.set_xticks(range(len(labels)), labels)
+    ax.set_xticks(range(len(labels)), labels, rotation=45, ha="right")
     ax.set_yticks(range(len(labels)), labels)
     ax.set_xlabel("recognised")
     ax.set_ylabel("observed")

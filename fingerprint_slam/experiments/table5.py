@@ -101,7 +101,7 @@ def _confusion_table(name, title, states, observe, seed, train, test, protocol) 
         protocol=protocol.format(train=train, test=test, seed=seed),
         headline={"average": average, "confusion": m.tolist(), "states": list(states),
                   "thesis_average": THESIS[name]},
-        plot=lambda: plot_confusion(m, [SYMBOLS[s] for s in states],
+        plot=lambda: plot_confusion(m, [f"{SYMBOLS[s]} {s}" for s in states],
                                     f"{title.split(' — ')[0]}: {100 * average:.1f}% average"),
     )
 

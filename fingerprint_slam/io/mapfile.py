@@ -98,7 +98,16 @@ def _codec(meta: Any, where: str):
         model = resolve_place_model(str(name), options)
     except BayesProgError as error:
         raise _fail(f"{where}.meta.place_model", str(error)) from None
-    return model.to_json, model.from_json
+
+    def decode(value: Any, field: str):
+        try:
+            return model.from_json(value, field)
+        except MapFileError:
+            raise
+        except BayesProgError as error:  # the model's own typed error, as a file error
+            raise MapFileError(str(error)) from None
+
+    return model.to_json, decode
 
 
 def map_to_dict(topomap: TopologicalMap) -> dict[str, Any]:

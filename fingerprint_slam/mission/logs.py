@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +24,7 @@ from fingerprint_slam.io.carmen import read_carmen_scans
 from fingerprint_slam.io.mapfile import save_map
 from fingerprint_slam.mission.config import PRESETS, PlaceConfig, SlamConfig
 from fingerprint_slam.mission.evaluation import path_scores
+from fingerprint_slam.mission.log_metrics import localizable
 from fingerprint_slam.mission.report import json_value
 from fingerprint_slam.place.model import (
     PlaceModel,
@@ -30,7 +32,7 @@ from fingerprint_slam.place.model import (
     calibrate_sharpness,
     resolve_place_model,
 )
-from fingerprint_slam.plots import plot_beliefs, plot_entropy, save_figure
+from fingerprint_slam.plots import plot_beliefs, plot_entropy, plot_map, save_figure
 from fingerprint_slam.sensors import Odometry
 from fingerprint_slam.sim.drive import Drive, odometry_readings
 from fingerprint_slam.slam.localizer import Localizer
@@ -57,13 +59,15 @@ __all__ = [
 #: localizer: the laser submap, whose places are cut by their extent in space (its
 #: descriptor changes too little from one reading to the next for θ), and the thesis's
 #: fingerprints from the laser alone (θ calibrated on the simulated office with its laser's
-#: back half blinded)
+#: back half blinded).  An off-line map of a log joins the places its drive came within
+#: 1.5 m of in the odometric frame: a robot crosses its own path at other angles, and the
+#: thesis's chain of consecutive nodes has no edge there.
 LOG_SLAM = {
     "laser-submap": SlamConfig(place=PlaceConfig("laser-submap"),
-                               mapping=MappingConfig(theta=0.999),
+                               mapping=MappingConfig(theta=0.999, join=1.5),
                                localizer=PRESETS["mission"].localizer),
     "fingerprint": SlamConfig(place=PlaceConfig("fingerprint"),
-                              mapping=MappingConfig(theta=DEFAULT_THETA_LASER),
+                              mapping=MappingConfig(theta=DEFAULT_THETA_LASER, join=1.5),
                               localizer=PRESETS["mission"].localizer),
 }
 
@@ -153,6 +157,10 @@ def map_log(path: str | Path, out: str | Path, *, slam: SlamConfig = LOG_SLAM["l
                                 place_options=dict(slam.place.options))
     Path(out).parent.mkdir(parents=True, exist_ok=True)
     save_map(topomap, out)
+    ax = plot_map(topomap, path=d.true_poses,
+                  title=f"{len(topomap)} nodes ({slam.place.model}) over the logged trajectory")
+    ax.set(xlabel="x (m)", ylabel="y (m)")
+    save_figure(ax.figure, Path(out).with_suffix(".png"))
     return {"log": str(path), "part": [start, stop], "readings": len(d),
             "distance_m": round(float(d.travelled[-1]), 2), "nodes": len(topomap),
             "edges": len(topomap.edges), "loops_closed": closed, "theta": mapping.theta,
@@ -167,8 +175,17 @@ def localize_log(path: str | Path, topomap: TopologicalMap, out: str | Path, *,
 
     Ground truth: the map node whose true pose (the mean logged pose of its readings) is
     nearest to the logged pose.  Success is counted after convergence (entropy under the
-    confidence level).  Writes ``out``/report.json, report.md and the pictures.
+    confidence level); chance is 1 / nodes, coverage the share of steps within 1.5 m and
+    45° of a node's true pose.  A map of a simulated world is refused, one of another log
+    warned about.  Writes ``out``/report.json, report.md and the pictures.
     """
+    if "world" in topomap.meta:
+        raise DomainError(f"map {topomap.name!r} was built in the simulated world "
+                          f"{topomap.meta['world']!r}; {Path(path).name} is a real log")
+    source = topomap.meta.get("source")
+    if source is not None and Path(str(source)).name != Path(path).name:
+        warnings.warn(f"map {topomap.name!r} was built from {Path(str(source)).name}, not from "
+                      f"{Path(path).name}: the two must be logs of one building", stacklevel=2)
     model = map_model(topomap)
     delta_d = float(topomap.meta.get("delta_d", slam.mapping.delta_d))
     truth_xy = topomap.true_poses()[:, :2]
@@ -187,9 +204,13 @@ def localize_log(path: str | Path, topomap: TopologicalMap, out: str | Path, *,
            "truth": truth, "places": places, "updates": 0}
     confident = slam.localizer.confident
     score = path_scores(rec, (), confident, 0)
+    node_poses = topomap.true_poses()
     report = {
         "log": str(path), "part": [start, stop], "map": topomap.name, "nodes": len(topomap),
-        "readings": len(d), "distance_m": round(float(d.travelled[-1]), 2),
+        "map_source": source, "readings": len(d),
+        "distance_m": round(float(d.travelled[-1]), 2),
+        "chance": 1.0 / len(topomap),
+        "coverage": float(localizable(d.true_poses, node_poses, 1.5, np.pi / 4).mean()),
         "converged_at": score["converged_at"],
         "localization_success": score["correct"] / max(1, score["counted"]),
         "ga_only_success": score["ga_correct"] / max(1, score["steps"]),
@@ -200,10 +221,12 @@ def localize_log(path: str | Path, topomap: TopologicalMap, out: str | Path, *,
     atomic_write_text(out / "report.json",
                       json.dumps(report, indent=1, default=json_value) + "\n")
     atomic_write_text(out / "report.md", "\n".join([
-        f"# Localization of `{Path(path).name}` on map `{topomap.name}`", "",
+        f"# Localization of the log `{Path(path).name}` on the map of "
+        f"`{Path(str(source)).name if source else topomap.name}` ({len(topomap)} nodes)", "",
         markdown_table(("", "value"), tuple((k, v) for k, v in report.items())), "",
         "Ground truth: the map node nearest to the logged pose; success counted from the "
-        f"first step whose entropy is under {confident} nats.", "", "![belief](belief.png)",
+        f"first step whose entropy is under {confident} nats; chance 1 / nodes; coverage: "
+        "the steps within 1.5 m and 45° of a node's true pose.", "", "![belief](belief.png)",
         "", "![entropy](entropy.png)", ""]))
     save_figure(plot_beliefs(run.beliefs, truth).figure, out / "belief.png")
     save_figure(plot_entropy(run.entropy, threshold=confident).figure, out / "entropy.png")

@@ -126,7 +126,9 @@ class MappingConfig:
     corridor the readings change too little for θ, and one node of 50 m has a mean
     that shows one end of it only; 3 m keeps every place small enough for its mean.
     Measured in space, a room the robot enters, crosses to its centre and leaves is one
-    node (in travel, 2 or 3 nodes per office).
+    node (in travel, 2 or 3 nodes per office).  join: an off-line map (:func:`build_map`)
+    also joins the nodes whose readings come within this many metres of each other in the
+    odometric frame (:func:`join_places`; None: consecutive nodes only, the thesis's).
 
     Why ``"node"`` by default: two readings 15 cm apart differ mostly by extraction noise,
     so comparing consecutive readings detects noise spikes and never a gradual change,
@@ -142,6 +144,7 @@ class MappingConfig:
     debounce: int = 2
     min_members: int = 2
     max_extent: float | None = 3.0
+    join: float | None = None
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.theta < 1.0:
@@ -158,6 +161,8 @@ class MappingConfig:
                 raise DomainError(f"MappingConfig.{name} must be at least 1")
         if self.max_extent is not None and not self.max_extent > 0:
             raise DomainError("MappingConfig.max_extent must be > 0 metres or None")
+        if self.join is not None and not self.join >= 0:
+            raise DomainError("MappingConfig.join must be >= 0 metres or None")
 
 
 class Segmenter(NamedTuple):
@@ -284,7 +289,8 @@ def build_map(
     already sampled every Δd (:func:`sample_indices`).  Nodes are the runs that
     :func:`segment_nodes` cuts at θ; a node's pose is the mean position of its readings
     with the heading of its medoid; consecutive nodes are joined by an edge with the
-    displacement between their poses and the odometric path length between their medoids.
+    displacement between their poses and the odometric path length between their medoids
+    (and, with ``config.join``, the places the drive shows adjacent are joined).
     ``true_poses`` and ``labels`` (ground truth, optional) are carried into the nodes for
     evaluation.  Returns the map and the node id of every reading.
     """
@@ -316,6 +322,8 @@ def build_map(
         if previous is not None:
             topomap = topomap.add_edge(odometry_edge(previous[0], node, at - previous[1]))
         previous = (node, at)
+    if config.join is not None:
+        topomap = join_places(topomap, assignment, odometry, config.join)
     return topomap, assignment
 
 

@@ -70,7 +70,7 @@ def test_a_vector_observation_is_encoded_by_its_variable_and_gathered_by_state()
                                atol=1e-12)
     run = f.run([1, 1], [[3.0, 1.0, 0.5], [0.0, 0.0, 2.0]], belief=b)
     np.testing.assert_allclose(run.beliefs[0], expected / expected.sum(), atol=1e-12)
-    with pytest.raises(DomainError, match="step 1: .*3 scores"):
+    with pytest.raises(DomainError, match=r"step 1: .*3 scores"):
         f.run([1, 1], [[3.0, 1.0, 0.5], [0.0, 2.0]], belief=b)
 
 
@@ -124,8 +124,7 @@ def test_a_kernel_of_real_actions_and_sensor_resetting():
 
 def test_slices_that_miss_a_role_are_refused():
     good = bp.TransitionKernel(bp.DenseTransition.from_array(T))
-    belief, s_prev, s = bp.Observation("SE"), bp.Discrete("Sp", list(range(N))), \
-        bp.Discrete("S", list(range(N)))
+    s_prev, s = bp.Discrete("Sp", list(range(N))), bp.Discrete("S", list(range(N)))
     o, a = bp.Observation("O"), bp.Observation("A")
     no_belief = bp.Program([a, s_prev, s, o], [
         bp.P(a, form=bp.Functional(_constant)), bp.P(s_prev, form=bp.Uniform()),

@@ -10,6 +10,7 @@ from fingerprint_slam.experiments import run_experiment
 from fingerprint_slam.experiments.table4_1 import run as run_4_1
 from fingerprint_slam.experiments.table5 import confusion_matrix, run_5_1, run_5_2, run_5_3
 from fingerprint_slam.vocabulary import DOORS, STRUCTURES
+from tests.pictures import unreadable_axes
 
 
 def test_table_4_1_reaches_the_thesis_lower_figures() -> None:
@@ -74,3 +75,13 @@ def test_table_4_7_compares_the_four_matchers() -> None:
     # three rooms: every matcher must do better than chance
     assert methods["global_alignment"]["right"] > 1 / 3
     assert methods["global_alignment_uncertainty"]["right"] > 1 / 3
+
+
+def test_every_table_picture_names_its_classes_and_axes() -> None:
+    tables = {"table4.1": run_4_1(seed=0, quick=True), "table5.2": run_5_2(seed=3, quick=True)}
+    for name, table in tables.items():
+        figure = table.plot()
+        assert not unreadable_axes(figure), name
+    axes = tables["table5.2"].plot().get_axes()[0]
+    ticks = [t.get_text() for t in axes.get_xticklabels()]
+    assert all(any(c.isalpha() for c in t) for t in ticks) and len(ticks) == 5  # class names

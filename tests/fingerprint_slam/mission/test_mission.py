@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,9 +11,11 @@ import pytest
 from fingerprint_slam.cli import main
 from fingerprint_slam.io.mapfile import load_map
 from fingerprint_slam.mission import perturb, revisit_episodes
+from fingerprint_slam.mission import report as report_module
 from fingerprint_slam.sim.world import load_world, save_world
 from tests.conftest import shared_path
 from tests.fingerprint_slam.slam.factories import random_fingerprint
+from tests.pictures import unreadable_axes
 
 REPORT_KEYS = ("world", "seed", "nodes", "rooms_visited", "paths", "localization_success",
                "ga_only_success", "kidnappings", "kidnappings_recovered", "loop_closures",
@@ -39,14 +42,33 @@ def test_perturbations_hide_a_sector_and_add_spurious_features():
     assert len(noisy) == len(fp) + 3
 
 
+PICTURES: dict[str, object] = {}
+
+
 @pytest.fixture(scope="module")
 def quick_mission(tmp_path_factory):
     out = tmp_path_factory.mktemp("mission")
     world_file = out / "office.json"
     save_world(load_world("office"), world_file)  # --world takes a world-file path too
-    code = main(["mission", "--world", str(world_file), "--seed", "0", "--quick",
-                 "--out", str(out / "run"), "--no-progress"])
+
+    def keep(figure, path, *args, **kwargs):  # the figure objects the mission writes
+        PICTURES[Path(path).name] = figure
+        return save(figure, path, *args, **kwargs)
+
+    save = report_module.save_figure
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(report_module, "save_figure", keep)
+        code = main(["mission", "--world", str(world_file), "--seed", "0", "--quick",
+                     "--out", str(out / "run"), "--no-progress"])
     return code, out / "run"
+
+
+def test_every_picture_of_the_mission_reads_without_the_code(quick_mission):
+    assert set(PICTURES) == {"map.png", "belief.png", "entropy.png", "fingerprints.png"}
+    for name, figure in PICTURES.items():
+        assert not unreadable_axes(figure), name
+    strips = PICTURES["fingerprints.png"].get_axes()[0].get_legend()
+    assert any(t.get_text().startswith("c: laser corner") for t in strips.get_texts())
 
 
 def test_quick_mission_writes_the_report_the_pictures_and_the_map(quick_mission):

@@ -1,0 +1,117 @@
+"""One localization step of the laser-submap place model on a 1,000-node map, against a
+plain numpy/scipy reference of the same step.
+
+A step is what the robot does with each new scan: the submap update and the descriptor
+(:meth:`LaserSubmapModel.describe`), the candidates (ring keys, descriptors), their
+verification by scan matching, and the POMDP belief update with the mission's localizer
+(4 phases of the stay in each node and the neighbour it was entered from, sensor
+resetting), run by the engine's filter of the localization program
+(:meth:`Localizer.step`).  The map's nodes are made of real readings of freiburg-079
+(its off-line map, its nodes copied up to 1,000, each copy a place of its own) with 4
+exemplars per node (``max_views``); its edges join consecutive nodes plus random
+shortcuts.
+
+The reference does the same work in plain numpy/scipy (``benchmarks/laser_retrieval.py``'s
+``ref_step``: vectorised splatting, ray marching and exhaustive search over the same pose
+grid, the same candidates) and a dense numpy belief update over the nodes; both are timed
+on the same scans in the same run, medians of repeats, the ratio last.
+
+    python benchmarks/laser_step.py [--repeats 30]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import laser_retrieval as LR
+
+from fingerprint_slam.mission import PRESETS, log_drive
+from fingerprint_slam.place import Reading
+from fingerprint_slam.place.laser_model import LaserSubmapModel
+from fingerprint_slam.slam import Localizer, MappingConfig, build_map
+from fingerprint_slam.slam.motion import node_motion
+from fingerprint_slam.slam.topomap import MapEdge, TopologicalMap
+
+NODES = 1000
+LOG = LR.DATA / "freiburg-079-corrected.log.gz"
+
+
+def thousand_node_map(base: TopologicalMap, rng: np.random.Generator) -> TopologicalMap:
+    from dataclasses import replace
+
+    nodes = tuple(replace(base.nodes[k % len(base)], id=k, pose=(float(k), 0.0, 0.0))
+                  for k in range(NODES))
+    pairs = {(k, k + 1) for k in range(NODES - 1)}
+    while len(pairs) < 2 * NODES:
+        a, b = sorted(rng.choice(NODES, 2, replace=False).tolist())
+        pairs.add((a, b))
+    edges = tuple(MapEdge(a, b, float(b - a), 0.0, 0.0, float(b - a)) for a, b in sorted(pairs))
+    return TopologicalMap(nodes, edges, "benchmark", {"delta_d": 0.15})
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=30)
+    args = parser.parse_args()
+    rng = np.random.default_rng(0)
+    model = LaserSubmapModel(sharpness=2.0)
+    config = model.submap
+    drive = log_drive(LOG, model, seed=0)
+    base, _ = build_map(drive.descriptors, drive.odometry, model, MappingConfig(theta=0.999))
+    topomap = thousand_node_map(base, rng)
+    localizer = Localizer(topomap, model, PRESETS["mission"].localizer)
+    belief = localizer.uniform()
+    bank = localizer.views.bank
+    dense = node_motion(topomap).matrix(0.15)
+    node_belief = np.full(NODES, 1.0 / NODES)
+
+    # scans and the submaps before them, replayed from the log
+    scans = [s for s in LR.read_carmen_scans(LOG)]
+    keep = LR.sample_indices(np.array([s.pose for s in scans]), 0.15)
+    scans = [scans[k] for k in keep]
+    states, state = [], model.start()
+    for scan, pose in zip(scans, drive.odometry, strict=True):
+        states.append(state)
+        state, _ = model.describe(state, Reading(scan, None, pose))
+    steps = list(range(len(scans) - args.repeats, len(scans)))
+
+    def ours(i):
+        _, reading = model.describe(states[i], Reading(scans[i], None, drive.odometry[i]))
+        return localizer.step(belief, 0.15, reading)
+
+    def reference(i):
+        best = LR.ref_step(states[i], scans[i], drive.odometry[i], bank, config)
+        scores = np.full(NODES, model.floor_score)
+        if best[1] >= 0:
+            scores[localizer.views.owner[best[1]]] = -(1 - max(best[0], 0.0)) / config.match_scale
+        posterior = (node_belief @ dense) * np.exp(model.sharpness * (scores - scores.max()))
+        return posterior / posterior.sum()
+
+    ours(steps[0])  # compile once
+    timed = {"ours": [], "reference": []}
+    cpu = {"ours": [], "reference": []}
+    for i in steps:
+        for name, fn in (("ours", ours), ("reference", reference)):
+            t0, c0 = time.perf_counter(), time.process_time()
+            fn(i)
+            timed[name].append(time.perf_counter() - t0)
+            cpu[name].append(time.process_time() - c0)
+    ms = {k: 1e3 * statistics.median(v) for k, v in timed.items()}
+    cpu_ms = {k: 1e3 * statistics.median(v) for k, v in cpu.items()}
+    print(f"map: {NODES} nodes, {len(topomap.edges)} edges, {localizer.views.owner.size} views, "
+          f"{localizer.num_states} motion states; {len(steps)} scans of freiburg-079")
+    print(f"one step, ours:      {ms['ours']:7.1f} ms wall, {cpu_ms['ours']:7.1f} ms CPU "
+          "(target <= 40 ms)")
+    print(f"one step, reference: {ms['reference']:7.1f} ms wall, {cpu_ms['reference']:7.1f} ms CPU")
+    print(f"ratio step reference / ours (CPU): {cpu_ms['reference'] / cpu_ms['ours']:.1f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,81 @@
+"""The laser-submap place model behind the seam: real scans described, matched against a
+map of their own log, kept in a map file."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from bayesprog.errors import DataError, DomainError
+from fingerprint_slam.io.mapfile import MapFileError, load_map, save_map
+from fingerprint_slam.mission.logs import log_drive
+from fingerprint_slam.place import PlaceModel, resolve_place_model
+from fingerprint_slam.place.laser_model import LaserReading, LaserSubmapModel
+from fingerprint_slam.slam import MappingConfig, build_map
+from tests.conftest import shared_path
+
+MAPPING = MappingConfig(theta=0.999)
+
+
+@pytest.fixture(scope="module")
+def intel():
+    """The first part of the Intel lab log, described twice (two odometry noises)."""
+    path = shared_path("carmen/intel-corrected.log.gz")
+    model = LaserSubmapModel()
+    first = log_drive(path, model, stop=0.15, seed=0)
+    again = log_drive(path, model, stop=0.15, seed=1)
+    return model, first, again
+
+
+def test_the_model_is_a_place_model_chosen_by_name():
+    model = resolve_place_model("laser-submap", {"length_m": 3.0, "exemplars": 2})
+    assert isinstance(model, PlaceModel) and model.submap.length_m == 3.0
+    assert model.exemplars == 2
+    with pytest.raises(DomainError, match="unknown option 'lenght_m'"):
+        resolve_place_model("laser-submap", {"lenght_m": 3.0})
+
+
+def test_a_reading_is_its_submap_and_matches_its_own_place_best(intel):
+    model, first, again = intel
+    reading = first.descriptors[40]
+    assert isinstance(reading, LaserReading) and reading.can_query
+    assert reading.stored.image.shape == (model.submap.rings, model.submap.sectors)
+    assert reading.queries.shape[0] == len(model.submap.query_offsets_m)
+    assert reading.owner.shape[0] == reading.points.shape[0] and reading.origins.shape[1] == 2
+    topomap, assignment = build_map(first.descriptors, first.odometry, model, MAPPING,
+                                    true_poses=first.true_poses)
+    assert len(topomap) >= 5 and all(n.counts is None for n in topomap.nodes)
+    views = model.views(topomap)
+    steps = range(20, len(again), 7)
+    best = [int(np.argmax(model.scores(views, again.descriptors[t]))) for t in steps]
+    own = [topomap.index(int(assignment[t])) for t in steps]
+    near = [abs(b - o) <= 1 for b, o in zip(best, own, strict=True)]
+    assert np.mean(near) >= 0.9  # its own node, or the next one across a boundary
+    scores = model.scores(views, again.descriptors[60])
+    assert scores.shape == (len(topomap),) and scores.max() <= 0.0
+    assert scores.min() == model.floor_score  # nodes not verified: the floor
+    matched = model.matches(views, again.descriptors[60])
+    assert matched and all(score <= 0 for _, score, _ in matched)
+
+
+def test_a_laser_map_survives_its_file(intel, tmp_path):
+    model, first, _ = intel
+    topomap, _ = build_map(first.descriptors[:80], first.odometry[:80], model, MAPPING,
+                           true_poses=first.true_poses[:80])
+    path = save_map(topomap.with_meta(place_model="laser-submap", place_options={}),
+                    tmp_path / "laser.json")
+    loaded = load_map(path)
+    assert len(loaded) == len(topomap) and loaded.edges == topomap.edges
+    for a, b in zip(loaded.nodes, topomap.nodes, strict=True):
+        np.testing.assert_array_equal(a.mean.stored.image, b.mean.stored.image)
+        np.testing.assert_allclose(a.mean.stored.points, b.mean.stored.points, atol=0.01)
+        assert len(a.members) == len(b.members)
+    assert not loaded.nodes[0].mean.can_query  # a map's readings are references only
+    with pytest.raises(DomainError, match="cannot be matched as a query"):
+        model.scores(model.views(topomap), loaded.nodes[0].mean)
+    text = path.read_text().replace('"base64": "', '"base64": "!', 1)
+    (tmp_path / "damaged.json").write_text(text)
+    with pytest.raises(MapFileError, match=r"nodes\[0\]\.mean\.image: the base64 text"):
+        load_map(tmp_path / "damaged.json")
+    with pytest.raises(DataError, match="expected"):
+        model.from_json({"image": 3}, "here")
