@@ -2,7 +2,19 @@
 
 Every message names the variable, term, field or file line at fault, so a user can find
 the culprit without a debugger.  All derive from :class:`BayesProgError`, itself a
-``ValueError`` so that generic callers that catch bad input keep working.
+``ValueError`` so that generic callers that catch bad input keep working.  This is the one
+hierarchy of the whole project: the file readers of ``fingerprint_slam`` (CARMEN logs,
+world and map files) raise subclasses of :class:`FileFormatError`, as the ``.pomdp``
+reader does, so ``except BayesProgError`` catches every refused input.
+
+Hierarchy::
+
+    ValueError
+    └── BayesProgError
+        ├── SpecError, FormError, QuestionError, DomainError, ZeroEvidenceError
+        └── DataError
+            └── FileFormatError   (PomdpFormatError, CarmenFormatError,
+                                   WorldFormatError, MapFileError)
 """
 
 from __future__ import annotations
@@ -11,10 +23,12 @@ __all__ = [
     "BayesProgError",
     "DataError",
     "DomainError",
+    "FileFormatError",
     "FormError",
     "QuestionError",
     "SpecError",
     "ZeroEvidenceError",
+    "short_repr",
 ]
 
 
@@ -39,7 +53,31 @@ class DomainError(BayesProgError):
 
 
 class DataError(BayesProgError):
-    """Identification data that cannot be used: NaN/inf, missing column, no data for a case."""
+    """Data that cannot be used: identification data with NaN/inf, a missing column, no data
+    for a case; a map or a record whose values are out of range."""
+
+
+class FileFormatError(DataError):
+    """A file (or the text of one) that does not follow its format.
+
+    The message names the file and, where the reader knows them, the line and the field at
+    fault.  The same facts are kept as attributes for programs: ``source`` (the file name,
+    or a description such as ``"<string>"``), ``line`` (1-based, None when unknown) and
+    ``field`` (e.g. ``"nodes[3].mean.angles"``, None when not applicable).
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        source: str | None = None,
+        line: int | None = None,
+        field: str | None = None,
+    ) -> None:
+        super().__init__(message)
+        self.source = source
+        self.line = line
+        self.field = field
 
 
 class ZeroEvidenceError(BayesProgError):
@@ -51,3 +89,21 @@ class ZeroEvidenceError(BayesProgError):
     def __init__(self, message: str, terms: tuple[str, ...] = ()) -> None:
         super().__init__(message)
         self.terms = tuple(terms)
+
+
+def short_repr(value: object, limit: int = 60) -> str:
+    """A repr of ``value`` for an error message, cut to about ``limit`` characters.
+
+    Never fails: an integer too long for ``repr`` (Python refuses more than 4,300 digits)
+    is shown by its size, and an object whose ``repr`` raises by its type.
+    """
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 256:
+        digits = int(value.bit_length() * 0.30102999566398120) + 1
+        return f"{'-' if value < 0 else ''}<integer of about {digits} digits>"
+    try:
+        text = repr(value)
+    except Exception:  # any failure of a user object's repr
+        return f"<{type(value).__name__}>"
+    if len(text) > limit:
+        text = f"{text[: limit - 12]}...{text[-8:]}"
+    return text

@@ -21,6 +21,12 @@ rows and matrices may be ``uniform`` (and ``T`` matrices ``identity``), and a la
 overrides an earlier one.  ``#`` starts a comment.  The reader returns the arrays of the
 file unchanged (no renormalisation) after checking that every transition row, every
 observation row and the start belief sum to one within ``tolerance``.
+
+Every malformed or oversized input raises :class:`PomdpFormatError` naming the file line.
+The reader refuses, before allocating anything, a problem larger than the stated bounds
+(:data:`MAX_STATES`, :data:`MAX_ACTIONS`, :data:`MAX_OBSERVATIONS`, and
+:data:`MAX_ARRAY_ENTRIES` numbers in any one of the dense arrays T, O and R), and an
+integer with more than :data:`MAX_INDEX_DIGITS` digits.
 """
 
 from __future__ import annotations
@@ -33,9 +39,18 @@ from pathlib import Path
 
 import numpy as np
 
-from bayesprog.errors import BayesProgError
+from bayesprog.errors import FileFormatError
 
-__all__ = ["Pomdp", "PomdpFormatError", "parse_pomdp", "read_pomdp"]
+__all__ = [
+    "MAX_ACTIONS",
+    "MAX_ARRAY_ENTRIES",
+    "MAX_OBSERVATIONS",
+    "MAX_STATES",
+    "Pomdp",
+    "PomdpFormatError",
+    "parse_pomdp",
+    "read_pomdp",
+]
 
 # The pomdp.org files round their probabilities to 6 decimals: rows sum to 1 within 5e-6.
 DEFAULT_TOLERANCE = 1e-5
@@ -43,7 +58,21 @@ DEFAULT_TOLERANCE = 1e-5
 _PREAMBLE = ("discount", "values", "states", "actions", "observations")
 _SPECS = ("T", "O", "R")
 _TOKEN = re.compile(r":|[^\s:]+")
-_INTEGER = re.compile(r"\d+")
+_INTEGER = re.compile(r"[0-9]+")
+
+#: upper bound on the number of states of a problem (the pomdp.org maps have up to 1052)
+MAX_STATES = 20_000
+#: upper bound on the number of actions
+MAX_ACTIONS = 10_000
+#: upper bound on the number of observations
+MAX_OBSERVATIONS = 20_000
+#: upper bound on the numbers held by each dense array: T (|A|·|S|²), O (|A|·|S|·|O|) and
+#: R as stored (see :class:`Pomdp`); 2**26 float64 numbers are 512 MiB
+MAX_ARRAY_ENTRIES = 2**26
+#: an index or a count with more digits than this is out of every bound above
+MAX_INDEX_DIGITS = 18
+
+_LIMITS = {"states": MAX_STATES, "actions": MAX_ACTIONS, "observations": MAX_OBSERVATIONS}
 
 
 def _is_number(token: str) -> bool:
@@ -54,8 +83,9 @@ def _is_number(token: str) -> bool:
     return True
 
 
-class PomdpFormatError(BayesProgError):
-    """A ``.pomdp`` file that does not follow the format; the message names the line."""
+class PomdpFormatError(FileFormatError):
+    """A ``.pomdp`` file that does not follow the format, or is larger than the stated
+    bounds; the message names the file and the line (also kept as ``source`` and ``line``)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -114,17 +144,35 @@ def read_pomdp(path: str | os.PathLike, *, tolerance: float = DEFAULT_TOLERANCE)
     Raises :class:`PomdpFormatError` naming the file line and what was expected.
     """
     path = Path(path)
+    data = path.read_bytes()
     try:
-        text = path.read_text(encoding="utf-8")
+        text = data.decode("utf-8")
     except UnicodeDecodeError as err:
-        raise PomdpFormatError(f"{path}: not a UTF-8 text file ({err})") from err
+        line = data.count(b"\n", 0, err.start) + 1
+        raise PomdpFormatError(
+            f"{path}: not a UTF-8 text file (line {line}: {err.reason} at byte {err.start})",
+            source=str(path),
+            line=line,
+        ) from None
     return parse_pomdp(text, source=str(path), tolerance=tolerance)
 
 
 def parse_pomdp(
     text: str, *, source: str = "<string>", tolerance: float = DEFAULT_TOLERANCE
 ) -> Pomdp:
-    """Parse the text of a ``.pomdp`` file; see :func:`read_pomdp`."""
+    """Parse the text of a ``.pomdp`` file; see :func:`read_pomdp`.
+
+    Args:
+        text: the content of the file.
+        source: the name used in error messages.
+        tolerance: how far from one a row or the start belief may sum.
+
+    Returns:
+        The :class:`Pomdp` of the text; raises :class:`PomdpFormatError`.
+    """
+    if not (isinstance(tolerance, int | float) and 0.0 <= tolerance < 1.0):
+        raise PomdpFormatError(f"{source}: tolerance must lie in [0, 1), got {tolerance!r}",
+                               source=source)
     return _Parser(text, source, tolerance).parse()
 
 
@@ -154,10 +202,13 @@ class _Parser:
     def error(self, message: str, pos: int | None = None) -> PomdpFormatError:
         pos = self.pos if pos is None else pos
         if pos < len(self.tokens):
-            where = f"line {self.lines[pos]}"
+            line = self.lines[pos]
+            where = f"line {line}"
         else:
-            where = f"line {self.last_line} (end of file)"
-        return PomdpFormatError(f"{self.source}, {where}: {message}")
+            line = self.last_line
+            where = f"line {line} (end of file)"
+        return PomdpFormatError(f"{self.source}, {where}: {message}", source=self.source,
+                                line=line)
 
     def peek(self, offset: int = 0) -> str | None:
         i = self.pos + offset
@@ -238,6 +289,13 @@ class _Parser:
         self.actions: tuple[str, ...] = header["actions"]  # type: ignore[assignment]
         self.observations: tuple[str, ...] = header["observations"]  # type: ignore[assignment]
         nA, nS, nO = len(self.actions), len(self.states), len(self.observations)
+        for array, entries in (("T", nA * nS * nS), ("O", nA * nS * nO)):
+            if entries > MAX_ARRAY_ENTRIES:
+                raise self.error(
+                    f"{nA} actions, {nS} states and {nO} observations make {entries:,} numbers "
+                    f"in {array}, above the limit of {MAX_ARRAY_ENTRIES:,} (MAX_ARRAY_ENTRIES)",
+                    pos=0,
+                )
         self.index = {
             "state": {name: i for i, name in enumerate(self.states)},
             "action": {name: i for i, name in enumerate(self.actions)},
@@ -248,7 +306,7 @@ class _Parser:
         # The line that last wrote each row, so that a bad row sum names its line.
         self.T_line = np.zeros((nA, nS), dtype=np.int64)
         self.O_line = np.zeros((nA, nS), dtype=np.int64)
-        self.rewards: list[tuple[tuple, np.ndarray]] = []
+        self.rewards: list[tuple[tuple, np.ndarray, int]] = []
         start = None
         while self.pos < len(self.tokens):
             token = self.peek()
@@ -311,11 +369,20 @@ class _Parser:
         if not words:
             raise self.error(f"'{key}:' expects a count or a list of names, found nothing",
                              pos=key_pos)
+        limit = _LIMITS[key]
         if len(words) == 1 and _INTEGER.fullmatch(words[0][0]):
-            count = int(words[0][0])
+            digits = words[0][0].lstrip("0") or "0"
+            count = int(digits) if len(digits) <= MAX_INDEX_DIGITS else limit + 1
             if count == 0:
                 raise self.error(f"'{key}:' needs at least one element", pos=words[0][1])
+            if count > limit:
+                shown = digits if len(digits) <= 30 else f"a {len(digits)}-digit number"
+                raise self.error(f"'{key}: {shown}' is above the limit of {limit:,} {key} "
+                                 f"(MAX_{key.upper()})", pos=words[0][1])
             return tuple(str(i) for i in range(count))
+        if len(words) > limit:
+            raise self.error(f"'{key}:' lists {len(words):,} names, above the limit of "
+                             f"{limit:,} {key} (MAX_{key.upper()})", pos=key_pos)
         if [w for w, _ in words] == [str(i) for i in range(len(words))]:
             # "0 1 2 ...": not mnemonics by the grammar, but what pomdp_py writes for
             # integer states; the names then coincide with the indices.
@@ -344,10 +411,12 @@ class _Parser:
             return slice(None)
         names = self.index[kind]
         if _INTEGER.fullmatch(token):
-            i = int(token)
-            if i >= len(names):
-                raise self.error(f"{kind} index {i} is out of range (there are {len(names)} "
-                                 f"{kind}s, indexed from 0)", pos=pos)
+            digits = token.lstrip("0") or "0"
+            i = int(digits) if len(digits) <= MAX_INDEX_DIGITS else -1
+            if not 0 <= i < len(names):
+                shown = digits if len(digits) <= 30 else f"a {len(digits)}-digit number"
+                raise self.error(f"{kind} index {shown} is out of range (there are "
+                                 f"{len(names)} {kind}s, indexed from 0)", pos=pos)
             return i
         if token not in names:
             shown = ", ".join(list(names)[:8]) + (", ..." if len(names) > 8 else "")
@@ -389,6 +458,9 @@ class _Parser:
         if len(words) == 1 and (nS > 1 or not _is_number(words[0][0])):
             end = self.pos
             self.pos = words[0][1]
+            if self.peek() == "*":
+                raise self.error("'start: *' names no state; write 'start: uniform' for the "
+                                 "uniform belief")
             index = self.element("state")
             self.pos = end
             belief = np.zeros(nS)
@@ -459,6 +531,7 @@ class _Parser:
 
     def reward(self) -> None:
         self.entry_pos = self.pos
+        self.reward_line = self.lines[self.pos]
         self.pos += 1
         self.expect_colon("R")
         nS, nO = len(self.states), len(self.observations)
@@ -467,14 +540,16 @@ class _Parser:
         s = self.element("state")
         if not self.colon_follows():
             values = self.numbers(nS * nO, "the R matrix", False).reshape(nS, nO)
-            self.rewards.append(((a, s, slice(None), slice(None)), values))
+            self.rewards.append(((a, s, slice(None), slice(None)), values, self.reward_line))
             return
         s2 = self.element("state")
         if not self.colon_follows():
-            self.rewards.append(((a, s, s2, slice(None)), self.numbers(nO, "the R row", False)))
+            row = self.numbers(nO, "the R row", False)
+            self.rewards.append(((a, s, s2, slice(None)), row, self.reward_line))
             return
         o = self.element("observation")
-        self.rewards.append(((a, s, s2, o), self.numbers(1, "the R entry", False)[0]))
+        entry = self.numbers(1, "the R entry", False)[0]
+        self.rewards.append(((a, s, s2, o), entry, self.reward_line))
 
     def row(self, count: int, what: str) -> np.ndarray:
         if self.peek() == "uniform":
@@ -492,15 +567,23 @@ class _Parser:
         """R with length 1 on each axis that every R entry leaves as ``*`` (see :class:`Pomdp`)."""
         full = (len(self.actions), len(self.states), len(self.states), len(self.observations))
         used = [False] * 4
-        for index, values in self.rewards:
+        for index, values, line in self.rewards:
             for axis, i in enumerate(index):
                 used[axis] |= not isinstance(i, slice)
             if np.ndim(values) == 1:
                 used[3] = True
             elif np.ndim(values) == 2:
                 used[2] = used[3] = True
+            shape = tuple(n if u else 1 for n, u in zip(full, used, strict=True))
+            if math.prod(shape) > MAX_ARRAY_ENTRIES:
+                raise PomdpFormatError(
+                    f"{self.source}, line {line}: this R entry makes R distinguish "
+                    f"{' x '.join(map(str, shape))} cases, {math.prod(shape):,} numbers, above "
+                    f"the limit of {MAX_ARRAY_ENTRIES:,} (MAX_ARRAY_ENTRIES)",
+                    source=self.source, line=line,
+                )
         R = np.zeros(tuple(n if u else 1 for n, u in zip(full, used, strict=True)))
-        for index, values in self.rewards:
+        for index, values, _ in self.rewards:
             R[index] = values
         return R
 
@@ -515,5 +598,7 @@ class _Parser:
         raise PomdpFormatError(
             f"{self.source}, {where}: the {name} row {key}[{self.actions[a]!r}, "
             f"{state}={self.states[s]!r}, :] sums to {sums[a, s]:.9g}, expected 1 "
-            f"(tolerance {self.tolerance:g}); {len(bad)} row(s) of {key} are off"
+            f"(tolerance {self.tolerance:g}); {len(bad)} row(s) of {key} are off",
+            source=self.source,
+            line=int(line_of[a, s]) or None,
         )

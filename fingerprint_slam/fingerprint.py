@@ -16,11 +16,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bayesprog.errors import DomainError
+from bayesprog.errors import DomainError, short_repr
 
 __all__ = [
     "DEFAULT_SENSOR",
     "HUE_LETTERS",
+    "MAX_FEATURES",
     "SENSORS",
     "SYMBOLS",
     "Feature",
@@ -46,7 +47,24 @@ DEFAULT_SENSOR = {"v": "camera", "c": "laser", "f": "both", "n": "none"} | {
     letter: "camera" for letter in HUE_LETTERS
 }
 
+#: upper bound on the features of a fingerprint string (a 360° laser at 0.5° has 720 beams)
+MAX_FEATURES = 4096
+
 _TWO_PI = 2.0 * math.pi
+
+
+def _real(value, what: str) -> float:
+    """``value`` as a float; DomainError naming ``what`` when it is not a finite number
+    (NaN, inf, an integer beyond the float range, a string, None)."""
+    if isinstance(value, bool | str | bytes):
+        raise DomainError(f"{what} must be a finite number, got {short_repr(value)}")
+    try:
+        number = float(value)
+    except (TypeError, ValueError, OverflowError):
+        raise DomainError(f"{what} must be a finite number, got {short_repr(value)}") from None
+    if not math.isfinite(number):
+        raise DomainError(f"{what} {value!r} is not finite")
+    return number
 
 
 def hue_letter_angle(letter: str) -> float:
@@ -95,24 +113,23 @@ class Feature:
     sensor: str = "none"
 
     def __post_init__(self) -> None:
-        if self.symbol not in SYMBOLS:
+        if not isinstance(self.symbol, str) or self.symbol not in SYMBOLS:
             raise DomainError(
-                f"feature {self.symbol!r} at {self.angle!r} rad: unknown symbol; "
-                f"the alphabet is {''.join(SYMBOLS)}"
+                f"feature {short_repr(self.symbol)} at {short_repr(self.angle)} rad: unknown "
+                f"symbol; the alphabet is {''.join(SYMBOLS)}"
             )
-        angle = float(self.angle)
-        if not math.isfinite(angle):
-            raise DomainError(f"feature {self.symbol!r}: angle {self.angle!r} is not finite")
-        uncertainty = float(self.uncertainty)
-        if not 0.0 <= uncertainty <= 1.0:  # also refuses NaN
+        angle = _real(self.angle, f"feature {self.symbol!r}: angle")
+        uncertainty = _real(self.uncertainty, f"feature {self.symbol!r} at {angle:.4f} rad: "
+                            "uncertainty")
+        if not 0.0 <= uncertainty <= 1.0:
             raise DomainError(
                 f"feature {self.symbol!r} at {angle:.4f} rad: uncertainty {self.uncertainty!r} "
                 "is outside [0, 1]"
             )
-        if self.sensor not in SENSORS:
+        if not isinstance(self.sensor, str) or self.sensor not in SENSORS:
             raise DomainError(
-                f"feature {self.symbol!r} at {angle:.4f} rad: sensor {self.sensor!r} is not "
-                f"one of {SENSORS}"
+                f"feature {self.symbol!r} at {angle:.4f} rad: sensor {short_repr(self.sensor)} "
+                f"is not one of {SENSORS}"
             )
         object.__setattr__(self, "angle", wrap_angle(angle))
         object.__setattr__(self, "uncertainty", uncertainty)
@@ -260,21 +277,46 @@ class Fingerprint:
 
         Feature k of m sits at bearing −π + 2πk/m radians; uncertainties default to 1
         (certain features) and sensors to the one that produces each symbol
-        (:data:`DEFAULT_SENSOR`).  Errors name the position in the string.
+        (:data:`DEFAULT_SENSOR`).
+
+        Args:
+            text: one symbol of :data:`SYMBOLS` per feature, at most :data:`MAX_FEATURES`.
+            uncertainties: one finite number in [0, 1] per symbol, or None.
+            sensors: one name of :data:`SENSORS` per symbol (a string of them is not
+                accepted), or None.
+
+        Returns:
+            The fingerprint.  Any bad argument raises
+            :class:`~bayesprog.errors.DomainError` naming the position in the string.
         """
+        if not isinstance(text, str):
+            raise DomainError(f"fingerprint string must be a str, got {type(text).__name__}")
         if not text:
             raise DomainError("fingerprint: empty string")
+        count = len(text)
+        shown = text if count <= 80 else f"{text[:80]}... ({count} symbols)"
+        if count > MAX_FEATURES:
+            raise DomainError(
+                f"fingerprint string {shown!r}: {count} symbols, above the limit of "
+                f"{MAX_FEATURES} (MAX_FEATURES)"
+            )
         for position, symbol in enumerate(text):
             if symbol not in SYMBOLS:
                 raise DomainError(
-                    f"fingerprint string {text!r}: unknown symbol {symbol!r} at position "
+                    f"fingerprint string {shown!r}: unknown symbol {symbol!r} at position "
                     f"{position}; the alphabet is {''.join(SYMBOLS)}"
                 )
-        count = len(text)
         for name, values in (("uncertainties", uncertainties), ("sensors", sensors)):
-            if values is not None and len(values) != count:
+            if values is None:
+                continue
+            if isinstance(values, str | bytes) or not isinstance(values, Sequence | np.ndarray):
                 raise DomainError(
-                    f"fingerprint string {text!r}: {len(values)} {name} for {count} symbols"
+                    f"fingerprint string {shown!r}: {name} must be a sequence with one entry "
+                    f"per symbol, got {type(values).__name__}"
+                )
+            if len(values) != count:
+                raise DomainError(
+                    f"fingerprint string {shown!r}: {len(values)} {name} for {count} symbols"
                 )
         features = []
         for k, symbol in enumerate(text):
@@ -283,7 +325,7 @@ class Fingerprint:
             try:
                 features.append(Feature(symbol, -math.pi + _TWO_PI * k / count, u, sensor))
             except DomainError as error:
-                raise DomainError(f"fingerprint string {text!r}, position {k}: {error}") from None
+                raise DomainError(f"fingerprint string {shown!r}, position {k}: {error}") from None
         return cls(tuple(features))
 
     # --- views -----------------------------------------------------------------------

@@ -15,6 +15,10 @@ The odometry maths is in pure, vectorised functions (:func:`odometry_step`,
 :func:`odometry_jacobians`, :func:`propagate_covariance`, :func:`integrate_odometry`,
 :func:`wheel_displacements`, :func:`sample_wheel_slip`); :class:`Odometry` only holds the
 robot's constants and forwards to them.
+
+A record built from bad values (wrong shapes, NaN bearings, range limits that are not
+positive and finite, a non-finite pose or timestamp) raises
+:class:`~bayesprog.errors.DomainError` naming the record and the field.
 """
 
 from __future__ import annotations
@@ -23,6 +27,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from bayesprog.errors import DomainError, short_repr
 
 __all__ = [
     "LaserScan",
@@ -38,11 +44,27 @@ __all__ = [
 
 
 def _frozen_array(value, name: str, ndim: int, dtype=np.float64) -> np.ndarray:
-    array = np.array(value, dtype=dtype)
+    try:
+        array = np.array(value, dtype=dtype)
+    except (TypeError, ValueError, OverflowError) as err:
+        raise DomainError(f"{name} must be an array of numbers ({err})") from None
     if array.ndim != ndim:
-        raise ValueError(f"{name} must have {ndim} dimension(s), got shape {array.shape}")
+        raise DomainError(f"{name} must have {ndim} dimension(s), got shape {array.shape}")
     array.setflags(write=False)
     return array
+
+
+def _real(value, name: str) -> float:
+    """``value`` as a float; DomainError naming ``name`` when it is not a finite number."""
+    if isinstance(value, bool | str | bytes):
+        raise DomainError(f"{name} must be a finite number, got {short_repr(value)}")
+    try:
+        number = float(value)
+    except (TypeError, ValueError, OverflowError):
+        raise DomainError(f"{name} must be a finite number, got {short_repr(value)}") from None
+    if not math.isfinite(number):
+        raise DomainError(f"{name} {value!r} is not finite")
+    return number
 
 
 @dataclass(frozen=True, eq=False)
@@ -51,9 +73,10 @@ class LaserScan:
 
     angles: (n,) beam bearings in radians in the robot frame, strictly increasing;
     ranges: (n,) measured distances in metres (no return: not finite, ``<= min_range`` or
-    ``>= max_range``); max_range, min_range: metres; pose: the sensor's (x, y, θ) in the
-    world (metres, metres, radians) when known (ground truth or a logged pose);
-    timestamp: seconds.
+    ``>= max_range``); max_range, min_range: metres, finite, ``max_range > min_range >= 0``;
+    pose: the sensor's (x, y, θ) in the world (metres, metres, radians, finite) when known
+    (ground truth or a logged pose); timestamp: seconds, finite, or None.
+    Bad values raise :class:`~bayesprog.errors.DomainError`.
     """
 
     angles: np.ndarray
@@ -67,25 +90,33 @@ class LaserScan:
         angles = _frozen_array(self.angles, "LaserScan.angles", 1)
         ranges = _frozen_array(self.ranges, "LaserScan.ranges", 1)
         if angles.shape != ranges.shape:
-            raise ValueError(
+            raise DomainError(
                 f"LaserScan.angles has {angles.size} beams but LaserScan.ranges has {ranges.size}"
             )
         if not np.all(np.isfinite(angles)):
-            raise ValueError("LaserScan.angles contains a non-finite bearing")
+            raise DomainError("LaserScan.angles contains a non-finite bearing")
         if angles.size > 1 and not np.all(np.diff(angles) > 0):
-            raise ValueError("LaserScan.angles must be strictly increasing")
-        if not self.max_range > self.min_range >= 0:
-            raise ValueError(
+            raise DomainError("LaserScan.angles must be strictly increasing")
+        max_range = _real(self.max_range, "LaserScan.max_range")
+        min_range = _real(self.min_range, "LaserScan.min_range")
+        if not max_range > min_range >= 0:
+            raise DomainError(
                 f"LaserScan range limits must satisfy max_range > min_range >= 0, "
                 f"got min_range={self.min_range}, max_range={self.max_range}"
             )
         object.__setattr__(self, "angles", angles)
         object.__setattr__(self, "ranges", ranges)
+        object.__setattr__(self, "max_range", max_range)
+        object.__setattr__(self, "min_range", min_range)
         if self.pose is not None:
             pose = _frozen_array(self.pose, "LaserScan.pose", 1)
             if pose.shape != (3,):
-                raise ValueError(f"LaserScan.pose must be (x, y, theta), got shape {pose.shape}")
+                raise DomainError(f"LaserScan.pose must be (x, y, theta), got shape {pose.shape}")
+            if not np.all(np.isfinite(pose)):
+                raise DomainError(f"LaserScan.pose {pose.tolist()} is not finite")
             object.__setattr__(self, "pose", pose)
+        if self.timestamp is not None:
+            object.__setattr__(self, "timestamp", _real(self.timestamp, "LaserScan.timestamp"))
 
     @property
     def valid(self) -> np.ndarray:
@@ -124,22 +155,22 @@ class PanoramicImage:
     def __post_init__(self) -> None:
         pixels = _frozen_array(self.pixels, "PanoramicImage.pixels", 3, dtype=np.float32)
         if pixels.shape[2] != 3:
-            raise ValueError(f"PanoramicImage.pixels must be H×W×3, got shape {pixels.shape}")
+            raise DomainError(f"PanoramicImage.pixels must be H×W×3, got shape {pixels.shape}")
         if not np.all(np.isfinite(pixels)):
-            raise ValueError("PanoramicImage.pixels contains NaN or inf")
+            raise DomainError("PanoramicImage.pixels contains NaN or inf")
         azimuths = _frozen_array(self.azimuths, "PanoramicImage.azimuths", 1)
         if azimuths.size != pixels.shape[1]:
-            raise ValueError(
+            raise DomainError(
                 f"PanoramicImage has {pixels.shape[1]} columns but {azimuths.size} azimuths"
             )
         if azimuths.size > 1 and not np.all(np.diff(azimuths) > 0):
-            raise ValueError("PanoramicImage.azimuths must be strictly increasing")
+            raise DomainError("PanoramicImage.azimuths must be strictly increasing")
         object.__setattr__(self, "pixels", pixels)
         object.__setattr__(self, "azimuths", azimuths)
         if self.elevations is not None:
             elevations = _frozen_array(self.elevations, "PanoramicImage.elevations", 1)
             if elevations.size != pixels.shape[0]:
-                raise ValueError(
+                raise DomainError(
                     f"PanoramicImage has {pixels.shape[0]} rows but {elevations.size} elevations"
                 )
             object.__setattr__(self, "elevations", elevations)
@@ -275,10 +306,12 @@ class Odometry:
     k_left: float = 2e-5
 
     def __post_init__(self) -> None:
+        for name in ("wheelbase", "k_right", "k_left"):
+            object.__setattr__(self, name, _real(getattr(self, name), f"Odometry.{name}"))
         if not self.wheelbase > 0:
-            raise ValueError(f"Odometry.wheelbase must be > 0 metres, got {self.wheelbase}")
+            raise DomainError(f"Odometry.wheelbase must be > 0 metres, got {self.wheelbase}")
         if self.k_right < 0 or self.k_left < 0:
-            raise ValueError(
+            raise DomainError(
                 f"Odometry.k_right and k_left must be >= 0, got {self.k_right}, {self.k_left}"
             )
 

@@ -14,8 +14,15 @@ Known lines (fields separated by white space):
 
 Anything else -- ``#`` comments, ``PARAM``, ``NEFF``, ``SYNC``, unknown types, blank
 lines -- is skipped (``PARAM robot_front_laser_max`` / ``robot_rear_laser_max`` set the
-no-return range of the old-style lasers).  A known line that cannot be parsed raises
-:class:`CarmenFormatError` with the file and line number.  Plain or gzip files (by content).
+no-return range of the old-style lasers, and must be a positive, finite number of metres of
+at most :data:`MAX_LASER_RANGE`).  Plain or gzip files (by content).
+
+A known line that cannot be parsed, a damaged gzip stream (truncated, corrupt, bad CRC), a
+known line that is not UTF-8, a line longer than :data:`MAX_LINE_BYTES`, a laser line with
+more than :data:`MAX_BEAMS` beams, and sensor limits out of range (a ROBOTLASER1 resolution
+that is not positive or makes the scan turn more than once, a start angle beyond ±2π, a
+maximum range that is not positive and finite) raise :class:`CarmenFormatError` with the
+file and line number.  Comments and unknown lines are skipped whatever bytes they hold.
 
 A real log of FLASER lines covers only the half circle in front of the robot, so the
 fingerprints made from it are laser-only and span 180°.
@@ -25,15 +32,21 @@ from __future__ import annotations
 
 import gzip
 import math
+import re
+import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from bayesprog.errors import DomainError, FileFormatError
 from fingerprint_slam.sensors import LaserScan
 
 __all__ = [
+    "MAX_BEAMS",
+    "MAX_LASER_RANGE",
+    "MAX_LINE_BYTES",
     "CarmenFormatError",
     "CarmenOdometry",
     "carmen_records",
@@ -43,15 +56,32 @@ __all__ = [
 
 #: no-return range of old-style lasers when the log has no PARAM for it (metres)
 DEFAULT_MAX_RANGE = 80.0
+#: upper bound on the number of beams (and of remissions) of one laser line; a 360° laser
+#: at 0.25° has 1,440
+MAX_BEAMS = 65_536
+#: upper bound on a laser's no-return range, metres
+MAX_LASER_RANGE = 10_000.0
+#: upper bound on the length of one line of a log, bytes (a line of MAX_BEAMS ranges with
+#: 10 characters each is under 1 MiB)
+MAX_LINE_BYTES = 4 * 1024 * 1024
+
+_KNOWN = ("FLASER", "RLASER", "ROBOTLASER1", "ODOM", "PARAM")
+_RANGE_PARAMS = ("robot_front_laser_max", "robot_rear_laser_max")
+_INTEGER = re.compile(r"[+-]?[0-9]+")
 
 
-class CarmenFormatError(ValueError):
-    """A known CARMEN line that cannot be parsed; the message names file and line."""
+class CarmenFormatError(FileFormatError):
+    """A CARMEN log that cannot be read: a known line that cannot be parsed, a damaged
+    gzip stream, a sensor limit out of range.  The message names file and line, which are
+    also kept as ``path`` (= ``source``) and ``line``."""
 
     def __init__(self, path: str, line: int, message: str) -> None:
-        super().__init__(f"{path}:{line}: {message}")
+        super().__init__(f"{path}:{line}: {message}", source=path, line=line)
         self.path = path
-        self.line = line
+        self.problem = message
+
+    def __reduce__(self):
+        return (type(self), (self.path, self.line, self.problem))
 
 
 @dataclass(frozen=True)
@@ -78,16 +108,81 @@ def _open(path: Path):
     with open(path, "rb") as probe:
         magic = probe.read(2)
     if magic == b"\x1f\x8b":
-        return gzip.open(path, "rt", encoding="utf-8", errors="replace")
-    return open(path, encoding="utf-8", errors="replace")
+        return gzip.open(path, "rb")
+    return open(path, "rb")
+
+
+def _lines(handle, name: str) -> Iterator[tuple[int, str | None, bytes]]:
+    """(line number, decoded line or None when it is not UTF-8, raw bytes) of each line;
+    a damaged gzip stream or an over-long line raises CarmenFormatError."""
+    lineno = 0
+    while True:
+        try:
+            raw = handle.readline(MAX_LINE_BYTES + 1)
+        except (EOFError, zlib.error, gzip.BadGzipFile) as err:
+            problem = "the file ends inside the compressed data" if isinstance(err, EOFError) \
+                else "corrupt compressed data"
+            raise CarmenFormatError(
+                name, lineno + 1, f"damaged gzip stream: {problem} ({type(err).__name__}: {err})"
+            ) from None
+        if not raw:
+            return
+        lineno += 1
+        if len(raw) > MAX_LINE_BYTES:
+            raise CarmenFormatError(
+                name, lineno, f"line longer than {MAX_LINE_BYTES:,} bytes (MAX_LINE_BYTES)"
+            )
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError:
+            text = None
+        yield lineno, text, raw
+
+
+def _not_utf8(where: tuple[str, int], raw: bytes) -> CarmenFormatError:
+    try:
+        raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        return CarmenFormatError(
+            *where, f"not UTF-8 text ({err.reason} at column {err.start + 1})"
+        )
+    return CarmenFormatError(*where, "not UTF-8 text")  # pragma: no cover
+
+
+def _range_limit(where: tuple[str, int], what: str, token: str) -> float:
+    """A no-return range in metres: positive, finite, at most MAX_LASER_RANGE."""
+    try:
+        value = float(token)
+    except ValueError:
+        raise CarmenFormatError(
+            *where, f"{what} {_shown(token)} is not a number of metres"
+        ) from None
+    if not 0.0 < value <= MAX_LASER_RANGE:  # also refuses NaN and inf
+        raise CarmenFormatError(
+            *where,
+            f"{what} {_shown(token)} must be a positive, finite range of at most "
+            f"{MAX_LASER_RANGE:g} m (MAX_LASER_RANGE)",
+        )
+    return value
+
+
+def _scan(where: tuple[str, int], kind: str, **fields) -> LaserScan:
+    try:
+        return LaserScan(**fields)
+    except DomainError as err:
+        raise CarmenFormatError(*where, f"{kind}: {err}") from None
+
+
+def _shown(token: str) -> str:
+    return repr(token) if len(token) <= 40 else repr(token[:40]) + f"... ({len(token)} characters)"
 
 
 def _floats(where: tuple[str, int], kind: str, tokens: list[str], what: str) -> np.ndarray:
     try:
-        values = np.asarray(tokens, dtype=float)
+        values = np.array(list(map(float, tokens)), dtype=float)
     except ValueError:
-        bad = next(t for t in tokens if not _is_float(t))
-        raise CarmenFormatError(*where, f"{kind}: {what}: {bad!r} is not a number") from None
+        bad = next((t for t in tokens if not _is_float(t)), "")
+        raise CarmenFormatError(*where, f"{kind}: {what}: {_shown(bad)} is not a number") from None
     if not np.all(np.isfinite(values)):
         raise CarmenFormatError(*where, f"{kind}: {what}: not finite")
     return values
@@ -102,13 +197,18 @@ def _is_float(token: str) -> bool:
 
 
 def _count(where: tuple[str, int], kind: str, token: str, what: str) -> int:
-    try:
-        n = int(token)
-    except ValueError:
-        raise CarmenFormatError(*where, f"{kind}: {what} {token!r} is not an integer") from None
-    if n < 0:
-        raise CarmenFormatError(*where, f"{kind}: {what} {n} is negative")
-    return n
+    if not _INTEGER.fullmatch(token):
+        raise CarmenFormatError(*where, f"{kind}: {what} {_shown(token)} is not an integer")
+    digits = token.lstrip("+-").lstrip("0") or "0"
+    if token.startswith("-") and digits != "0":
+        shown = token if len(token) <= 30 else f"a {len(digits)}-digit number"
+        raise CarmenFormatError(*where, f"{kind}: {what} {shown} is negative")
+    if len(digits) > 9 or int(digits) > MAX_BEAMS:
+        shown = digits if len(digits) <= 30 else f"a {len(digits)}-digit number"
+        raise CarmenFormatError(
+            *where, f"{kind}: {what} {shown} is above the limit of {MAX_BEAMS:,} (MAX_BEAMS)"
+        )
+    return int(digits)
 
 
 def _old_laser(where, kind: str, fields: list[str], max_range: float, rear: bool) -> LaserScan:
@@ -127,7 +227,9 @@ def _old_laser(where, kind: str, fields: list[str], max_range: float, rear: bool
     ranges = _floats(where, kind, fields[2 : 2 + n], "ranges")
     tail = _floats(where, kind, fields[2 + n : 2 + n + 7], "pose and timestamp")
     bearings = flaser_bearings(n) + (math.pi if rear else 0.0)
-    return LaserScan(
+    return _scan(
+        where,
+        kind,
         angles=bearings,
         ranges=ranges,
         max_range=max_range,
@@ -142,7 +244,7 @@ def _robot_laser(where, fields: list[str]) -> LaserScan:
     if len(fields) < 9:
         raise CarmenFormatError(*where, f"{kind}: {len(fields)} fields, too few for the header")
     head = _floats(where, kind, fields[2:8], "header")
-    start, _fov, resolution, max_range = head[0], head[1], head[2], head[3]
+    start, _fov, resolution, max_range = (float(v) for v in head[:4])
     n = _count(where, kind, fields[8], "number of beams")
     k = 9 + n
     if len(fields) <= k:
@@ -157,7 +259,25 @@ def _robot_laser(where, fields: list[str]) -> LaserScan:
     tail = _floats(where, kind, rest[:12], "poses, speeds and timestamp")
     if n < 2 or not resolution > 0:
         raise CarmenFormatError(*where, f"{kind}: needs >= 2 beams and a positive resolution")
-    return LaserScan(
+    if resolution * (n - 1) > 2.0 * math.pi + 1e-6:
+        raise CarmenFormatError(
+            *where,
+            f"{kind}: {n} beams at a resolution of {resolution!r} rad span "
+            f"{resolution * (n - 1):.6g} rad, more than one turn",
+        )
+    if not abs(start) <= 2.0 * math.pi:
+        raise CarmenFormatError(
+            *where, f"{kind}: start angle {start!r} rad lies beyond ±2π"
+        )
+    if not 0.0 < max_range <= MAX_LASER_RANGE:
+        raise CarmenFormatError(
+            *where,
+            f"{kind}: max_range {max_range!r} must be a positive, finite range of at most "
+            f"{MAX_LASER_RANGE:g} m (MAX_LASER_RANGE)",
+        )
+    return _scan(
+        where,
+        kind,
         angles=start + resolution * np.arange(n),
         ranges=ranges,
         max_range=float(max_range),
@@ -183,26 +303,57 @@ def carmen_records(
     """(line number, line type, record) for each laser line (a :class:`LaserScan` with the logged
     pose and timestamp) and each ODOM line (:class:`CarmenOdometry`) of a log.
 
-    ``max_range`` (metres) overrides the no-return range of old-style lasers, which is
-    otherwise taken from the log's PARAM lines, else DEFAULT_MAX_RANGE.
+    Args:
+        path: a plain or gzipped log.
+        max_range: metres; overrides the no-return range of old-style lasers, which is
+            otherwise taken from the log's PARAM lines, else DEFAULT_MAX_RANGE.
+
+    Returns:
+        An iterator over the records, in file order.  A malformed log raises
+        :class:`CarmenFormatError` (naming the file and line) when the iteration reaches
+        the line at fault; a bad ``max_range`` raises :class:`~bayesprog.errors.DomainError`.
     """
     path = Path(path)
+    if max_range is not None and not (
+        isinstance(max_range, int | float) and 0.0 < max_range <= MAX_LASER_RANGE
+    ):
+        raise DomainError(
+            f"carmen_records: max_range {max_range!r} must be a positive, finite range of at "
+            f"most {MAX_LASER_RANGE:g} m"
+        )
+    return _records(path, max_range)
+
+
+def _records(
+    path: Path, max_range: float | None
+) -> Iterator[tuple[int, str, LaserScan | CarmenOdometry]]:
     front = rear = None
     with _open(path) as handle:
-        for lineno, line in enumerate(handle, start=1):
+        for lineno, line, raw in _lines(handle, str(path)):
+            where = (str(path), lineno)
+            if line is None:
+                head = raw.split(maxsplit=1)
+                if head and head[0] in (k.encode() for k in _KNOWN):
+                    raise _not_utf8(where, raw)
+                continue  # a comment or an unknown line: its bytes do not matter
             fields = line.split()
             if not fields or fields[0].startswith("#"):
                 continue
             kind = fields[0]
-            where = (str(path), lineno)
-            if kind == "PARAM" and len(fields) >= 3 and _is_float(fields[2]):
+            if kind == "PARAM" and len(fields) >= 2 and fields[1] in _RANGE_PARAMS:
+                if len(fields) < 3:
+                    raise CarmenFormatError(*where, f"PARAM {fields[1]}: missing the value")
+                value = _range_limit(where, f"PARAM {fields[1]}", fields[2])
                 if fields[1] == "robot_front_laser_max":
-                    front = float(fields[2])
-                elif fields[1] == "robot_rear_laser_max":
-                    rear = float(fields[2])
+                    front = value
+                else:
+                    rear = value
             elif kind in ("FLASER", "RLASER"):
                 limit = front if kind == "FLASER" else rear
-                limit = max_range or limit or DEFAULT_MAX_RANGE
+                if max_range is not None:
+                    limit = float(max_range)
+                elif limit is None:
+                    limit = DEFAULT_MAX_RANGE
                 yield lineno, kind, _old_laser(where, kind, fields, limit, kind == "RLASER")
             elif kind == "ROBOTLASER1":
                 yield lineno, kind, _robot_laser(where, fields)
@@ -216,10 +367,14 @@ def read_carmen_scans(
     max_range: float | None = None,
 ) -> Iterator[LaserScan]:
     """The laser scans of a CARMEN log in file order (only lines of the ``lasers`` kinds:
-    "FLASER", "RLASER", "ROBOTLASER1"); see :func:`carmen_records`."""
+    "FLASER", "RLASER", "ROBOTLASER1"); see :func:`carmen_records`.
+
+    Raises :class:`~bayesprog.errors.DomainError` for an unknown line type in ``lasers``
+    and :class:`CarmenFormatError` for a malformed log.
+    """
+    lasers = tuple(lasers)
     unknown = set(lasers) - {"FLASER", "RLASER", "ROBOTLASER1"}
     if unknown:
-        raise ValueError(f"unknown laser line types {sorted(unknown)}")
-    for _, kind, record in carmen_records(path, max_range):
-        if kind in lasers:
-            yield record  # type: ignore[misc]
+        raise DomainError(f"unknown laser line types {sorted(unknown)}")
+    records = carmen_records(path, max_range)
+    return (record for _, kind, record in records if kind in lasers)  # type: ignore[misc]

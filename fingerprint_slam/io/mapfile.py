@@ -28,7 +28,12 @@ survives save → load exactly.
 :func:`load_map` refuses, with a :class:`MapFileError` naming the field (``nodes[3].mean.
 angles``), a truncated or non-JSON file, another format or version, a missing or
 ill-typed field, arrays of mismatched lengths, values out of range, and edges that refer to
-absent nodes.  :func:`save_map` builds the whole text first and then replaces the file
+absent nodes.  The file is read with the strict JSON loader of
+:mod:`fingerprint_slam.io.strict_json` (UTF-8, no NaN or Infinity, no duplicate keys,
+bounded nesting and integer length; errors name the line); a map holds at most
+:data:`MAX_NODES` nodes and :data:`MAX_EDGES` edges, a fingerprint at most
+:data:`~fingerprint_slam.fingerprint.MAX_FEATURES` features, and every integer fits in 64
+bits.  :func:`save_map` builds the whole text first and then replaces the file
 atomically, so a failure leaves the previous file as it was.
 """
 
@@ -39,13 +44,16 @@ import math
 from pathlib import Path
 from typing import Any
 
-from bayesprog.errors import BayesProgError, DataError
-from fingerprint_slam.fingerprint import Feature, Fingerprint
+from bayesprog.errors import BayesProgError, DataError, FileFormatError, short_repr
+from fingerprint_slam.fingerprint import MAX_FEATURES, Feature, Fingerprint
 from fingerprint_slam.io.atomic import atomic_write_text
+from fingerprint_slam.io.strict_json import load_json_file
 from fingerprint_slam.topomap import MapEdge, MapNode, TopologicalMap
 
 __all__ = [
     "FORMAT",
+    "MAX_EDGES",
+    "MAX_NODES",
     "VERSION",
     "MapFileError",
     "load_map",
@@ -56,13 +64,18 @@ __all__ = [
 
 FORMAT = "fingerprint-slam-map"
 VERSION = 1
+#: most nodes in one map file
+MAX_NODES = 1_000_000
+#: most edges in one map file
+MAX_EDGES = 10_000_000
 
 _SENSOR_LETTER = {"laser": "l", "camera": "c", "both": "b", "none": "n"}
 _LETTER_SENSOR = {v: k for k, v in _SENSOR_LETTER.items()}
 
 
-class MapFileError(DataError):
-    """A map file that cannot be loaded; the message names the file and the field at fault."""
+class MapFileError(FileFormatError):
+    """A map file that cannot be loaded; the message names the file and the field (or, for
+    a file that is not strict JSON, the line) at fault."""
 
 
 # --- writing -------------------------------------------------------------------------
@@ -133,7 +146,7 @@ def save_map(topomap: TopologicalMap, path: str | Path) -> Path:
 
 
 def _fail(where: str, problem: str) -> MapFileError:
-    return MapFileError(f"{where}: {problem}")
+    return MapFileError(f"{where}: {problem}", field=where)
 
 
 def _field(obj: dict, key: str, where: str) -> Any:
@@ -148,22 +161,30 @@ def _object(value: Any, where: str) -> dict:
     return value
 
 
-def _list(value: Any, where: str) -> list:
+def _list(value: Any, where: str, limit: int | None = None) -> list:
     if not isinstance(value, list):
         raise _fail(where, f"must be a JSON list, got {type(value).__name__}")
+    if limit is not None and len(value) > limit:
+        raise _fail(where, f"has {len(value):,} entries, above the limit of {limit:,}")
     return value
 
 
 def _int(value: Any, where: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise _fail(where, f"must be an integer, got {value!r}")
+    if isinstance(value, bool) or not isinstance(value, int) or not -(2**63) <= value < 2**63:
+        raise _fail(where, f"must be an integer that fits in 64 bits, got {short_repr(value)}")
     return value
 
 
 def _number(value: Any, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise _fail(where, f"must be a finite number, got {value!r}")
-    return float(value)
+    number = None
+    if not isinstance(value, bool) and isinstance(value, int | float):
+        try:
+            number = float(value)
+        except OverflowError:  # an int beyond the float range
+            number = None
+    if number is None or not math.isfinite(number):
+        raise _fail(where, f"must be a finite number, got {short_repr(value)}")
+    return number
 
 
 def _numbers(value: Any, where: str, length: int | None = None) -> list[float]:
@@ -177,13 +198,17 @@ def _fingerprint(value: Any, where: str) -> Fingerprint:
     obj = _object(value, where)
     symbols = _field(obj, "symbols", where)
     if not isinstance(symbols, str) or not symbols:
-        raise _fail(f"{where}.symbols", f"must be a non-empty string, got {symbols!r}")
+        raise _fail(f"{where}.symbols", f"must be a non-empty string, got {short_repr(symbols)}")
     n = len(symbols)
+    if n > MAX_FEATURES:
+        raise _fail(f"{where}.symbols", f"has {n} features, above the limit of {MAX_FEATURES}")
     angles = _numbers(_field(obj, "angles", where), f"{where}.angles", n)
     uncertainties = _numbers(_field(obj, "uncertainties", where), f"{where}.uncertainties", n)
     sensors = _field(obj, "sensors", where)
     if not isinstance(sensors, str) or len(sensors) != n:
-        raise _fail(f"{where}.sensors", f"must be a string of {n} sensor letters, got {sensors!r}")
+        raise _fail(
+            f"{where}.sensors", f"must be a string of {n} sensor letters, got {short_repr(sensors)}"
+        )
     features = []
     for k in range(n):
         if sensors[k] not in _LETTER_SENSOR:
@@ -214,7 +239,7 @@ def _node(value: Any, where: str) -> MapNode:
     true_pose = _field(obj, "true_pose", where)
     label = _field(obj, "label", where)
     if label is not None and not isinstance(label, str):
-        raise _fail(f"{where}.label", f"must be a string or null, got {label!r}")
+        raise _fail(f"{where}.label", f"must be a string or null, got {short_repr(label)}")
     try:
         return MapNode(
             id=_int(_field(obj, "id", where), f"{where}.id"),
@@ -255,23 +280,21 @@ def map_from_dict(raw: Any, origin: str = "map") -> TopologicalMap:
     obj = _object(raw, origin)
     fmt = _field(obj, "format", origin)
     if fmt != FORMAT:
-        raise _fail(f"{origin}.format", f'must be "{FORMAT}", got {fmt!r}')
+        raise _fail(f"{origin}.format", f'must be "{FORMAT}", got {short_repr(fmt)}')
     version = _field(obj, "version", origin)
     if version != VERSION:
         raise _fail(
             f"{origin}.version",
-            f"this reader knows version {VERSION}, the file has version {version!r}",
+            f"this reader knows version {VERSION}, the file has version {short_repr(version)}",
         )
     name = _field(obj, "name", origin)
     if not isinstance(name, str):
-        raise _fail(f"{origin}.name", f"must be a string, got {name!r}")
+        raise _fail(f"{origin}.name", f"must be a string, got {short_repr(name)}")
     meta = _object(_field(obj, "meta", origin), f"{origin}.meta")
-    nodes = [
-        _node(n, f"nodes[{k}]") for k, n in enumerate(_list(_field(obj, "nodes", origin), "nodes"))
-    ]
-    edges = [
-        _edge(e, f"edges[{k}]") for k, e in enumerate(_list(_field(obj, "edges", origin), "edges"))
-    ]
+    raw_nodes = _list(_field(obj, "nodes", origin), "nodes", MAX_NODES)
+    nodes = [_node(n, f"nodes[{k}]") for k, n in enumerate(raw_nodes)]
+    raw_edges = _list(_field(obj, "edges", origin), "edges", MAX_EDGES)
+    edges = [_edge(e, f"edges[{k}]") for k, e in enumerate(raw_edges)]
     try:
         return TopologicalMap(tuple(nodes), tuple(edges), name, meta)
     except DataError as error:
@@ -285,21 +308,10 @@ def load_map(path: str | Path) -> TopologicalMap:
     FileNotFoundError for a missing one.  Nothing is written.
     """
     path = Path(path)
-    text = path.read_bytes()
-    try:
-        raw = json.loads(text.decode("utf-8"))
-    except UnicodeDecodeError as error:
-        raise MapFileError(
-            f"{path}: not UTF-8 text ({error.reason} at byte {error.start})"
-        ) from None
-    except json.JSONDecodeError as error:
-        hint = " (the file looks truncated)" if error.pos >= len(text.rstrip()) else ""
-        raise MapFileError(
-            f"{path}: invalid JSON at line {error.lineno}, column {error.colno}: {error.msg}{hint}"
-        ) from None
+    raw = load_json_file(path, error=MapFileError)
     try:
         return map_from_dict(raw, origin=str(path))
     except MapFileError as error:
         message = str(error)
         prefix = "" if message.startswith(str(path)) else f"{path}: "
-        raise MapFileError(prefix + message) from None
+        raise MapFileError(prefix + message, source=str(path), field=error.field) from None

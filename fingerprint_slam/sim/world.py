@@ -58,7 +58,15 @@ Rules (each broken rule raises :class:`WorldFormatError` naming the element, e.g
 * a furniture box is a rectangle of ``size`` (width along its own x, depth) rotated by
   ``angle_deg`` about ``center``, ``height`` metres tall;
 * region kinds: room, corridor, hallway, crossing, outdoor; ids are unique within a kind of
-  element.
+  element;
+* every number is finite and lies within ±:data:`MAX_COORDINATE`; each list holds at most
+  :data:`MAX_ELEMENTS` elements, each polyline or polygon at most :data:`MAX_POINTS` points,
+  and the walls at most :data:`MAX_WALL_EDGES` edges in all.
+
+:func:`load_world` reads the file with the strict JSON loader of
+:mod:`fingerprint_slam.io.strict_json` (UTF-8, no NaN or Infinity, no duplicate keys,
+bounded nesting and integer length): every malformed file raises :class:`WorldFormatError`
+naming the file and the line or element at fault.
 
 The parsed world is a tree of frozen dataclasses (:class:`World`, :class:`Wall`,
 :class:`Door`, :class:`Surface`, :class:`Furniture`, :class:`Region`) holding tuples, no
@@ -74,10 +82,18 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from bayesprog.errors import FileFormatError, short_repr
+
 __all__ = [
     "BUILTIN_WORLDS",
     "DOOR_STATES",
     "FORMAT",
+    "MAX_COORDINATE",
+    "MAX_ELEMENTS",
+    "MAX_POINTS",
+    "MAX_WALL_EDGES",
     "REGION_KINDS",
     "Door",
     "Furniture",
@@ -103,13 +119,22 @@ BUILTIN_WORLDS = ("office", "symmetric", "campus")
 #: how far (metres) a door or surface end point may lie from its wall
 ON_WALL_TOLERANCE = 0.01
 MIN_DOOR_WIDTH = 0.3
+#: bound on the magnitude of every number of a world file (metres, degrees)
+MAX_COORDINATE = 1e5
+#: most elements in each of walls, doors, surfaces, furniture, regions
+MAX_ELEMENTS = 10_000
+#: most points in one polyline or polygon
+MAX_POINTS = 10_000
+#: most straight wall edges in one world
+MAX_WALL_EDGES = 20_000
 
 Point = tuple[float, float]
 RGB = tuple[float, float, float]
 
 
-class WorldFormatError(ValueError):
-    """A world file that breaks the format; the message names the element and the rule."""
+class WorldFormatError(FileFormatError):
+    """A world file that breaks the format; the message names the file, the element (or the
+    line, for a file that is not valid JSON) and the rule."""
 
 
 @dataclass(frozen=True)
@@ -255,7 +280,7 @@ def _name(kind: str, index: int, raw: Any) -> str:
 
 
 def _fail(where: str, problem: str) -> WorldFormatError:
-    return WorldFormatError(f"{where}: {problem}")
+    return WorldFormatError(f"{where}: {problem}", field=where)
 
 
 def _check_keys(where: str, raw: Any, known: set[str], required: tuple[str, ...]) -> None:
@@ -263,29 +288,43 @@ def _check_keys(where: str, raw: Any, known: set[str], required: tuple[str, ...]
         raise _fail(where, f"must be a JSON object, got {type(raw).__name__}")
     for key in raw:
         if key not in known:
-            raise _fail(where, f'unknown key "{key}" (known keys: {", ".join(sorted(known))})')
+            shown = f'"{key}"' if isinstance(key, str) else short_repr(key)
+            raise _fail(where, f'unknown key {shown} (known keys: {", ".join(sorted(known))})')
     for key in required:
         if key not in raw:
             raise _fail(where, f'missing key "{key}"')
 
 
 def _number(where: str, key: str, value: Any, *, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise _fail(where, f'"{key}" must be a finite number, got {value!r}')
-    if positive and value <= 0:
+    number = None
+    if not isinstance(value, bool) and isinstance(value, int | float):
+        try:
+            number = float(value)
+        except OverflowError:  # an int beyond the float range
+            number = None
+    if number is None or not math.isfinite(number):
+        raise _fail(where, f'"{key}" must be a finite number, got {short_repr(value)}')
+    if positive and number <= 0:
         raise _fail(where, f'"{key}" must be > 0, got {value!r}')
-    return float(value)
+    if abs(number) > MAX_COORDINATE:
+        raise _fail(
+            where, f'"{key}" = {value!r} lies beyond ±{MAX_COORDINATE:g} (MAX_COORDINATE)'
+        )
+    return number
 
 
 def _point(where: str, key: str, value: Any) -> Point:
     if not isinstance(value, list | tuple) or len(value) != 2:
-        raise _fail(where, f'"{key}" must be a point [x, y] in metres, got {value!r}')
+        raise _fail(where, f'"{key}" must be a point [x, y] in metres, got {short_repr(value)}')
     return (_number(where, key, value[0]), _number(where, key, value[1]))
 
 
 def _points(where: str, key: str, value: Any) -> tuple[Point, ...]:
     if not isinstance(value, list | tuple):
-        raise _fail(where, f'"{key}" must be a list of points, got {value!r}')
+        raise _fail(where, f'"{key}" must be a list of points, got {short_repr(value)}')
+    if len(value) > MAX_POINTS:
+        raise _fail(where, f'"{key}" has {len(value)} points, above the limit of {MAX_POINTS} '
+                    "(MAX_POINTS)")
     points = tuple(_point(where, f"{key}[{i}]", p) for i, p in enumerate(value))
     for i in range(len(points) - 1):
         if math.dist(points[i], points[i + 1]) < 1e-6:
@@ -309,23 +348,23 @@ def _polygon(where: str, key: str, value: Any) -> tuple[Point, ...]:
 
 def _rgb(where: str, key: str, value: Any) -> RGB:
     if not isinstance(value, list | tuple) or len(value) != 3:
-        raise _fail(where, f'"{key}" must be [r, g, b] in [0, 1], got {value!r}')
+        raise _fail(where, f'"{key}" must be [r, g, b] in [0, 1], got {short_repr(value)}')
     rgb = tuple(_number(where, key, c) for c in value)
     if any(c < 0 or c > 1 for c in rgb):
-        raise _fail(where, f'"{key}" components must lie in [0, 1], got {value!r}')
+        raise _fail(where, f'"{key}" components must lie in [0, 1], got {short_repr(value)}')
     return rgb  # type: ignore[return-value]
 
 
 def _choice(where: str, key: str, value: Any, allowed: tuple[str, ...]) -> str:
-    if value not in allowed:
-        raise _fail(where, f'"{key}" must be one of {", ".join(allowed)}, got {value!r}')
+    if not isinstance(value, str) or value not in allowed:
+        raise _fail(where, f'"{key}" must be one of {", ".join(allowed)}, got {short_repr(value)}')
     return value
 
 
 def _id(where: str, raw: dict, seen: set[str]) -> str:
     value = raw.get("id")
     if not isinstance(value, str) or not value:
-        raise _fail(where, f'"id" must be a non-empty string, got {value!r}')
+        raise _fail(where, f'"id" must be a non-empty string, got {short_repr(value)}')
     if value in seen:
         raise _fail(where, f'duplicate id "{value}"')
     seen.add(value)
@@ -348,8 +387,53 @@ def wall_edge_of(
     return None
 
 
-def _host_edge(where: str, walls: tuple[Wall, ...], start: Point, end: Point, what: str):
-    found = wall_edge_of(walls, start, end)
+class _EdgeIndex:
+    """The wall edges of a world as arrays, to find the edge holding a door or a surface
+    without a Python loop over every edge; gives exactly :func:`wall_edge_of`'s answer."""
+
+    def __init__(self, walls: tuple[Wall, ...]) -> None:
+        self.walls = walls
+        owners, a, b = [], [], []
+        for wi, wall in enumerate(walls):
+            for ei, (p, q) in enumerate(wall.edges()):
+                owners.append((wi, ei))
+                a.append(p)
+                b.append(q)
+        self.owners = owners
+        self.a = np.array(a, dtype=float).reshape(-1, 2)
+        self.b = np.array(b, dtype=float).reshape(-1, 2)
+        self.length = np.hypot(*(self.b - self.a).T)
+
+    def find(self, start: Point, end: Point) -> tuple[int, int, float, float] | None:
+        if not self.owners:
+            return None
+        e = self.b - self.a
+        length2 = np.einsum("ij,ij->i", e, e)
+        tol = ON_WALL_TOLERANCE / self.length
+        margin = 1e-9  # numpy and math round differently; the exact test decides below
+        ok = np.ones(len(self.owners), dtype=bool)
+        ts = []
+        for p in (start, end):
+            t = ((p[0] - self.a[:, 0]) * e[:, 0] + (p[1] - self.a[:, 1]) * e[:, 1]) / length2
+            d = np.hypot(p[0] - (self.a[:, 0] + t * e[:, 0]), p[1] - (self.a[:, 1] + t * e[:, 1]))
+            ok &= d <= ON_WALL_TOLERANCE + margin
+            ts.append(t)
+        low, high = np.minimum(*ts), np.maximum(*ts)
+        ok &= (low >= -tol - margin) & (high <= 1 + tol + margin)
+        for k in np.flatnonzero(ok):
+            wi, ei = self.owners[k]
+            a, b = self.walls[wi].edges()[ei]
+            t0, d0 = _project(a, b, start)
+            t1, d1 = _project(a, b, end)
+            tol_k = ON_WALL_TOLERANCE / math.dist(a, b)
+            if (max(d0, d1) <= ON_WALL_TOLERANCE
+                    and -tol_k <= min(t0, t1) <= max(t0, t1) <= 1 + tol_k):
+                return wi, ei, max(0.0, min(t0, t1)), min(1.0, max(t0, t1))
+        return None
+
+
+def _host_edge(where: str, edges: _EdgeIndex, start: Point, end: Point, what: str):
+    found = edges.find(start, end)
     if found is None:
         raise _fail(
             where,
@@ -371,12 +455,15 @@ def parse_world(raw: Any) -> World:
     """A :class:`World` from the decoded JSON object ``raw``; raises WorldFormatError."""
     _check_keys("world", raw, _TOP_KEYS, ("name", "walls"))
     if "format" in raw and raw["format"] != FORMAT:
-        raise _fail("world", f'"format" must be "{FORMAT}", got {raw["format"]!r}')
+        raise _fail("world", f'"format" must be "{FORMAT}", got {short_repr(raw["format"])}')
     if not isinstance(raw["name"], str) or not raw["name"]:
-        raise _fail("world", f'"name" must be a non-empty string, got {raw["name"]!r}')
+        raise _fail("world", f'"name" must be a non-empty string, got {short_repr(raw["name"])}')
     for kind in _KEYS:
         if kind in raw and not isinstance(raw[kind], list):
             raise _fail("world", f'"{kind}" must be a list, got {type(raw[kind]).__name__}')
+        if kind in raw and len(raw[kind]) > MAX_ELEMENTS:
+            raise _fail("world", f'"{kind}" has {len(raw[kind])} elements, above the limit of '
+                        f"{MAX_ELEMENTS} (MAX_ELEMENTS)")
     top: dict[str, Any] = {"name": raw["name"]}
     if "description" in raw:
         if not isinstance(raw["description"], str):
@@ -414,8 +501,14 @@ def parse_world(raw: Any) -> World:
         )
         walls.append(Wall(wid, points, closed, rgb, height))
     walls_t = tuple(walls)
+    edge_count = sum(len(w.points) - 1 for w in walls_t)
+    if edge_count > MAX_WALL_EDGES:
+        raise _fail("world", f"the walls have {edge_count} edges, above the limit of "
+                    f"{MAX_WALL_EDGES} (MAX_WALL_EDGES)")
+    edges = _EdgeIndex(walls_t)
 
-    doors, used = [], {}
+    doors: list[Door] = []
+    used: dict[tuple[int, int], list[tuple[str, float, float]]] = {}
     seen = set()
     for i, item in enumerate(raw.get("doors", [])):
         where = _name("doors", i, item)
@@ -426,11 +519,12 @@ def parse_world(raw: Any) -> World:
             raise _fail(
                 where, f"door narrower than {MIN_DOOR_WIDTH} m: {math.dist(start, end):.3f} m"
             )
-        wi, ei, t0, t1 = _host_edge(where, walls_t, start, end, "door")
-        for other, (owi, oei, ot0, ot1) in used.items():
-            if (owi, oei) == (wi, ei) and t0 < ot1 and ot0 < t1:
+        wi, ei, t0, t1 = _host_edge(where, edges, start, end, "door")
+        on_edge = used.setdefault((wi, ei), [])
+        for other, ot0, ot1 in on_edge:
+            if t0 < ot1 and ot0 < t1:
                 raise _fail(where, f'overlaps door "{other}" on wall "{walls_t[wi].id}"')
-        used[did] = (wi, ei, t0, t1)
+        on_edge.append((did, t0, t1))
         kw: dict[str, Any] = {}
         if "state" in item:
             kw["state"] = _choice(where, "state", item["state"], DOOR_STATES)
@@ -460,7 +554,7 @@ def parse_world(raw: Any) -> World:
         start, end = _point(where, "from", item["from"]), _point(where, "to", item["to"])
         if math.dist(start, end) < 0.05:
             raise _fail(where, "surface shorter than 0.05 m")
-        wi = _host_edge(where, walls_t, start, end, "surface")[0]
+        wi = _host_edge(where, edges, start, end, "surface")[0]
         kw = {}
         if "side" in item:
             kw["side"] = _choice(where, "side", item["side"], ("left", "right"))
@@ -484,7 +578,7 @@ def parse_world(raw: Any) -> World:
         fid = _id(where, item, seen)
         size = item["size"]
         if not isinstance(size, list | tuple) or len(size) != 2:
-            raise _fail(where, f'"size" must be [width, depth] in metres, got {size!r}')
+            raise _fail(where, f'"size" must be [width, depth] in metres, got {short_repr(size)}')
         size_t = (
             _number(where, "size", size[0], positive=True),
             _number(where, "size", size[1], positive=True),
@@ -599,26 +693,29 @@ def world_to_dict(world: World) -> dict:
 def load_world(source: str | Path) -> World:
     """A world from a JSON file path, or a built-in world by name (see BUILTIN_WORLDS).
 
-    Errors: WorldFormatError for a malformed world or invalid JSON (with its line),
-    FileNotFoundError for a missing file.
+    Args:
+        source: a path, or the name of a built-in world.
+
+    Returns:
+        The parsed world.  A file that is not UTF-8 or not strict JSON (see
+        :mod:`fingerprint_slam.io.strict_json`) or that breaks a rule of the format raises
+        :class:`WorldFormatError` naming the file and the line or element; a missing file
+        raises FileNotFoundError.
     """
+    from fingerprint_slam.io.strict_json import load_json_file, loads_json
+
     if isinstance(source, str) and source in BUILTIN_WORLDS:
-        text = (
-            resources.files("fingerprint_slam.sim").joinpath("worlds", f"{source}.json").read_text()
-        )
+        shipped = resources.files("fingerprint_slam.sim").joinpath("worlds", f"{source}.json")
+        data = shipped.read_bytes()
         origin = f"built-in world {source!r}"
+        raw = loads_json(data, origin=origin, error=WorldFormatError)
     else:
-        path = Path(source)
-        text = path.read_text()
-        origin = str(path)
-    try:
-        raw = json.loads(text)
-    except json.JSONDecodeError as err:
-        raise WorldFormatError(f"{origin}: invalid JSON at line {err.lineno}: {err.msg}") from None
+        origin = str(Path(source))
+        raw = load_json_file(source, origin=origin, error=WorldFormatError)
     try:
         return parse_world(raw)
     except WorldFormatError as err:
-        raise WorldFormatError(f"{origin}: {err}") from None
+        raise WorldFormatError(f"{origin}: {err}", source=origin, field=err.field) from None
 
 
 def world_json(world: World) -> str:

@@ -366,3 +366,71 @@ def test_nan_from_a_functional_is_reported_not_returned() -> None:
     q = program.ask(A, o)
     with pytest.raises(bp.FormError, match=r"the answer is NaN; NaN comes from P\(O \| A\)"):
         q({"O": -1.0})
+
+
+# -- one hierarchy for the whole project (issue 15) ---------------------------------------
+
+
+def _project_exception_classes() -> list[type]:
+    """Every exception class defined in bayesprog, programs and fingerprint_slam."""
+    import importlib
+    import inspect
+    import pkgutil
+
+    found = []
+    for package_name in ("bayesprog", "programs", "fingerprint_slam"):
+        package = importlib.import_module(package_name)
+        modules = [package] + [
+            importlib.import_module(info.name)
+            for info in pkgutil.walk_packages(package.__path__, prefix=f"{package_name}.")
+            if not info.name.endswith(".__main__")  # a command line, run on import
+        ]
+        for module in modules:
+            for _, cls in inspect.getmembers(module, inspect.isclass):
+                if issubclass(cls, BaseException) and cls.__module__ == module.__name__:
+                    found.append(cls)
+    return found
+
+
+def test_every_project_exception_derives_from_bayesprog_error() -> None:
+    classes = _project_exception_classes()
+    names = {c.__name__ for c in classes}
+    assert {"PomdpFormatError", "CarmenFormatError", "WorldFormatError", "MapFileError"} <= names
+    outside = [f"{c.__module__}.{c.__qualname__}" for c in classes
+               if not issubclass(c, bp.BayesProgError)]
+    assert outside == []
+
+
+def test_file_format_errors_are_data_errors_and_value_errors() -> None:
+    from bayesprog.errors import FileFormatError
+    from fingerprint_slam.io.carmen import CarmenFormatError
+    from fingerprint_slam.io.mapfile import MapFileError
+    from fingerprint_slam.sim.world import WorldFormatError
+
+    for cls in (bp.PomdpFormatError, CarmenFormatError, WorldFormatError, MapFileError):
+        assert issubclass(cls, FileFormatError)
+        assert issubclass(cls, bp.DataError) and issubclass(cls, ValueError)
+    error = CarmenFormatError("log.gz", 12, "FLASER: bad")
+    assert (str(error), error.path, error.source, error.line) == (
+        "log.gz:12: FLASER: bad", "log.gz", "log.gz", 12)
+    import pickle
+
+    again = pickle.loads(pickle.dumps(error))
+    assert type(again) is CarmenFormatError and str(again) == str(error) and again.line == 12
+    again = pickle.loads(pickle.dumps(FileFormatError("f: x", source="f", line=3, field="a")))
+    assert (str(again), again.source, again.line, again.field) == ("f: x", "f", 3, "a")
+
+
+def test_short_repr_never_fails() -> None:
+    from bayesprog.errors import short_repr
+
+    assert short_repr(10**5000) == "<integer of about 5001 digits>"
+    assert short_repr(-(10**400)).startswith("-<integer of about 40")
+    assert short_repr("x" * 1000).endswith("xxxxxxx'") and len(short_repr("x" * 1000)) < 70
+
+    class Broken:
+        def __repr__(self):
+            raise RuntimeError("no")
+
+    assert short_repr(Broken()) == "<Broken>"
+    assert short_repr([10**5000]) == "<list>"

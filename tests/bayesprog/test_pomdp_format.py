@@ -366,3 +366,69 @@ def test_read_errors_name_the_file(tmp_path):
     path.write_text(HEADER + "T: go : a : c 1.0\n")
     with pytest.raises(PomdpFormatError, match=r"short\.pomdp, line 6: unknown state 'c'"):
         read_pomdp(path)
+
+
+# --------------------------------------------------------------------------- bounds (issue 15)
+
+
+@pytest.mark.parametrize(
+    ("line", "fragment"),
+    [
+        # built 10**20 names and never returned
+        ("states: 99999999999999999999", "'states: 99999999999999999999' is above the limit "
+                                         "of 20,000 states (MAX_STATES)"),
+        # asked for 74.5 GiB
+        ("states: 100000", "'states: 100000' is above the limit of 20,000 states"),
+        # Python's own ValueError from int() (more than 4,300 digits)
+        ("states: " + "9" * 5000, "'states: a 5000-digit number' is above the limit"),
+        ("actions: 10001", "above the limit of 10,000 actions (MAX_ACTIONS)"),
+        ("observations: 20001", "above the limit of 20,000 observations (MAX_OBSERVATIONS)"),
+    ],
+)
+def test_counts_beyond_the_stated_bounds_are_refused(line, fragment):
+    key = line.split(":")[0]
+    text = re.sub(rf"^{key}: .*$", line, HEADER, flags=re.M) + BODY
+    message = _error(text)
+    assert fragment in message, message
+    assert "bad.pomdp, line" in message
+
+
+def test_arrays_beyond_the_stated_bound_are_refused_before_allocation():
+    text = HEADER.replace("states: a b", "states: 4000").replace("actions: go", "actions: 5")
+    message = _error(text + "T: * uniform\nO: * uniform\n")
+    assert "80,000,000 numbers in T, above the limit of 67,108,864 (MAX_ARRAY_ENTRIES)" in message
+    # an R entry that distinguishes every axis of a large problem
+    text = HEADER.replace("states: a b", "states: 1500").replace("observations: x y",
+                                                                 "observations: 40")
+    message = _error(text + "T: go uniform\nO: go uniform\nR: 0 : 1 : 2 : 3 1.0\n")
+    assert "line 8: this R entry makes R distinguish 1 x 1500 x 1500 x 40 cases" in message
+    assert "MAX_ARRAY_ENTRIES" in message
+
+
+def test_huge_indices_are_out_of_range_not_python_errors():
+    message = _error(HEADER + "T: go : " + "9" * 5000 + " : a 1.0\n" + BODY)
+    assert "line 6: state index a 5000-digit number is out of range" in message
+    message = _error(HEADER + "T: go : 0007 : a 1.0\n" + BODY)
+    assert "state index 7 is out of range" in message
+
+
+def test_start_star_is_not_a_belief():
+    message = _error(HEADER + "start: *\n" + BODY)
+    assert "line 6: 'start: *' names no state" in message
+
+
+def test_the_tolerance_is_checked():
+    with pytest.raises(PomdpFormatError, match=r"tolerance must lie in \[0, 1\)"):
+        parse_pomdp(HEADER + BODY, tolerance=float("nan"))
+
+
+def test_errors_carry_the_file_and_line(tmp_path):
+    path = tmp_path / "latin1.pomdp"
+    path.write_bytes((HEADER + BODY).encode() + b"# caf\xe9\n")
+    with pytest.raises(PomdpFormatError) as info:
+        read_pomdp(path)
+    assert info.value.source == str(path) and info.value.line == 8
+    assert "not a UTF-8 text file (line 8: invalid continuation byte" in str(info.value)
+    with pytest.raises(PomdpFormatError) as info:
+        parse_pomdp(HEADER + "T: go : a : c 1.0\n" + BODY, source="x.pomdp")
+    assert (info.value.source, info.value.line) == ("x.pomdp", 6)

@@ -256,3 +256,62 @@ def test_fingerprint_displays_as_coloured_cells_in_a_notebook():
     assert html.count("<span") == 5
     assert "Fingerprint (5 features)" in html
     assert "u = 0.60" in html
+
+
+# --- from_string on bad input (issue 15): every failure is a DomainError --------------------
+
+
+@pytest.mark.parametrize(
+    ("value", "fragment"),
+    [
+        (10**400, "uncertainty must be a finite number, got <integer of about 401 digits>"),
+        (10**5000, "<integer of about 5001 digits>"),
+        (float("nan"), "uncertainty nan is not finite"),
+        (float("inf"), "uncertainty inf is not finite"),
+        (-1, "uncertainty -1 is outside [0, 1]"),
+        (1e308, "is outside [0, 1]"),
+        ("0.5", "uncertainty must be a finite number, got '0.5'"),
+        (None, "got None"),
+        ([0.5], "got [0.5]"),
+        (True, "got True"),
+    ],
+    ids=["1e400-int", "1e5000-int", "nan", "inf", "-1", "1e308", "str", "None", "list", "bool"],
+)
+def test_from_string_refuses_bad_uncertainties_naming_the_position(value, fragment):
+    uncertainties = [0.9, value, 0.8]
+    with pytest.raises(DomainError) as err:
+        Fingerprint.from_string("cvn", uncertainties=uncertainties)
+    assert "fingerprint string 'cvn', position 1" in str(err.value)
+    assert fragment in str(err.value), str(err.value)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "fragment"),
+    [
+        ({"text": None}, "fingerprint string must be a str, got NoneType"),
+        ({"text": b"cvn"}, "must be a str, got bytes"),
+        ({"text": 12}, "must be a str, got int"),
+        ({"text": "cv", "uncertainties": 0.5}, "uncertainties must be a sequence"),
+        ({"text": "cv", "uncertainties": "0.5"}, "uncertainties must be a sequence"),
+        ({"text": "cv", "sensors": "lc"}, "sensors must be a sequence"),
+        ({"text": "cv", "sensors": ["laser", ["camera"]]}, "position 1: feature 'v'"),
+        ({"text": "cv", "sensors": ["laser", None]}, "sensor None is not one of"),
+        ({"text": "c\udcffv"}, "unknown symbol '\\udcff' at position 1"),
+        ({"text": "c" * 5000}, "5000 symbols, above the limit of 4096 (MAX_FEATURES)"),
+    ],
+)
+def test_from_string_refuses_bad_arguments_with_a_domain_error(kwargs, fragment):
+    text = kwargs.pop("text")
+    with pytest.raises(DomainError) as err:
+        Fingerprint.from_string(text, **kwargs)
+    assert fragment in str(err.value), str(err.value)
+
+
+def test_feature_refuses_overflowing_and_non_numeric_angles():
+    with pytest.raises(DomainError, match="angle must be a finite number, got <integer of"):
+        Feature("c", 10**400)
+    with pytest.raises(DomainError, match="angle must be a finite number, got 'north'"):
+        Feature("c", "north")
+    with pytest.raises(DomainError, match="unknown symbol"):
+        Feature(["c"], 0.0)
+    assert Feature("c", np.float32(0.5), np.float64(0.7)).uncertainty == pytest.approx(0.7)

@@ -9,6 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from bayesprog.errors import DomainError
 from fingerprint_slam.sensors import (
     LaserScan,
     Odometry,
@@ -134,3 +135,39 @@ def test_wheel_slip_variance_is_proportional_to_distance():
         Odometry(k_right=-1.0)
     direct = propagate_covariance(np.zeros(3), np.zeros((3, 3)), 0.5, 0.5, 0.5, 1e-3, 1e-3)
     assert direct[0, 0] == pytest.approx(0.25 * 2 * 1e-3 * 0.5)  # ½² (σ_R² + σ_L²) along x
+
+
+# --- typed errors (issue 15): DomainError, a ValueError, naming the field -------------------
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "fragment"),
+    [
+        ({"max_range": -1.0}, "max_range > min_range >= 0"),
+        ({"max_range": float("nan")}, "LaserScan.max_range nan is not finite"),
+        ({"max_range": float("inf")}, "LaserScan.max_range inf is not finite"),
+        ({"max_range": 0.0}, "max_range > min_range >= 0"),
+        ({"max_range": "8"}, "LaserScan.max_range must be a finite number, got '8'"),
+        ({"min_range": 10**400}, "LaserScan.min_range must be a finite number, got <integer"),
+        ({"pose": [0.0, float("nan"), 0.0]}, "LaserScan.pose [0.0, nan, 0.0] is not finite"),
+        ({"timestamp": float("inf")}, "LaserScan.timestamp inf is not finite"),
+        ({"ranges": ["a", "b"]}, "LaserScan.ranges must be an array of numbers"),
+        ({"angles": [10**400, 0.0]}, "LaserScan.angles must be an array of numbers"),
+    ],
+)
+def test_laser_scan_bad_values_are_domain_errors(kwargs, fragment):
+    fields = {"angles": [0.0, 0.1], "ranges": [1.0, 2.0]} | kwargs
+    with pytest.raises(DomainError) as err:
+        LaserScan(**fields)
+    assert fragment in str(err.value), str(err.value)
+
+
+def test_image_and_odometry_errors_are_domain_errors():
+    with pytest.raises(DomainError, match="NaN or inf"):
+        PanoramicImage(np.full((4, 8, 3), np.nan), np.linspace(-3, 3, 8))
+    with pytest.raises(DomainError, match=r"Odometry\.wheelbase must be > 0"):
+        Odometry(wheelbase=0.0)
+    with pytest.raises(DomainError, match=r"Odometry\.k_left nan is not finite"):
+        Odometry(k_left=float("nan"))
+    with pytest.raises(DomainError, match=r"Odometry\.wheelbase must be a finite number"):
+        Odometry(wheelbase="wide")

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from bayesprog.errors import BayesProgError, DomainError
 from fingerprint_slam.io.carmen import (
     CarmenFormatError,
     CarmenOdometry,
@@ -115,3 +116,116 @@ def test_malformed_known_lines_raise_with_the_line_number(tmp_path, line, proble
         list(carmen_records(path))
     assert err.value.line == 3
     assert f"{path}:3:" in str(err.value) and problem in str(err.value)
+
+
+# --- hardening (issue 15): sensor limits, damaged gzip, non-UTF-8, bounds -------------------
+
+
+def _records_error(path) -> CarmenFormatError:
+    with pytest.raises(CarmenFormatError) as err:
+        list(carmen_records(path))
+    assert isinstance(err.value, BayesProgError)
+    return err.value
+
+
+@pytest.mark.parametrize("value", ["-1", "nan", "inf", "0", "-inf", "1e308", "far"])
+def test_front_laser_max_must_be_positive_and_finite(tmp_path, value):
+    path = _write(tmp_path, f"# log\nPARAM robot_front_laser_max {value} host 1\n{FLASER}\n")
+    error = _records_error(path)
+    assert error.line == 2 and f"{path}:2: PARAM robot_front_laser_max '{value}'" in str(error)
+    assert "positive, finite range" in str(error) or "is not a number" in str(error)
+
+
+def test_rear_laser_max_is_checked_too_and_a_missing_value_is_named(tmp_path):
+    error = _records_error(_write(tmp_path, "PARAM robot_rear_laser_max nan host 1\n"))
+    assert ":1: PARAM robot_rear_laser_max 'nan' must be a positive" in str(error)
+    error = _records_error(_write(tmp_path, "PARAM robot_front_laser_max\n", "b.log"))
+    assert "b.log:1: PARAM robot_front_laser_max: missing the value" in str(error)
+
+
+def test_a_zero_max_range_is_no_longer_replaced_by_80_m(tmp_path):
+    # formerly `0` was falsy and silently became DEFAULT_MAX_RANGE; now it is refused, and
+    # a real limit from PARAM is used as given
+    path = _write(tmp_path, f"PARAM robot_front_laser_max 10 host 1\n{FLASER}\n")
+    (scan,) = read_carmen_scans(path)
+    assert scan.max_range == 10.0
+    with pytest.raises(DomainError, match="max_range 0 must be a positive"):
+        carmen_records(path, max_range=0)
+    with pytest.raises(DomainError, match="max_range inf"):
+        carmen_records(path, max_range=float("inf"))
+
+
+def test_truncated_gzip_names_the_file(tmp_path):
+    data = gzip.compress(("\n".join([FLASER] * 400) + "\n").encode())
+    path = tmp_path / "cut.log.gz"
+    path.write_bytes(data[: len(data) // 2])
+    error = _records_error(path)
+    assert str(path) in str(error) and "damaged gzip stream: the file ends inside" in str(error)
+    assert "EOFError" in str(error)
+
+
+def test_corrupt_gzip_data_and_crc_name_the_file(tmp_path):
+    data = bytearray(gzip.compress(("\n".join([FLASER] * 400) + "\n").encode()))
+    corrupt = bytearray(data)
+    corrupt[20] ^= 0xFF  # inside the deflate stream
+    path = tmp_path / "corrupt.log.gz"
+    path.write_bytes(bytes(corrupt))
+    error = _records_error(path)
+    assert str(path) in str(error) and "damaged gzip stream" in str(error)
+    crc = bytearray(data)
+    crc[-8] ^= 0x01  # the CRC32 of the trailer
+    path = tmp_path / "crc.log.gz"
+    path.write_bytes(bytes(crc))
+    error = _records_error(path)
+    assert "damaged gzip stream: corrupt compressed data (BadGzipFile: CRC check failed" in str(
+        error)
+
+
+def test_non_utf8_bytes_refuse_known_lines_only(tmp_path):
+    path = tmp_path / "bytes.log"
+    path.write_bytes(b"# caf\xe9 comment\nFOO \xff\xfe\n" + FLASER.encode() + b"\n")
+    assert len(list(read_carmen_scans(path))) == 1  # comments and unknown lines: skipped
+    path.write_bytes(FLASER.replace(" 2.0 ", " 2.\xff0 ").encode("latin-1") + b"\n")
+    error = _records_error(path)
+    assert f"{path}:1: not UTF-8 text (invalid start byte at column" in str(error)
+
+
+def test_beam_counts_are_bounded_and_5000_digit_counts_named(tmp_path):
+    error = _records_error(_write(tmp_path, "FLASER 99999999 1 2 3\n"))
+    assert "number of beams 99999999 is above the limit of 65,536 (MAX_BEAMS)" in str(error)
+    error = _records_error(_write(tmp_path, "FLASER " + "9" * 5000 + " 1 2\n", "b.log"))
+    assert "number of beams a 5000-digit number is above the limit" in str(error)
+    error = _records_error(_write(tmp_path, "FLASER -3 1 2\n", "c.log"))
+    assert "number of beams -3 is negative" in str(error)
+
+
+ROBOT = (
+    "ROBOTLASER1 0 {start} 3.1416 {res} {max_range} 0.01 0 {n} {ranges} 0 "
+    "0.1 0.2 0.3 0.0 0.0 0.3 0.5 0.1 0.4 0.2 0.3 42.0 host 42.1"
+)
+
+
+@pytest.mark.parametrize(
+    ("fields", "problem"),
+    [
+        ({"res": "0"}, "a positive resolution"),
+        ({"res": "-0.01"}, "a positive resolution"),
+        ({"res": "3.2"}, "span 6.4 rad, more than one turn"),
+        ({"start": "100"}, "start angle 100.0 rad lies beyond ±2π"),
+        ({"max_range": "0"}, "max_range 0.0 must be a positive, finite range"),
+        ({"max_range": "-1"}, "max_range -1.0 must be a positive"),
+        ({"max_range": "nan"}, "header: not finite"),
+        ({"res": "1e-300", "start": "1"}, "LaserScan.angles must be strictly increasing"),
+    ],
+)
+def test_robotlaser1_limits_are_checked_where_they_are_read(tmp_path, fields, problem):
+    values = {"start": "-1.5708", "res": "0.0174533", "max_range": "8.0", "n": 3,
+              "ranges": "1.0 2.0 3.0"} | fields
+    path = _write(tmp_path, f"# x\n{ROBOT.format(**values)}\n")
+    error = _records_error(path)
+    assert error.line == 2 and problem in str(error), str(error)
+
+
+def test_unknown_laser_type_is_a_domain_error(tmp_path):
+    with pytest.raises(DomainError, match="unknown laser line types"):
+        read_carmen_scans(_write(tmp_path, FLASER + "\n"), lasers=("SONAR",))

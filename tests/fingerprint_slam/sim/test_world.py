@@ -4,16 +4,22 @@ from __future__ import annotations
 
 import copy
 import json
+import math
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
+from bayesprog.errors import BayesProgError
 from fingerprint_slam.sim.generate import builtin_world, random_world
 from fingerprint_slam.sim.world import (
     BUILTIN_WORLDS,
     WorldFormatError,
+    _EdgeIndex,
     load_world,
     parse_world,
     save_world,
+    wall_edge_of,
     world_to_dict,
 )
 
@@ -216,3 +222,74 @@ def test_random_world_is_deterministic_and_valid():
     assert random_world(8) != a
     assert parse_world(world_to_dict(a)) == a
     assert sum(r.kind == "room" for r in a.regions) >= 4
+
+
+# --- hardening (issue 15): strict JSON, overflow, bounds, the edge index ------------------
+
+
+def _load_error(tmp_path, data: bytes, name: str = "w.json") -> str:
+    path = tmp_path / name
+    path.write_bytes(data)
+    with pytest.raises(WorldFormatError) as err:
+        load_world(path)
+    assert isinstance(err.value, BayesProgError) and str(path) in str(err.value)
+    return str(err.value)
+
+
+def test_non_utf8_bytes_are_a_world_format_error_with_the_line(tmp_path):
+    data = json.dumps(_room(), indent=1).replace('"room"', '"r\\u00e9"', 1).encode()
+    data = data.replace(b"r\\u00e9", b"r\xe9", 1)
+    message = _load_error(tmp_path, data)
+    assert "not UTF-8 text at line 2, column" in message
+
+
+def test_deep_nesting_and_5000_digit_integers_are_refused(tmp_path):
+    assert "nested deeper than 100 levels" in _load_error(tmp_path, b"[" * 100_000)
+    text = json.dumps(_room()).replace('"polygon": [[0, 0]', '"polygon": [[' + "9" * 5000, 1)
+    assert "integer of 5000 digits" in _load_error(tmp_path, text.encode(), "d.json")
+
+
+def test_10_to_the_400_is_refused_not_an_overflow_error():
+    raw = _room()
+    raw["furniture"][0]["center"] = [10**400, 2]
+    with pytest.raises(WorldFormatError, match=r'"center" must be a finite number, got '
+                                               r"<integer of about 401 digits>"):
+        parse_world(raw)
+    raw["furniture"][0]["center"] = [1e308, 2]
+    with pytest.raises(WorldFormatError, match=r'"center" = 1e\+308 lies beyond ±100000'):
+        parse_world(raw)
+
+
+def test_element_counts_are_bounded(monkeypatch):
+    from fingerprint_slam.sim import world as world_module
+
+    monkeypatch.setattr(world_module, "MAX_ELEMENTS", 1)
+    with pytest.raises(WorldFormatError, match=r'"walls" has 2 elements, above the limit of 1'):
+        parse_world(_room())
+    monkeypatch.setattr(world_module, "MAX_ELEMENTS", 10)
+    monkeypatch.setattr(world_module, "MAX_WALL_EDGES", 4)
+    with pytest.raises(WorldFormatError, match=r"the walls have 5 edges, above the limit of 4"):
+        parse_world(_room())
+    monkeypatch.setattr(world_module, "MAX_POINTS", 4)
+    with pytest.raises(WorldFormatError, match=r'"polygon" has 5 points, above the limit of 4'):
+        parse_world(_room())
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(
+    st.lists(st.tuples(st.floats(-0.05, 1.05), st.floats(-0.02, 0.02)), min_size=2,
+             max_size=2),
+    st.sampled_from(BUILTIN_WORLDS),
+    st.integers(0, 1000),
+)
+def test_the_edge_index_finds_what_wall_edge_of_finds(ends, name, pick):
+    world = load_world(name)
+    edges = [(a, b) for wall in world.walls for a, b in wall.edges()]
+    a, b = edges[pick % len(edges)]
+    # two points near the chosen edge: along it by t, off it by d metres
+    length = math.dist(a, b)
+    ux, uy = (b[0] - a[0]) / length, (b[1] - a[1]) / length
+    start, end = (
+        (a[0] + t * (b[0] - a[0]) - d * uy, a[1] + t * (b[1] - a[1]) + d * ux) for t, d in ends
+    )
+    assert _EdgeIndex(world.walls).find(start, end) == wall_edge_of(world.walls, start, end)

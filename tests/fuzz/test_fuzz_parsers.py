@@ -1,0 +1,106 @@
+"""Property tests: every parser either accepts a mutated real file (and the result passes
+its checks) or raises the project's typed error naming the file, within a hang bound.
+
+The mutations and checks are in :mod:`tests.fuzz.corpus`; ``benchmarks/fuzz_parsers.py``
+runs the same targets on 10,000 inputs each, in worker processes.
+"""
+
+from __future__ import annotations
+
+import signal
+from contextlib import contextmanager
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from bayesprog.errors import BayesProgError
+from tests.fuzz.corpus import KINDS, TARGETS, MissingData, Seed
+
+#: generous bound on one parse of a small mutated file (seconds); a hang, not a timing
+HANG_BOUND_S = 10
+
+OPS = st.lists(
+    st.tuples(
+        st.sampled_from(KINDS),
+        st.floats(0.0, 1.0, exclude_max=True, allow_nan=False),
+        st.integers(0, 10**6),
+    ),
+    min_size=1,
+    max_size=4,
+)
+
+FUZZ = settings(
+    max_examples=120,
+    deadline=None,
+    derandomize=True,
+    database=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+)
+
+
+class Hang(BaseException):
+    """A parse ran past HANG_BOUND_S (BaseException: no parser may swallow it)."""
+
+
+@contextmanager
+def hang_bound(seconds: float):
+    def alarm(signum, frame):
+        raise Hang(f"the parser ran for more than {seconds} s")
+
+    previous = signal.signal(signal.SIGALRM, alarm)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def _seeds(name: str) -> tuple[Seed, ...]:
+    try:
+        return TARGETS[name].seeds()
+    except MissingData as missing:
+        pytest.skip(str(missing))
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("fuzz")
+
+
+def _exercise(name: str, data, folder: Path) -> None:
+    target = TARGETS[name]
+    seeds = _seeds(name)
+    seed = data.draw(st.sampled_from(seeds), label="seed")
+    ops = data.draw(OPS, label="ops")
+    path = folder / f"input{target.suffix}"
+    path.write_bytes(seed.make(ops))
+    try:
+        with hang_bound(HANG_BOUND_S):
+            result = target.read(path)
+    except BayesProgError as error:
+        if target.names_file:
+            assert path.name in str(error), f"the error does not name the file: {error}"
+        return
+    target.check(result)  # accepted: the result must validate
+
+
+PARSERS = ["read_pomdp", "carmen", "world", "map", "Fingerprint.from_string"]
+
+
+@pytest.mark.parametrize("name", PARSERS)
+@FUZZ
+@given(data=st.data())
+def test_mutated_inputs_are_accepted_valid_or_refused_typed(name, data, folder):
+    _exercise(name, data, folder)
+
+
+@pytest.mark.parametrize("name", PARSERS)
+def test_unmutated_seeds_are_accepted_and_valid(name, folder):
+    target = TARGETS[name]
+    for seed in _seeds(name):
+        path = folder / f"seed{target.suffix}"
+        path.write_bytes(seed.make([]))
+        target.check(target.read(path))
