@@ -279,6 +279,7 @@ class _Parser:
 
     def parse(self) -> Pomdp:
         header: dict[str, object] = {}
+        self.header_pos: dict[str, int] = {}
         while self.at_section() and self.peek() in _PREAMBLE:
             self.preamble_entry(header)
         for key in ("discount", "states", "actions", "observations"):
@@ -294,7 +295,7 @@ class _Parser:
                 raise self.error(
                     f"{nA} actions, {nS} states and {nO} observations make {entries:,} numbers "
                     f"in {array}, above the limit of {MAX_ARRAY_ENTRIES:,} (MAX_ARRAY_ENTRIES)",
-                    pos=0,
+                    pos=self.header_pos["states"],
                 )
         self.index = {
             "state": {name: i for i, name in enumerate(self.states)},
@@ -348,6 +349,7 @@ class _Parser:
         self.expect_colon(key)
         if key in header:
             raise self.error(f"'{key}:' is given twice", pos=key_pos)
+        self.header_pos[key] = key_pos
         words = self.words_until_section()
         if key == "discount":
             if len(words) != 1:

@@ -65,8 +65,9 @@ MAX_LASER_RANGE = 10_000.0
 #: 10 characters each is under 1 MiB)
 MAX_LINE_BYTES = 4 * 1024 * 1024
 
-_KNOWN = ("FLASER", "RLASER", "ROBOTLASER1", "ODOM", "PARAM")
 _RANGE_PARAMS = ("robot_front_laser_max", "robot_rear_laser_max")
+_KNOWN_BYTES = (b"FLASER", b"RLASER", b"ROBOTLASER1", b"ODOM")
+_RANGE_BYTES = tuple(name.encode() for name in _RANGE_PARAMS)
 _INTEGER = re.compile(r"[+-]?[0-9]+")
 
 
@@ -332,10 +333,11 @@ def _records(
         for lineno, line, raw in _lines(handle, str(path)):
             where = (str(path), lineno)
             if line is None:
-                head = raw.split(maxsplit=1)
-                if head and head[0] in (k.encode() for k in _KNOWN):
+                head = raw.split(maxsplit=2)
+                if head and (head[0] in _KNOWN_BYTES or (
+                        head[0] == b"PARAM" and len(head) > 1 and head[1] in _RANGE_BYTES)):
                     raise _not_utf8(where, raw)
-                continue  # a comment or an unknown line: its bytes do not matter
+                continue  # a comment, another PARAM, an unknown line: its bytes do not matter
             fields = line.split()
             if not fields or fields[0].startswith("#"):
                 continue

@@ -402,14 +402,15 @@ class _EdgeIndex:
         self.owners = owners
         self.a = np.array(a, dtype=float).reshape(-1, 2)
         self.b = np.array(b, dtype=float).reshape(-1, 2)
-        self.length = np.hypot(*(self.b - self.a).T)
+        self.e = self.b - self.a
+        self.length2 = self.e[:, 0] * self.e[:, 0] + self.e[:, 1] * self.e[:, 1]
+        self.tol = ON_WALL_TOLERANCE / np.hypot(self.e[:, 0], self.e[:, 1])
 
     def find(self, start: Point, end: Point) -> tuple[int, int, float, float] | None:
+        """(wall index, edge index, t0, t1) of the first edge holding start→end, or None."""
         if not self.owners:
             return None
-        e = self.b - self.a
-        length2 = np.einsum("ij,ij->i", e, e)
-        tol = ON_WALL_TOLERANCE / self.length
+        e, length2, tol = self.e, self.length2, self.tol
         margin = 1e-9  # numpy and math round differently; the exact test decides below
         ok = np.ones(len(self.owners), dtype=bool)
         ts = []

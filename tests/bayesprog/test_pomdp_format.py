@@ -396,7 +396,8 @@ def test_counts_beyond_the_stated_bounds_are_refused(line, fragment):
 def test_arrays_beyond_the_stated_bound_are_refused_before_allocation():
     text = HEADER.replace("states: a b", "states: 4000").replace("actions: go", "actions: 5")
     message = _error(text + "T: * uniform\nO: * uniform\n")
-    assert "80,000,000 numbers in T, above the limit of 67,108,864 (MAX_ARRAY_ENTRIES)" in message
+    assert "line 3: 5 actions, 4000 states and 2 observations make 80,000,000 numbers in T, " \
+        "above the limit of 67,108,864 (MAX_ARRAY_ENTRIES)" in message
     # an R entry that distinguishes every axis of a large problem
     text = HEADER.replace("states: a b", "states: 1500").replace("observations: x y",
                                                                  "observations: 40")

@@ -183,11 +183,14 @@ def test_corrupt_gzip_data_and_crc_name_the_file(tmp_path):
 
 def test_non_utf8_bytes_refuse_known_lines_only(tmp_path):
     path = tmp_path / "bytes.log"
-    path.write_bytes(b"# caf\xe9 comment\nFOO \xff\xfe\n" + FLASER.encode() + b"\n")
+    path.write_bytes(b"# caf\xe9 comment\nFOO \xff\xfe\nPARAM base_dev /dev/t\xe9ty host 1\n"
+                     + FLASER.encode() + b"\n")
     assert len(list(read_carmen_scans(path))) == 1  # comments and unknown lines: skipped
     path.write_bytes(FLASER.replace(" 2.0 ", " 2.\xff0 ").encode("latin-1") + b"\n")
     error = _records_error(path)
     assert f"{path}:1: not UTF-8 text (invalid start byte at column" in str(error)
+    path.write_bytes(b"PARAM robot_front_laser_max 5\xff0 host 1\n")
+    assert f"{path}:1: not UTF-8 text" in str(_records_error(path))
 
 
 def test_beam_counts_are_bounded_and_5000_digit_counts_named(tmp_path):
