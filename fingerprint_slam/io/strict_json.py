@@ -41,8 +41,10 @@ MAX_INTEGER_DIGITS = 100
 #: largest file accepted, bytes
 MAX_BYTES = 1 << 30
 
-# a JSON string on one line (a raw newline inside a string is invalid JSON anyway)
-_STRING = re.compile(r'"(?:[^"\\\n]|\\.)*"')
+# a JSON string on one line (a raw newline inside a string is invalid JSON anyway); an
+# unterminated one runs to the end of its line, so that every match attempt succeeds and the
+# scan stays linear (a pattern that can fail rescans the line from each quote: quadratic)
+_STRING = re.compile(r'"(?:[^"\\\n]|\\.)*(?:"|\\?$)', re.M)
 _SURROGATE_ESCAPE = re.compile(r"\\u[dD][89a-fA-F][0-9a-fA-F]{2}")
 _VALID_PAIR = re.compile(r"\\u[dD][89abAB][0-9a-fA-F]{2}\\u[dD][c-fC-F][0-9a-fA-F]{2}")
 
@@ -145,12 +147,19 @@ def _escaped(text: str, pos: int) -> bool:
 
 
 def _token_line(text: str, token: str | None) -> int | None:
-    """The line of the first occurrence of ``token`` outside string literals."""
+    """The line of the first occurrence of ``token`` outside string literals (a plain
+    search: the token may be a million digits long, too long to compile as a pattern)."""
     if token is None:
         return None
     blank = _blank_strings(text)
-    match = re.search(r"(?<![\w.+-])" + re.escape(token) + r"(?![\w.])", blank)
-    return None if match is None else _line_of(blank, match.start())
+    pos = blank.find(token)
+    while pos >= 0:
+        before = blank[pos - 1] if pos > 0 else " "
+        after = blank[pos + len(token)] if pos + len(token) < len(blank) else " "
+        if not (before.isalnum() or before in "._+-") and not (after.isalnum() or after == "."):
+            return _line_of(blank, pos)
+        pos = blank.find(token, pos + 1)
+    return None
 
 
 def loads_json(

@@ -104,3 +104,59 @@ def test_unmutated_seeds_are_accepted_and_valid(name, folder):
         path = folder / f"seed{target.suffix}"
         path.write_bytes(seed.make([]))
         target.check(target.read(path))
+
+
+PATHOLOGICAL = {
+    "unterminated escaped quotes": b'"\\' * 200_000,
+    "quotes and brackets": b'["' * 200_000,
+    "backslashes": b"\\" * 400_000 + b'"',
+    "surrogate escapes": b'["' + b"\\ud800" * 100_000 + b'"]',
+    "deep arrays": b"[" * 1_000_000,
+    "deep objects": b'{"a":' * 300_000,
+    "long integer": b"[" + b"7" * 1_000_000 + b"]",
+    "long float": b"[0." + b"7" * 1_000_000 + b"e99999]",
+    "many keys": b"{" + b",".join(b'"k%d": 1' % i for i in range(100_000)) + b',"k0": 2}',
+}
+
+
+@pytest.mark.parametrize("name", ["world", "map"])
+@pytest.mark.parametrize("case", list(PATHOLOGICAL))
+def test_pathological_json_is_refused_within_the_hang_bound(name, case, folder):
+    target = TARGETS[name]
+    path = folder / f"pathological{target.suffix}"
+    path.write_bytes(PATHOLOGICAL[case])
+    with hang_bound(HANG_BOUND_S), pytest.raises(BayesProgError) as err:
+        target.read(path)
+    assert path.name in str(err.value)
+
+
+PATHOLOGICAL_TEXT = {
+    "read_pomdp": {
+        "huge count": b"discount: 0.9\nstates: " + b"9" * 1_000_000 + b"\n",
+        "many names": b"discount: 0.9\nstates: " + b" ".join(b"s%d" % i for i in range(30_000)),
+        "many keywords": b"T: " * 300_000,
+        "one long token": b"discount: " + b"x" * 2_000_000,
+    },
+    "carmen": {
+        "long line": b"FLASER 2 " + b"1 " * 3_000_000 + b"\n",
+        "line beyond the limit": b"FLASER 2 1 1" + b" " * 5_000_000 + b"\n",
+        "many beams": b"FLASER 65536 " + b"1.0 " * 65_536 + b"0 0 0 0 0 0 1\n",
+        "zero bytes": b"\x00" * 2_000_000,
+    },
+}
+
+
+@pytest.mark.parametrize(
+    ("name", "case"), [(n, c) for n, cases in PATHOLOGICAL_TEXT.items() for c in cases]
+)
+def test_pathological_text_is_handled_within_the_hang_bound(name, case, folder):
+    target = TARGETS[name]
+    path = folder / f"pathological{target.suffix}"
+    path.write_bytes(PATHOLOGICAL_TEXT[name][case])
+    try:
+        with hang_bound(HANG_BOUND_S):
+            result = target.read(path)
+    except BayesProgError as error:
+        assert path.name in str(error)
+    else:
+        target.check(result)
