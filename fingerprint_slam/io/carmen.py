@@ -123,8 +123,9 @@ def _lines(handle, name: str) -> Iterator[tuple[int, str | None, bytes]]:
         except (EOFError, zlib.error, gzip.BadGzipFile) as err:
             problem = "the file ends inside the compressed data" if isinstance(err, EOFError) \
                 else "corrupt compressed data"
+            kind = "zlib.error" if isinstance(err, zlib.error) else type(err).__name__
             raise CarmenFormatError(
-                name, lineno + 1, f"damaged gzip stream: {problem} ({type(err).__name__}: {err})"
+                name, lineno + 1, f"damaged gzip stream: {problem} ({kind}: {err})"
             ) from None
         if not raw:
             return

@@ -171,7 +171,8 @@ def test_corrupt_gzip_data_and_crc_name_the_file(tmp_path):
     path = tmp_path / "corrupt.log.gz"
     path.write_bytes(bytes(corrupt))
     error = _records_error(path)
-    assert str(path) in str(error) and "damaged gzip stream" in str(error)
+    assert str(path) in str(error) and "damaged gzip stream: corrupt compressed data (zlib.error: "\
+        in str(error)
     crc = bytearray(data)
     crc[-8] ^= 0x01  # the CRC32 of the trailer
     path = tmp_path / "crc.log.gz"
