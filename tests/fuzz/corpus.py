@@ -19,6 +19,7 @@ passes the checks or raises a :class:`~bayesprog.errors.BayesProgError`.
 from __future__ import annotations
 
 import gzip
+import importlib
 import json
 import math
 import random
@@ -442,29 +443,45 @@ def _check_fingerprint_result(result) -> None:
     check_fingerprint(fp, text)
 
 
+def _error_type(path: str) -> Callable[[], type]:
+    def resolve() -> type:
+        module, _, name = path.rpartition(".")
+        return getattr(importlib.import_module(module), name)
+
+    return resolve
+
+
 @dataclass(frozen=True)
 class Target:
     """A parser under test: ``read(path)`` parses a file, ``check(result)`` raises Invalid
-    when an accepted input broke the contract; ``names_file``: its errors name the file."""
+    when an accepted input broke the contract; ``error()`` is the class its refusals have;
+    ``names_file``: its errors name the file."""
 
     name: str
     seeds: Callable[[], tuple[Seed, ...]]
     read: Callable[[Path], Any]
     check: Callable[[Any], None]
     suffix: str
+    error: Callable[[], type]
     names_file: bool = True
 
 
 TARGETS: dict[str, Target] = {
     t.name: t
     for t in (
-        Target("read_pomdp", pomdp_seeds, _read_pomdp, check_pomdp, ".pomdp"),
-        Target("carmen", carmen_seeds, _read_carmen, check_carmen, ".log"),
-        Target("world", world_seeds, _read_world, check_world, ".json"),
-        Target("map", map_seeds, _read_map, check_map, ".json"),
+        Target("read_pomdp", pomdp_seeds, _read_pomdp, check_pomdp, ".pomdp",
+               _error_type("bayesprog.pomdp_format.PomdpFormatError")),
+        Target("carmen", carmen_seeds, _read_carmen, check_carmen, ".log",
+               _error_type("fingerprint_slam.io.carmen.CarmenFormatError")),
+        Target("world", world_seeds, _read_world, check_world, ".json",
+               _error_type("fingerprint_slam.sim.world.WorldFormatError")),
+        Target("map", map_seeds, _read_map, check_map, ".json",
+               _error_type("fingerprint_slam.io.mapfile.MapFileError")),
         Target("Fingerprint.from_string", fingerprint_seeds, _read_fingerprint,
-               _check_fingerprint_result, ".txt", names_file=False),
-        Target("read_bif", bif_seeds, _read_bif, check_bif, ".bif", names_file=False),
+               _check_fingerprint_result, ".txt", _error_type("bayesprog.errors.DomainError"),
+               names_file=False),
+        Target("read_bif", bif_seeds, _read_bif, check_bif, ".bif",
+               _error_type("bayesprog.errors.BayesProgError"), names_file=False),
     )
 }
 

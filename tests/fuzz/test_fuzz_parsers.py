@@ -81,6 +81,7 @@ def _exercise(name: str, data, folder: Path) -> None:
         with hang_bound(HANG_BOUND_S):
             result = target.read(path)
     except BayesProgError as error:
+        assert isinstance(error, target.error()), f"{type(error).__name__}: {error}"
         if target.names_file:
             assert path.name in str(error), f"the error does not name the file: {error}"
         return
@@ -125,7 +126,7 @@ def test_pathological_json_is_refused_within_the_hang_bound(name, case, folder):
     target = TARGETS[name]
     path = folder / f"pathological{target.suffix}"
     path.write_bytes(PATHOLOGICAL[case])
-    with hang_bound(HANG_BOUND_S), pytest.raises(BayesProgError) as err:
+    with hang_bound(HANG_BOUND_S), pytest.raises(target.error()) as err:
         target.read(path)
     assert path.name in str(err.value)
 
@@ -157,6 +158,6 @@ def test_pathological_text_is_handled_within_the_hang_bound(name, case, folder):
         with hang_bound(HANG_BOUND_S):
             result = target.read(path)
     except BayesProgError as error:
-        assert path.name in str(error)
+        assert isinstance(error, target.error()) and path.name in str(error)
     else:
         target.check(result)
