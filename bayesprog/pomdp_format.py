@@ -27,6 +27,9 @@ The reader refuses, before allocating anything, a problem larger than the stated
 (:data:`MAX_STATES`, :data:`MAX_ACTIONS`, :data:`MAX_OBSERVATIONS`, and
 :data:`MAX_ARRAY_ENTRIES` numbers in any one of the dense arrays T, O and R), and an
 integer with more than :data:`MAX_INDEX_DIGITS` digits.
+
+Length: one parser class for the whole Cassandra grammar; each section's rules and bounds
+are checked where the section is read, so they stay together.
 """
 
 from __future__ import annotations

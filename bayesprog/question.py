@@ -16,6 +16,9 @@ A question switches to the jitted function once compiling pays: when the time sp
 answers reaches the expected compilation time (rent-or-buy), or for a batch whose eager
 rows would cost more than compiling.  :meth:`Question.compile` switches at once.  Both ways
 give the same numbers up to floating-point rounding (the same operations in the same order).
+
+Length: one class, :class:`Question`, whose compiled, batched and table answers share
+the same argument checks.
 """
 
 from __future__ import annotations

@@ -44,7 +44,7 @@ PARSER_MODULES = (
     "fingerprint_slam.fingerprint",
     "fingerprint_slam.io.carmen",
     "fingerprint_slam.io.mapfile",
-    "fingerprint_slam.sim.world",
+    "fingerprint_slam.sim.world_file",
 )
 OUTCOMES = ("accepted", "invalid", "typed", "untyped", "hangs", "crashes")
 

@@ -43,7 +43,7 @@ from fingerprint_slam.sim.exploration import region_targets
 from fingerprint_slam.sim.geometry import compile_world
 from fingerprint_slam.sim.lidar import simulate_scan
 from fingerprint_slam.sim.planning import Planner, free_space_grid, plan_path, resample_path
-from fingerprint_slam.sim.world import load_world
+from fingerprint_slam.sim.world_file import load_world
 from fingerprint_slam.slam.motion import node_motion
 from fingerprint_slam.slam.topomap import MapEdge, MapNode, TopologicalMap
 

@@ -25,6 +25,9 @@ The order of the steps is a greedy variable-elimination order (:func:`eliminatio
 eliminate next the variable whose factors' union is smallest, combining its factors
 pairwise, smallest first.  It is computed once per question, in time about linear in the
 number of factors.
+
+Length: the elimination planner and the two contractions (log space and probability
+space) share the product-planning helpers and are read together.
 """
 
 from __future__ import annotations

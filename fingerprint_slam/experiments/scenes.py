@@ -24,7 +24,7 @@ import numpy as np
 
 from fingerprint_slam.sim.geometry import compile_world
 from fingerprint_slam.sim.lidar import LaserConfig, simulate_scan
-from fingerprint_slam.sim.world import parse_world
+from fingerprint_slam.sim.world_file import parse_world
 from fingerprint_slam.vocabulary import DOORS
 
 __all__ = [

@@ -38,7 +38,7 @@ from fingerprint_slam.sim.camera import CameraConfig, render_panorama
 from fingerprint_slam.sim.geometry import compile_world
 from fingerprint_slam.sim.lidar import LaserConfig, simulate_scan
 from fingerprint_slam.sim.sampling import clearance
-from fingerprint_slam.sim.world import load_world
+from fingerprint_slam.sim.world_file import load_world
 from programs.fusion import fusion
 from programs.localization import localization
 

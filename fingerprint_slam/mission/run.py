@@ -46,7 +46,8 @@ from fingerprint_slam.sim.planning import (
     plan_path,
     resample_path,
 )
-from fingerprint_slam.sim.world import World, load_world
+from fingerprint_slam.sim.world import World
+from fingerprint_slam.sim.world_file import load_world
 from fingerprint_slam.slam.localizer import Localizer
 from fingerprint_slam.slam.loops import SlamResult, map_with_loops
 from fingerprint_slam.slam.mapping import MappingConfig, build_map, calibrate_theta

@@ -17,14 +17,8 @@ from fingerprint_slam.sim.routes import plan_route, region_graph
 from fingerprint_slam.sim.runner import Robot, Step, Trajectory, run_trajectory
 from fingerprint_slam.sim.sampling import random_poses
 from fingerprint_slam.sim.truth import visible_boundaries, visible_corners, visible_patches
-from fingerprint_slam.sim.world import (
-    BUILTIN_WORLDS,
-    World,
-    WorldFormatError,
-    load_world,
-    parse_world,
-    save_world,
-)
+from fingerprint_slam.sim.world import BUILTIN_WORLDS, World, WorldFormatError
+from fingerprint_slam.sim.world_file import load_world, parse_world, save_world
 
 __all__ = [
     "BUILTIN_WORLDS",

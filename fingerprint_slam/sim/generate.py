@@ -33,13 +33,8 @@ import numpy as np
 
 from fingerprint_slam.features.vision import letter_rgb
 from fingerprint_slam.fingerprint import HUE_LETTERS
-from fingerprint_slam.sim.world import (
-    BUILTIN_WORLDS,
-    FORMAT,
-    World,
-    parse_world,
-    world_json,
-)
+from fingerprint_slam.sim.world import BUILTIN_WORLDS, FORMAT, World
+from fingerprint_slam.sim.world_file import parse_world, world_json
 
 __all__ = ["builtin_world", "random_world", "walls_from_rooms"]
 

@@ -9,6 +9,9 @@ close a loop (:func:`close_loop`: the nodes mapped since the old nodes began to 
 are merged into them), or follow the map until NEW wins again.  The state is an immutable
 :class:`LoopState` that every step returns anew; :func:`map_with_loops` runs the steps over
 a drive.  :class:`LoopConfig` states the rules.
+
+Length: loop closing is one state machine (configuration, immutable state, its program
+and its pure steps); splitting it would scatter one decision over several files.
 """
 
 from __future__ import annotations

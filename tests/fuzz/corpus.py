@@ -336,9 +336,10 @@ def check_carmen(records) -> None:
 
 
 def check_world(world) -> None:
-    from fingerprint_slam.sim import world as w
+    from fingerprint_slam.sim import world_file as w
+    from fingerprint_slam.sim.world import MAX_COORDINATE, MAX_ELEMENTS
 
-    _check(len(world.walls) <= w.MAX_ELEMENTS, "too many walls")
+    _check(len(world.walls) <= MAX_ELEMENTS, "too many walls")
     raw = w.world_to_dict(world)
     numbers: list[float] = []
 
@@ -354,7 +355,7 @@ def check_world(world) -> None:
 
     walk(raw)
     _finite(numbers, "a world number")
-    _check(all(abs(x) <= w.MAX_COORDINATE for x in numbers), "a number beyond MAX_COORDINATE")
+    _check(all(abs(x) <= MAX_COORDINATE for x in numbers), "a number beyond MAX_COORDINATE")
     _check(w.parse_world(json.loads(w.world_json(world))) == world, "world round trip")
 
 
@@ -414,7 +415,7 @@ def _read_carmen(path: Path):
 
 
 def _read_world(path: Path):
-    from fingerprint_slam.sim.world import load_world
+    from fingerprint_slam.sim.world_file import load_world
 
     return load_world(path)
 

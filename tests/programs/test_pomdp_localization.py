@@ -36,7 +36,7 @@ from fingerprint_slam.sim.drive import drive
 from fingerprint_slam.sim.geometry import compile_world
 from fingerprint_slam.sim.lidar import simulate_scan
 from fingerprint_slam.sim.planning import Planner, free_space_grid, resample_path
-from fingerprint_slam.sim.world import load_world
+from fingerprint_slam.sim.world_file import load_world
 from fingerprint_slam.slam import Localizer, LocalizerConfig, MappingConfig, MotionConfig, build_map
 from fingerprint_slam.slam.localizer import localization_program
 from fingerprint_slam.slam.motion import node_motion

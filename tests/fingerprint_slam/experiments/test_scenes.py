@@ -14,7 +14,7 @@ from fingerprint_slam.experiments.scenes import (
     sector_maxima,
     structure_observation,
 )
-from fingerprint_slam.sim.world import parse_world
+from fingerprint_slam.sim.world_file import parse_world
 from fingerprint_slam.vocabulary import DOORS, STRUCTURES
 
 # sector index of each arm when the first sector is centred on the heading (counter-clockwise)

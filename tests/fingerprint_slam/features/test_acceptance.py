@@ -32,7 +32,7 @@ from fingerprint_slam.sim.geometry import compile_world
 from fingerprint_slam.sim.lidar import simulate_scan
 from fingerprint_slam.sim.sampling import random_poses
 from fingerprint_slam.sim.truth import visible_boundaries, visible_corners, visible_patches
-from fingerprint_slam.sim.world import load_world
+from fingerprint_slam.sim.world_file import load_world
 
 POSES = 200
 CORNER_TOL = 0.1

@@ -14,7 +14,7 @@ from fingerprint_slam.sim.camera import render_panorama
 from fingerprint_slam.sim.geometry import compile_world
 from fingerprint_slam.sim.lidar import simulate_scan
 from fingerprint_slam.sim.sampling import random_poses
-from fingerprint_slam.sim.world import load_world
+from fingerprint_slam.sim.world_file import load_world
 from tests.conftest import shared_path
 
 

@@ -12,7 +12,7 @@ from fingerprint_slam.cli import main
 from fingerprint_slam.io.mapfile import load_map
 from fingerprint_slam.mission import perturb, revisit_episodes
 from fingerprint_slam.mission import report as report_module
-from fingerprint_slam.sim.world import load_world, save_world
+from fingerprint_slam.sim.world_file import load_world, save_world
 from tests.conftest import shared_path
 from tests.fingerprint_slam.slam.factories import random_fingerprint
 from tests.pictures import unreadable_axes

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from fingerprint_slam.sim.geometry import compile_world
-from fingerprint_slam.sim.world import parse_world
+from fingerprint_slam.sim.world_file import parse_world
 
 
 def box_room(**extra) -> dict:

@@ -21,7 +21,7 @@ from fingerprint_slam.sim.behaviours import (
 from fingerprint_slam.sim.geometry import compile_world
 from fingerprint_slam.sim.routes import plan_route, region_graph
 from fingerprint_slam.sim.runner import run_trajectory
-from fingerprint_slam.sim.world import load_world, parse_world
+from fingerprint_slam.sim.world_file import load_world, parse_world
 
 from .conftest import box_room
 

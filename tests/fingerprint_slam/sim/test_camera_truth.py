@@ -24,7 +24,7 @@ from fingerprint_slam.sim.truth import (
     visible_corners,
     visible_patches,
 )
-from fingerprint_slam.sim.world import load_world, parse_world
+from fingerprint_slam.sim.world_file import load_world, parse_world
 
 from .conftest import box_room
 

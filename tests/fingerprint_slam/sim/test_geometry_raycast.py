@@ -14,7 +14,7 @@ from fingerprint_slam.sim.geometry import DOOR_LEAF, LINTEL, WALL, compile_world
 from fingerprint_slam.sim.lidar import LaserConfig, laser_bearings, simulate_scan
 from fingerprint_slam.sim.raycast import hit_distances, nearest_hits, nearest_layers
 from fingerprint_slam.sim.sampling import random_poses
-from fingerprint_slam.sim.world import load_world, parse_world
+from fingerprint_slam.sim.world_file import load_world, parse_world
 
 from .conftest import box_room
 

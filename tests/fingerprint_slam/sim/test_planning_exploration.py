@@ -19,7 +19,7 @@ from fingerprint_slam.sim.exploration import (
 from fingerprint_slam.sim.geometry import compile_world
 from fingerprint_slam.sim.planning import Planner, free_space_grid, plan_path, resample_path
 from fingerprint_slam.sim.sampling import clearance
-from fingerprint_slam.sim.world import load_world
+from fingerprint_slam.sim.world_file import load_world
 
 
 def test_planned_paths_keep_clear_of_walls_and_step_every_delta_d():

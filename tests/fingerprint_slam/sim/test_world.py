@@ -12,16 +12,8 @@ from hypothesis import strategies as st
 
 from bayesprog.errors import BayesProgError
 from fingerprint_slam.sim.generate import builtin_world, random_world
-from fingerprint_slam.sim.world import (
-    BUILTIN_WORLDS,
-    WorldFormatError,
-    _EdgeIndex,
-    load_world,
-    parse_world,
-    save_world,
-    wall_edge_of,
-    world_to_dict,
-)
+from fingerprint_slam.sim.world import BUILTIN_WORLDS, WallEdgeIndex, WorldFormatError, wall_edge_of
+from fingerprint_slam.sim.world_file import load_world, parse_world, save_world, world_to_dict
 
 
 def _room() -> dict:
@@ -261,7 +253,7 @@ def test_10_to_the_400_is_refused_not_an_overflow_error():
 
 
 def test_element_counts_are_bounded(monkeypatch):
-    from fingerprint_slam.sim import world as world_module
+    from fingerprint_slam.sim import world_file as world_module
 
     monkeypatch.setattr(world_module, "MAX_ELEMENTS", 1)
     with pytest.raises(WorldFormatError, match=r'"walls" has 2 elements, above the limit of 1'):
@@ -292,4 +284,4 @@ def test_the_edge_index_finds_what_wall_edge_of_finds(ends, name, pick):
     start, end = (
         (a[0] + t * (b[0] - a[0]) - d * uy, a[1] + t * (b[1] - a[1]) + d * ux) for t, d in ends
     )
-    assert _EdgeIndex(world.walls).find(start, end) == wall_edge_of(world.walls, start, end)
+    assert WallEdgeIndex(world.walls).find(start, end) == wall_edge_of(world.walls, start, end)
