@@ -322,8 +322,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="evaluate localization, loop closure and mapping on a real CARMEN log",
         description="The same protocol for every log: the first part of the log maps, the "
         "rest localizes (coverage, chance, success on the localizable steps, the place "
-        "model alone, the mapped part again); all-vs-all loop closure (recall at 99 %% and "
-        "100 %% precision); the map of the whole log with loop closing (nodes, loops, false "
+        "model alone, the mapped part again); all-vs-all loop closure (recall at 99 % and "
+        "100 % precision); the map of the whole log with loop closing (nodes, loops, false "
         "merges). The place models side by side. Writes DIR/report.md, report.json, "
         "config.toml and pictures.",
     )

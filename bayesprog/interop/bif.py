@@ -94,7 +94,7 @@ _PROB_HEAD = re.compile(r"\s*\(([^)]*)\)\s*\{")
 _STATEMENT_END = re.compile(r"[;}]")
 _COMMENT = re.compile(r'("[^"\\]*(?:\\.[^"\\]*)*")|(/\*.*?\*/|//[^\n]*)', re.DOTALL)
 _NOT_DECIMAL = re.compile(r"[^0-9eE+\-. ]")
-_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
+_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?", re.ASCII)
 
 
 class _Source:
@@ -307,13 +307,16 @@ def _parse_variable(src: _Source, start: int, pos: int, variables: dict) -> int:
 def _parse_states(src: _Source, t: re.Match, name: str) -> tuple[str, ...]:
     at = _skip_blanks(src.text, t.start())
     count_text = t.group(1)
-    if not count_text.isdigit():
+    if not (count_text.isascii() and count_text.isdigit()):
         raise src.error(at, f"variable {name}: the number of states [{count_text}] is "
                                    "not a non-negative integer")
-    count = int(count_text)
-    if count > MAX_STATES:
-        raise src.error(at, f"variable {name} declares {count:,} states, more than the "
+    # int() refuses more than 4,300 digits; a count that long is far over the bound anyway.
+    digits = len(count_text)
+    shown = f"{int(count_text):,}" if digits <= 18 else f"a {digits}-digit number of"
+    if digits > 18 or int(count_text) > MAX_STATES:
+        raise src.error(at, f"variable {name} declares {shown} states, more than the "
                                    f"{MAX_STATES:,} a variable may have (MAX_STATES)")
+    count = int(count_text)
     states = _split_states(t.group(2))
     if any(not s for s in states) or not states:
         raise src.error(at, f"variable {name}: an empty state name in "

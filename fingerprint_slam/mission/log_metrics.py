@@ -78,15 +78,16 @@ def node_is_right(best: np.ndarray, member_xy: Sequence[np.ndarray], true_xy: np
 
 
 def success_after_convergence(right: np.ndarray, counted: np.ndarray, entropy: np.ndarray,
-                              confident: float) -> tuple[float, int]:
+                              confident: float) -> tuple[float | None, int]:
     """(share of right steps among the ``counted`` ones from the first step whose entropy
-    is under ``confident`` nats, that first step); (nan, T) when nothing is counted."""
+    is under ``confident`` nats, that first step); (None, T) when nothing is counted (the
+    belief never converged, or no localizable step came after it)."""
     right, counted = np.asarray(right, bool), np.asarray(counted, bool)
     below = np.flatnonzero(np.asarray(entropy) < confident)
     start = int(below[0]) if below.size else len(right)
     mask = counted.copy()
     mask[:start] = False
-    return (float(right[mask].mean()) if mask.any() else float("nan")), start
+    return (float(right[mask].mean()) if mask.any() else None), start
 
 
 def true_matches(poses: np.ndarray, travelled: np.ndarray, gap: float = 10.0,

@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
 from matplotlib.figure import Figure
 
 from fingerprint_slam.experiments.report import markdown_table
@@ -45,7 +44,7 @@ _ROWS = (
 
 
 def _cell(value, fmt: str) -> str:
-    if value is None or (isinstance(value, float) and np.isnan(value)):
+    if value is None:
         return "—"
     return f"{100 * value:.1f} %" if fmt == "pct" else fmt.format(value)
 

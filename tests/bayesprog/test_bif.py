@@ -173,7 +173,8 @@ def test_rows_not_summing_to_one() -> None:
 @pytest.mark.parametrize(
     ("number", "what"),
     [("nan", "not finite"), ("inf", "not finite"), ("1e999", "not finite"),
-     ("-0.3", "negative"), ("0.3x", "not a number"), ("1_0", "not a number")],
+     ("-0.3", "negative"), ("0.3x", "not a number"), ("1_0", "not a number"),
+     ("0.\u0663", "not a number")],  # an Arabic-Indic digit: float() reads it, BIF does not
 )
 def test_non_finite_negative_or_malformed_numbers(number: str, what: str) -> None:
     _refused(GOOD.replace("table 0.3, 0.7;", f"table {number}, 0.7;"), 10, what)
@@ -183,6 +184,8 @@ def test_absurd_sizes_name_their_bound() -> None:
     err = _refused(GOOD.replace("[ 2 ] { yes, no }", "[ 1000000000 ] { yes, no }"), 4,
                    "MAX_STATES")
     assert f"{MAX_STATES:,}" in str(err)
+    err = _refused(GOOD.replace("[ 2 ]", f"[ {'9' * 5000} ]"), 4, "a 5000-digit number of states")
+    _refused(GOOD.replace("[ 2 ]", "[ \u0662 ]"), 4, "not a non-negative integer")
     states = ", ".join(f"s{i}" for i in range(5000))
     parents = "".join(f"variable P{i} {{\n  type discrete [ 5000 ] {{ {states} }};\n}}\n"
                       for i in range(3))

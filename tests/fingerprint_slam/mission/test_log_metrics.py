@@ -45,7 +45,7 @@ def test_success_counts_the_localizable_steps_after_convergence():
     # converged at step 2; counted after: steps 2, 4, 5 → 2 right of 3
     assert success_after_convergence(right, counted, entropy, 1.0) == (pytest.approx(2 / 3), 2)
     share, start = success_after_convergence(right, counted, np.full(6, 9.0), 1.0)
-    assert math.isnan(share) and start == 6
+    assert share is None and start == 6
 
 
 def test_true_matches_are_earlier_readings_beyond_the_gap():
