@@ -274,8 +274,8 @@ class Program:
         """
         from bayesprog.question import Question
 
-        s = tuple(self.variable(v).name for v in _as_list(searched))
-        k = tuple(self.variable(v).name for v in _as_list(known))
+        s = tuple(self.variable(v).name for v in _as_list(searched, "searched"))
+        k = tuple(self.variable(v).name for v in _as_list(known, "known"))
         key = (s, frozenset(k), method, samples if method != "exact" else None)
         if key not in self._cache:
             self._cache[key] = Question(self, s, k, method=method, samples=samples)
@@ -328,12 +328,20 @@ class Program:
         )
 
 
-def _as_list(spec: Any) -> list:
+def _as_list(spec: Any, role: str) -> list:
+    """``spec`` (None, one variable or name, or an iterable of them) as a list; a
+    QuestionError naming ``role`` ("searched", "known") for anything else."""
     if spec is None:
         return []
     if isinstance(spec, str | Variable):
         return [spec]
-    return list(spec)
+    try:
+        return list(spec)
+    except TypeError:
+        raise QuestionError(
+            f"{role} must be a variable, a variable's name or a list of them, got "
+            f"{type(spec).__name__} {spec!r}"
+        ) from None
 
 
 def _term_order(terms: Sequence[Term], defining: dict[str, int]) -> tuple[int, ...]:
