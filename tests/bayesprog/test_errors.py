@@ -156,9 +156,9 @@ def test_name_both_searched_and_known() -> None:
 
 def test_searched_or_known_that_is_not_a_variable_is_refused_by_role() -> None:
     program = _ab_program(probs=np.full((3, 2), 1 / 3))
-    with pytest.raises(bp.QuestionError, match="searched must be a variable.*got int 3"):
+    with pytest.raises(bp.QuestionError, match=r"searched must be a variable.*got int 3"):
         program.ask(searched=3)
-    with pytest.raises(bp.QuestionError, match="known must be a variable.*got float 1.5"):
+    with pytest.raises(bp.QuestionError, match=r"known must be a variable.*got float 1.5"):
         program.ask("B", known=1.5)
     with pytest.raises(bp.QuestionError, match=r"3 is not a variable of the program \(variables"):
         program.ask([3])
