@@ -70,3 +70,17 @@ def test_a_simulated_map_is_refused_for_a_real_log(tmp_path, capsys):
                    str(path), "--out", str(tmp_path / "loc"), "--no-progress"], capsys)
     assert "simulated world 'office'" in line and "orebro-corrected.log.gz" in line
     assert not (tmp_path / "loc").exists()
+
+
+@pytest.mark.parametrize(("text", "fragment"), [
+    ('[slam.mapping]\ntheta = "high"\n', "slam.mapping.theta = 'high': expected float"),
+    ('[slam.place]\nmodel = "nosuch"\n', "unknown place model 'nosuch'; choose one of"),
+    ("[slam\nx = 1\n", "not valid TOML"),
+])
+def test_a_bad_configuration_file_names_the_field(text, fragment, tmp_path, capsys):
+    config = tmp_path / "bad.toml"
+    config.write_text(text)
+    line = _fails(["mission", "--quick", "--config", str(config), "--out", str(tmp_path / "m")],
+                  capsys)
+    assert fragment in line
+    assert not (tmp_path / "m").exists()
