@@ -459,3 +459,15 @@ def test_public_api_of_the_issue():
     np.testing.assert_allclose(b1, [0.85, 0.15], rtol=1e-14)
     np.testing.assert_array_equal(f.step(b1, action=0, observation=0),
                                   f.step(b1, action="listen", observation="tiger-left"))
+
+
+@pytest.mark.parametrize("method", ["run", "smooth"])
+def test_a_bad_input_in_a_sequence_names_its_step(method):
+    f = BayesFilter.from_pomdp(read_pomdp(shared_path("pomdp/tiger.95.pomdp")))
+    actions, observations = ["listen"] * 10, ["tiger-left"] * 10
+    with pytest.raises(DomainError, match="step 3: unknown action 'jump'"):
+        getattr(f, method)(actions[:3] + ["jump"] + actions[4:], observations)
+    with pytest.raises(DomainError, match="step 5: unknown observation 'roar'"):
+        getattr(f, method)(actions, observations[:5] + ["roar"] + observations[6:])
+    with pytest.raises(DomainError, match="step 4: unknown action 'jump'"):
+        f.step(f.prior, "jump", "tiger-left", index=4)
