@@ -466,8 +466,8 @@ def test_a_bad_input_in_a_sequence_names_its_step(method):
     f = BayesFilter.from_pomdp(read_pomdp(shared_path("pomdp/tiger.95.pomdp")))
     actions, observations = ["listen"] * 10, ["tiger-left"] * 10
     with pytest.raises(DomainError, match="step 3: unknown action 'jump'"):
-        getattr(f, method)(actions[:3] + ["jump"] + actions[4:], observations)
+        getattr(f, method)([*actions[:3], "jump", *actions[4:]], observations)
     with pytest.raises(DomainError, match="step 5: unknown observation 'roar'"):
-        getattr(f, method)(actions, observations[:5] + ["roar"] + observations[6:])
+        getattr(f, method)(actions, [*observations[:5], "roar", *observations[6:]])
     with pytest.raises(DomainError, match="step 4: unknown action 'jump'"):
         f.step(f.prior, "jump", "tiger-left", index=4)
