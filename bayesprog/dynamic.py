@@ -25,9 +25,8 @@ first impossible step.  :meth:`BayesFilter.from_slice` compiles a one-slice prog
 belief, the move, the observation and, optionally, sensor resetting, written with the forms
 of :mod:`bayesprog.forms.slice`) into such a filter.
 
-Length: one class, :class:`BayesFilter`, whose single-step, sequence, batch and smoother
-paths share their input validation and the messages that name a bad step; splitting it
-would scatter those.
+The checks and encodings of what a filter is given (actions, observations, beliefs,
+sequences), with the step named in every error, are in :mod:`bayesprog.filter_inputs`.
 """
 
 
@@ -41,7 +40,15 @@ from typing import Any, NamedTuple
 import jax
 import numpy as np
 
-from bayesprog.errors import BayesProgError, DomainError, ZeroEvidenceError
+from bayesprog.errors import DomainError
+from bayesprog.filter_inputs import (
+    check_belief,
+    checked_action,
+    encode_sequence,
+    encoded_observation,
+    raise_bad_step,
+    require_action_free_observation,
+)
 from bayesprog.filtering import (
     NOT_FINITE,
     OK,
@@ -71,9 +78,6 @@ __all__ = [
     "smoother_scan",
 ]
 
-# A belief given by the user must sum to one this closely (the pomdp.org files round their
-# start beliefs to 6 decimals).
-_BELIEF_TOLERANCE = 1e-5
 #: the kinds of action a filter takes: an index (or name) of a finite set, or a value
 #: passed to the transition as is (a distance in metres, a tuple of numbers)
 ACTION_SPACES = ("index", "value")
@@ -155,7 +159,7 @@ class BayesFilter:
             raise DomainError(f"the observation table has {table.shape[0]} actions, the "
                               f"transition {self.transition.num_actions}")
         prior = (np.full(n, 1.0 / n) if self.prior is None
-                 else np.array(self._check_belief(self.prior, "prior", n)))
+                 else np.array(check_belief(self.prior, "prior", n)))
         prior.setflags(write=False)
         object.__setattr__(self, "prior", prior)
         states = tuple(range(n)) if self.states is None else tuple(self.states)
@@ -302,12 +306,13 @@ class BayesFilter:
         tens of µs, more than a small update.  Otherwise it is the compiled step; a
         sequence is cheaper per step through :meth:`run` either way.
         """
-        b = self._check_belief(belief, "belief", self.num_states)
+        b = check_belief(belief, "belief", self.num_states)
         where = "this step" if index is None else f"step {index}"
-        a = self._checked_action(action, where)
+        a = checked_action(self, action, where)
         if action is None and observation is not None:
-            self._require_action_free_observation()
-        enc = None if observation is None else self._encoded(observation, encoded, where)
+            require_action_free_observation(self)
+        enc = (None if observation is None
+               else encoded_observation(self, observation, encoded, where))
         if self._host is not None:
             joint, total = self._host.joint(
                 np.asarray(b, dtype=np.float64), a if action is not None else None, enc,
@@ -320,7 +325,7 @@ class BayesFilter:
                                   predict=action is not None, observe=observation is not None)
             posterior, status = condition_on_host(np.asarray(joint), b)
         if status != OK:
-            self._raise_bad_step(status, where, action, observation, encoded)
+            raise_bad_step(self, status, where, action, observation, encoded)
         return posterior
 
     def predict(self, belief, action) -> np.ndarray:
@@ -345,7 +350,7 @@ class BayesFilter:
         sequence runs as compiled scans of ``chunk`` steps, the belief carried from one to
         the next, under a progress bar (the same answers).
         """
-        b = self.prior if belief is None else self._check_belief(belief, "belief",
+        b = self.prior if belief is None else check_belief(belief, "belief",
                                                                   self.num_states)
         actions = list(actions)
         observations = [None] * len(actions) if observations is None else list(observations)
@@ -371,13 +376,13 @@ class BayesFilter:
     def _run(self, actions, observations, b, keep_beliefs: bool, offset: int,
              encoded: bool) -> FilterResult:
         """:meth:`run` of one compiled scan; errors name steps counted from ``offset``."""
-        seq = self._encode_sequence(actions, observations, encoded, offset)
+        seq = encode_sequence(self, actions, observations, encoded, offset)
         beliefs, log_ev, ent, final, first_bad, status = scan(
             self.transition, self._compiled, b, *seq.arrays,
             observe_any=seq.observe_any, keep_beliefs=keep_beliefs, reset=self.reset)
         if int(first_bad) >= 0:
             t = int(first_bad)
-            self._raise_bad_step(int(status), f"step {offset + t}", seq.actions[t],
+            raise_bad_step(self, int(status), f"step {offset + t}", seq.actions[t],
                                  seq.observations[t], encoded)
         T = len(seq.actions)
         if beliefs is not None:
@@ -404,7 +409,7 @@ class BayesFilter:
         seqs = []
         for i, (a, o) in enumerate(zip(actions, observations, strict=True)):
             try:
-                seqs.append(self._encode_sequence(a, o, False, 0))
+                seqs.append(encode_sequence(self, a, o, False, 0))
             except DomainError as exc:
                 raise DomainError(f"sequence {i}, {exc}") from exc
         lengths = {len(s.actions) for s in seqs}
@@ -423,7 +428,7 @@ class BayesFilter:
         if beliefs is None:
             b = np.broadcast_to(self.prior, (len(seqs), n))
         else:
-            b = np.stack([self._check_belief(x, f"beliefs[{i}]", n) for i, x in enumerate(beliefs)])
+            b = np.stack([check_belief(x, f"beliefs[{i}]", n) for i, x in enumerate(beliefs)])
             if len(b) != len(seqs):
                 raise DomainError(f"{len(b)} initial beliefs for {len(seqs)} sequences")
         out_beliefs, log_ev, ent, final, first_bad, status = scan_batch(
@@ -434,7 +439,7 @@ class BayesFilter:
         if failed.size:
             i = int(failed[0])
             t = int(first_bad[i])
-            self._raise_bad_step(int(status[i]), f"sequence {i}, step {t}",
+            raise_bad_step(self, int(status[i]), f"sequence {i}, step {t}",
                                  seqs[i].actions[t], seqs[i].observations[t], False)
         T = len(seqs[0].actions)
         if out_beliefs is not None:
@@ -452,145 +457,18 @@ class BayesFilter:
         if self.reset is not None:
             raise DomainError("smoothing is not defined with sensor resetting: the reset mass "
                               "of a step depends on its evidence; smooth a filter without it")
-        b = self.prior if belief is None else self._check_belief(belief, "belief",
+        b = self.prior if belief is None else check_belief(belief, "belief",
                                                                   self.num_states)
-        seq = self._encode_sequence(actions, observations, encoded, 0)
+        seq = encode_sequence(self, actions, observations, encoded, 0)
         smoothed, initial, log_ev, first_bad, status = smooth(
             self.transition, self._compiled, b, *seq.arrays, observe_any=seq.observe_any)
         if int(first_bad) >= 0:
             t = int(first_bad)
-            self._raise_bad_step(int(status), f"step {t}", seq.actions[t],
+            raise_bad_step(self, int(status), f"step {t}", seq.actions[t],
                                  seq.observations[t], encoded)
         T = len(seq.actions)
         return SmootherResult(np.asarray(smoothed)[:T], np.asarray(initial),
                               float(np.sum(np.asarray(log_ev)[:T])))
-
-    # ----------------------------------------------------------------- helpers
-
-    def _action(self, action):
-        """The action as the transition takes it: an index, or a float array of values."""
-        if self.action_space == "value":
-            try:
-                value = np.asarray(action, dtype=float)
-            except (TypeError, ValueError):
-                raise DomainError(f"action {action!r} is not a number or tuple of numbers"
-                                  ) from None
-            if isinstance(action, (bool, np.bool_)) or not np.all(np.isfinite(value)):
-                raise DomainError(f"action {action!r} must be finite numbers")
-            return value
-        if isinstance(action, (int, np.integer)) and not isinstance(action, bool):
-            if not 0 <= action < self.transition.num_actions:
-                raise DomainError(f"action index {action} is out of range (there are "
-                                  f"{self.transition.num_actions})")
-            return int(action)
-        index = self._action_index.get(action)  # type: ignore[attr-defined]
-        if index is None:
-            shown = ", ".join(map(repr, self.actions[:8]))
-            raise DomainError(f"unknown action {action!r} (known: {shown})")
-        return index
-
-    def _checked_action(self, action, where: str):
-        """:meth:`_action` with the step named in the error; a placeholder for None."""
-        if action is None:
-            return np.float64(0.0) if self.action_space == "value" else np.int32(0)
-        try:
-            a = self._action(action)
-        except DomainError as exc:
-            raise DomainError(f"{where}: {exc}") from None
-        return a if self.action_space == "value" else np.int32(a)
-
-    def _encoded(self, observation, encoded: bool, where: str):
-        """The observation encoded for the compiled step, the step named in any error."""
-        try:
-            if encoded:
-                return jax.tree_util.tree_map(np.asarray, observation)
-            return self.observation.encode(observation)
-        except BayesProgError as exc:
-            raise DomainError(f"{where}: {exc}") from None
-
-    def _require_action_free_observation(self) -> None:
-        table = getattr(self.observation, "table", None)
-        if table is not None and table.shape[0] > 1:
-            raise DomainError("this filter's observation table P(o | s', a) depends on the "
-                              "action, so a step with an observation needs its action")
-
-    @staticmethod
-    def _check_belief(belief, name: str, n: int):
-        """The validated belief: a numpy vector, or the caller's JAX array itself (checked
-        through a host view), so that a belief already on the device is not copied."""
-        b = np.asarray(belief, dtype=float)
-        if b.shape != (n,):
-            raise DomainError(f"{name} must be a vector of {n} probabilities, got shape "
-                              f"{b.shape}")
-        total = b.sum()  # non-finite if any entry is: one pass checks both
-        if not np.isfinite(total) or b.min() < 0:
-            raise DomainError(f"{name} must be finite and non-negative")
-        if abs(total - 1.0) > _BELIEF_TOLERANCE:
-            raise DomainError(f"{name} sums to {total:.9g}, expected 1 (tolerance "
-                              f"{_BELIEF_TOLERANCE:g})")
-        if isinstance(belief, jax.Array) and belief.dtype == np.result_type(float):
-            return belief
-        return b
-
-    def _encode_sequence(self, actions, observations, encoded: bool, offset: int) -> _Sequence:
-        actions = list(actions)
-        steps = len(actions)
-        observations = [None] * steps if observations is None else list(observations)
-        if len(observations) != steps:
-            raise DomainError(f"{steps} actions but {len(observations)} observations; give "
-                              "one of each per step (None where there is none)")
-        if steps == 0:
-            raise DomainError("a sequence needs at least one step")
-        index = [self._checked_action(a, f"step {offset + t}") for t, a in enumerate(actions)]
-        index = np.stack(index) if self.action_space == "value" else np.asarray(index, np.int32)
-        has_action = np.array([a is not None for a in actions])
-        has_obs = np.array([o is not None for o in observations])
-        if np.any(has_obs & ~has_action):
-            self._require_action_free_observation()
-        encoded = [None if o is None else self._encoded(o, encoded, f"step {offset + t}")
-                   for t, o in enumerate(observations)]
-        observe_any = bool(has_obs.any())
-        if observe_any:
-            filler = encoded[int(np.argmax(has_obs))]
-            encoded = [filler if e is None else e for e in encoded]
-            try:
-                stacked = jax.tree_util.tree_map(lambda *x: np.stack(x), *encoded)
-            except ValueError as exc:
-                raise DomainError(f"the encoded observations differ in shape ({exc})") from None
-        else:
-            stacked = np.zeros(steps, np.int32)
-        # Pad with steps that do nothing (no move, no observation) to a bucketed length, so
-        # that sequences of nearby lengths share one compiled scan.
-        pad = _padded_length(steps) - steps
-
-        def padded(x):
-            return np.concatenate([x, np.repeat(x[-1:], pad, axis=0)])
-
-        arrays = (padded(index), np.concatenate([has_action, np.zeros(pad, bool)]),
-                  jax.tree_util.tree_map(padded, stacked),
-                  np.concatenate([has_obs, np.zeros(pad, bool)]))
-        return _Sequence(arrays, observe_any, actions, observations)
-
-    def _raise_bad_step(self, status: int, where: str, action, observation, encoded: bool):
-        if action is None:
-            a = "none"
-        elif self.action_space == "value":
-            a = repr(action)
-        else:
-            a = repr(self.actions[self._action(action)])
-        if observation is None:
-            o = "none"
-        elif encoded:
-            o = "given encoded"
-        else:
-            o = self.observation.describe(observation)
-        if status == NOT_FINITE:
-            raise DomainError(f"{where} (action {a}, observation {o}): the observation model "
-                              "gave a non-finite likelihood")
-        raise ZeroEvidenceError(
-            f"{where} (action {a}, observation {o}): the observation has probability zero "
-            "given the belief and the action, P(o | a, belief) = 0",
-            terms=(where, f"action {a}", f"observation {o}"))
 
 
 def _graph_action_names(transition) -> tuple | None:
@@ -603,18 +481,3 @@ def _graph_action_names(transition) -> tuple | None:
                                                for g in transition.values()):
         return tuple(transition)
     return None
-
-
-def _padded_length(steps: int) -> int:
-    """The next power of two (at least 8) up to 1024 steps, then the next multiple of 1024."""
-    if steps <= 1024:
-        return max(8, 1 << (steps - 1).bit_length())
-    return -(-steps // 1024) * 1024
-
-
-class _Sequence(NamedTuple):
-    arrays: tuple  # (action indices, has_action, encoded observations, has_obs), padded
-    observe_any: bool
-    actions: list
-    observations: list
-

@@ -19,6 +19,8 @@ Hierarchy::
 
 from __future__ import annotations
 
+import math
+
 __all__ = [
     "BayesProgError",
     "DataError",
@@ -28,6 +30,7 @@ __all__ = [
     "QuestionError",
     "SpecError",
     "ZeroEvidenceError",
+    "finite_real",
     "short_repr",
 ]
 
@@ -107,3 +110,17 @@ def short_repr(value: object, limit: int = 60) -> str:
     if len(text) > limit:
         text = f"{text[: limit - 12]}...{text[-8:]}"
     return text
+
+
+def finite_real(value: object, name: str) -> float:
+    """``value`` as a float; a :class:`DomainError` naming ``name`` when it is not a finite
+    number (NaN, inf, an integer beyond the float range, a bool, a string, None)."""
+    if isinstance(value, bool | str | bytes):
+        raise DomainError(f"{name} must be a finite number, got {short_repr(value)}")
+    try:
+        number = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError, OverflowError):
+        raise DomainError(f"{name} must be a finite number, got {short_repr(value)}") from None
+    if not math.isfinite(number):
+        raise DomainError(f"{name} {value!r} is not finite")
+    return number

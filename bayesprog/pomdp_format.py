@@ -26,10 +26,8 @@ Every malformed or oversized input raises :class:`PomdpFormatError` naming the f
 The reader refuses, before allocating anything, a problem larger than the stated bounds
 (:data:`MAX_STATES`, :data:`MAX_ACTIONS`, :data:`MAX_OBSERVATIONS`, and
 :data:`MAX_ARRAY_ENTRIES` numbers in any one of the dense arrays T, O and R), and an
-integer with more than :data:`MAX_INDEX_DIGITS` digits.
-
-Length: one parser class for the whole Cassandra grammar; each section's rules and bounds
-are checked where the section is read, so they stay together.
+integer with more than :data:`MAX_INDEX_DIGITS` digits.  The parser reads the token
+stream of :mod:`bayesprog.pomdp_tokens` (each token with its line).
 """
 
 from __future__ import annotations
@@ -42,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bayesprog.errors import FileFormatError
+from bayesprog.pomdp_tokens import PREAMBLE, SPECS, PomdpFormatError, PomdpTokens, is_number
 
 __all__ = [
     "MAX_ACTIONS",
@@ -58,9 +56,6 @@ __all__ = [
 # The pomdp.org files round their probabilities to 6 decimals: rows sum to 1 within 5e-6.
 DEFAULT_TOLERANCE = 1e-5
 
-_PREAMBLE = ("discount", "values", "states", "actions", "observations")
-_SPECS = ("T", "O", "R")
-_TOKEN = re.compile(r":|[^\s:]+")
 _INTEGER = re.compile(r"[0-9]+")
 
 #: upper bound on the number of states of a problem (the pomdp.org maps have up to 1052)
@@ -76,19 +71,6 @@ MAX_ARRAY_ENTRIES = 2**26
 MAX_INDEX_DIGITS = 18
 
 _LIMITS = {"states": MAX_STATES, "actions": MAX_ACTIONS, "observations": MAX_OBSERVATIONS}
-
-
-def _is_number(token: str) -> bool:
-    try:
-        float(token)
-    except ValueError:
-        return False
-    return True
-
-
-class PomdpFormatError(FileFormatError):
-    """A ``.pomdp`` file that does not follow the format, or is larger than the stated
-    bounds; the message names the file and the line (also kept as ``source`` and ``line``)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -182,108 +164,15 @@ def parse_pomdp(
 # --------------------------------------------------------------------------- parser
 
 
-class _Parser:
-    """Recursive-descent parser over a flat token list that remembers each token's line."""
-
-    def __init__(self, text: str, source: str, tolerance: float) -> None:
-        self.source = source
-        self.tolerance = tolerance
-        tokens: list[str] = []
-        lines: list[int] = []
-        for number, line in enumerate(text.splitlines(), start=1):
-            found = _TOKEN.findall(line.split("#", 1)[0])
-            tokens.extend(found)
-            lines.extend([number] * len(found))
-        self.tokens = tokens
-        self.lines = lines
-        self.pos = 0
-        self.entry_pos = 0
-        self.last_line = len(text.splitlines())
-
-    # ---------------------------------------------------------------- token helpers
-
-    def error(self, message: str, pos: int | None = None) -> PomdpFormatError:
-        pos = self.pos if pos is None else pos
-        if pos < len(self.tokens):
-            line = self.lines[pos]
-            where = f"line {line}"
-        else:
-            line = self.last_line
-            where = f"line {line} (end of file)"
-        return PomdpFormatError(f"{self.source}, {where}: {message}", source=self.source,
-                                line=line)
-
-    def peek(self, offset: int = 0) -> str | None:
-        i = self.pos + offset
-        return self.tokens[i] if i < len(self.tokens) else None
-
-    def next(self, expected: str) -> str:
-        token = self.peek()
-        if token is None:
-            raise self.error(f"expected {expected}, found the end of the file")
-        self.pos += 1
-        return token
-
-    def expect_colon(self, after: str) -> None:
-        token = self.peek()
-        if token != ":":
-            found = "the end of the file" if token is None else repr(token)
-            raise self.error(f"expected ':' after {after!r}, found {found}")
-        self.pos += 1
-
-    def at_section(self, offset: int = 0) -> bool:
-        """Whether the token at ``pos + offset`` starts a new section (``T:``, ``start:``...)."""
-        token = self.peek(offset)
-        if token == "start":
-            return self.peek(offset + 1) in (":", "include", "exclude")
-        return (token in _SPECS or token in _PREAMBLE) and self.peek(offset + 1) == ":"
-
-    def words_until_section(self) -> list[tuple[str, int]]:
-        """The tokens up to the next section keyword, with their positions."""
-        words = []
-        while self.pos < len(self.tokens) and not self.at_section():
-            words.append((self.tokens[self.pos], self.pos))
-            self.pos += 1
-        return words
-
-    def numbers(self, count: int, what: str, probability: bool) -> np.ndarray:
-        """Exactly ``count`` numbers, then a section keyword or the end of the file.
-
-        A wrong count is reported at the line where the entry starts.
-        """
-        values = np.empty(count)
-        for i in range(count):
-            token = self.peek()
-            if token is None or self.at_section():
-                found = ("the end of the file" if token is None
-                         else f"{token!r} on line {self.lines[self.pos]}")
-                raise self.error(f"wrong number of entries in {what}: expected {count}, "
-                                 f"found {i} before {found}", pos=self.entry_pos)
-            values[i] = self.number(token, what, probability)
-            self.pos += 1
-        if self.peek() is not None and not self.at_section():
-            extra = len(self.words_until_section())
-            raise self.error(f"wrong number of entries in {what}: expected {count}, found "
-                             f"{count + extra}", pos=self.entry_pos)
-        return values
-
-    def number(self, token: str, what: str, probability: bool) -> float:
-        try:
-            value = float(token)
-        except ValueError:
-            raise self.error(f"expected a number in {what}, found {token!r}") from None
-        if not math.isfinite(value):
-            raise self.error(f"expected a finite number in {what}, found {token!r}")
-        if probability and not 0.0 <= value <= 1.0:
-            raise self.error(f"expected a probability in [0, 1] in {what}, found {token!r}")
-        return value
+class _Parser(PomdpTokens):
+    """Recursive-descent parser of the whole file over :class:`PomdpTokens`."""
 
     # ---------------------------------------------------------------- the file
 
     def parse(self) -> Pomdp:
         header: dict[str, object] = {}
         self.header_pos: dict[str, int] = {}
-        while self.at_section() and self.peek() in _PREAMBLE:
+        while self.at_section() and self.peek() in PREAMBLE:
             self.preamble_entry(header)
         for key in ("discount", "states", "actions", "observations"):
             if key not in header:
@@ -318,9 +207,9 @@ class _Parser:
                 if start is not None:
                     raise self.error("a second start belief; the file may give only one")
                 start = self.start_belief()
-            elif token in _SPECS and self.at_section():
+            elif token in SPECS and self.at_section():
                 {"T": self.transition, "O": self.observation, "R": self.reward}[token]()
-            elif token in _PREAMBLE and self.at_section():
+            elif token in PREAMBLE and self.at_section():
                 raise self.error(f"'{token}:' must come in the preamble, before any start, "
                                  "T, O or R entry")
             else:
@@ -460,7 +349,7 @@ class _Parser:
             return chosen / chosen.sum()
         if [w for w, _ in words] == ["uniform"]:
             return np.full(nS, 1.0 / nS)
-        if len(words) == 1 and (nS > 1 or not _is_number(words[0][0])):
+        if len(words) == 1 and (nS > 1 or not is_number(words[0][0])):
             end = self.pos
             self.pos = words[0][1]
             if self.peek() == "*":

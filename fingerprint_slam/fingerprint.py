@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bayesprog.errors import DomainError, short_repr
+from bayesprog.errors import DomainError, finite_real, short_repr
 
 __all__ = [
     "DEFAULT_SENSOR",
@@ -51,20 +51,6 @@ DEFAULT_SENSOR = {"v": "camera", "c": "laser", "f": "both", "n": "none"} | {
 MAX_FEATURES = 4096
 
 _TWO_PI = 2.0 * math.pi
-
-
-def _real(value, what: str) -> float:
-    """``value`` as a float; DomainError naming ``what`` when it is not a finite number
-    (NaN, inf, an integer beyond the float range, a string, None)."""
-    if isinstance(value, bool | str | bytes):
-        raise DomainError(f"{what} must be a finite number, got {short_repr(value)}")
-    try:
-        number = float(value)
-    except (TypeError, ValueError, OverflowError):
-        raise DomainError(f"{what} must be a finite number, got {short_repr(value)}") from None
-    if not math.isfinite(number):
-        raise DomainError(f"{what} {value!r} is not finite")
-    return number
 
 
 def hue_letter_angle(letter: str) -> float:
@@ -118,8 +104,8 @@ class Feature:
                 f"feature {short_repr(self.symbol)} at {short_repr(self.angle)} rad: unknown "
                 f"symbol; the alphabet is {''.join(SYMBOLS)}"
             )
-        angle = _real(self.angle, f"feature {self.symbol!r}: angle")
-        uncertainty = _real(self.uncertainty, f"feature {self.symbol!r} at {angle:.4f} rad: "
+        angle = finite_real(self.angle, f"feature {self.symbol!r}: angle")
+        uncertainty = finite_real(self.uncertainty, f"feature {self.symbol!r} at {angle:.4f} rad: "
                             "uncertainty")
         if not 0.0 <= uncertainty <= 1.0:
             raise DomainError(

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bayesprog.errors import DomainError, short_repr
+from bayesprog.errors import DomainError, finite_real
 
 __all__ = [
     "LaserScan",
@@ -52,19 +52,6 @@ def _frozen_array(value, name: str, ndim: int, dtype=np.float64) -> np.ndarray:
         raise DomainError(f"{name} must have {ndim} dimension(s), got shape {array.shape}")
     array.setflags(write=False)
     return array
-
-
-def _real(value, name: str) -> float:
-    """``value`` as a float; DomainError naming ``name`` when it is not a finite number."""
-    if isinstance(value, bool | str | bytes):
-        raise DomainError(f"{name} must be a finite number, got {short_repr(value)}")
-    try:
-        number = float(value)
-    except (TypeError, ValueError, OverflowError):
-        raise DomainError(f"{name} must be a finite number, got {short_repr(value)}") from None
-    if not math.isfinite(number):
-        raise DomainError(f"{name} {value!r} is not finite")
-    return number
 
 
 @dataclass(frozen=True, eq=False)
@@ -97,8 +84,8 @@ class LaserScan:
             raise DomainError("LaserScan.angles contains a non-finite bearing")
         if angles.size > 1 and not np.all(np.diff(angles) > 0):
             raise DomainError("LaserScan.angles must be strictly increasing")
-        max_range = _real(self.max_range, "LaserScan.max_range")
-        min_range = _real(self.min_range, "LaserScan.min_range")
+        max_range = finite_real(self.max_range, "LaserScan.max_range")
+        min_range = finite_real(self.min_range, "LaserScan.min_range")
         if not max_range > min_range >= 0:
             raise DomainError(
                 f"LaserScan range limits must satisfy max_range > min_range >= 0, "
@@ -116,7 +103,8 @@ class LaserScan:
                 raise DomainError(f"LaserScan.pose {pose.tolist()} is not finite")
             object.__setattr__(self, "pose", pose)
         if self.timestamp is not None:
-            object.__setattr__(self, "timestamp", _real(self.timestamp, "LaserScan.timestamp"))
+            timestamp = finite_real(self.timestamp, "LaserScan.timestamp")
+            object.__setattr__(self, "timestamp", timestamp)
 
     @property
     def valid(self) -> np.ndarray:
@@ -307,7 +295,7 @@ class Odometry:
 
     def __post_init__(self) -> None:
         for name in ("wheelbase", "k_right", "k_left"):
-            object.__setattr__(self, name, _real(getattr(self, name), f"Odometry.{name}"))
+            object.__setattr__(self, name, finite_real(getattr(self, name), f"Odometry.{name}"))
         if not self.wheelbase > 0:
             raise DomainError(f"Odometry.wheelbase must be > 0 metres, got {self.wheelbase}")
         if self.k_right < 0 or self.k_left < 0:

@@ -55,7 +55,11 @@ class Uniform(Form):
     def log_prob(
         self, theta: Any, term: TermInfo, values: Sequence[Any], layout: Layout
     ) -> jnp.ndarray:
-        total = jnp.zeros(())
+        return self._log_density(term, values, jnp)
+
+    def _log_density(self, term: TermInfo, values: Sequence[Any], xp: Any) -> Any:
+        """log P(values) with ``xp`` (jax.numpy or numpy) for the bounds test."""
+        total = xp.zeros(())
         for v, x in zip(term.left, values, strict=False):
             if isinstance(v, Discrete):
                 total = total - math.log(v.size)
@@ -64,7 +68,7 @@ class Uniform(Form):
             else:
                 low, high = self._bounds(v, term)
                 inside = (x >= low) & (x <= high)
-                total = total + jnp.where(inside, -math.log(high - low), -jnp.inf)
+                total = total + xp.where(inside, -math.log(high - low), -xp.inf)
         return total
 
     def supports_numpy(self, term: TermInfo) -> bool:
@@ -76,17 +80,7 @@ class Uniform(Form):
     def log_prob_numpy(
         self, theta: Any, term: TermInfo, values: Sequence[Any], layout: Layout
     ) -> np.ndarray:
-        total = np.zeros(())
-        for v, x in zip(term.left, values, strict=False):
-            if isinstance(v, Discrete):
-                total = total - math.log(v.size)
-            elif isinstance(v, Angle):
-                total = total - math.log(2 * math.pi)
-            else:
-                low, high = self._bounds(v, term)
-                inside = (x >= low) & (x <= high)
-                total = total + np.where(inside, -math.log(high - low), -np.inf)
-        return total
+        return self._log_density(term, values, np)
 
     def sample(self, theta: Any, term: TermInfo, u: Any, values: Sequence[Any]) -> Any:
         v = term.left[0]

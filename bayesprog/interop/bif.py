@@ -17,22 +17,30 @@ malformed input raises :class:`BifFormatError` whose message names the file and 
 Parsing is plain Python over the text with a few regular expressions: blocks are found by
 position, and the numbers of a block are converted by one numpy call.
 
-Length: one recursive-descent parser whose every rule names the line at fault; its
-bounds, decoding and table checks are read together.
+Decoding, comments, line numbers and the checking of a table's numbers are in
+:mod:`bayesprog.interop.bif_text`.
 """
 
 from __future__ import annotations
 
-import gzip
 import math
 import re
-from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from bayesprog.errors import DataError
+from bayesprog.interop.bif_text import (
+    MAX_FILE_BYTES,
+    BifFormatError,
+    BifSource,
+    decode_bif,
+    describe_found,
+    probabilities,
+    skip_blanks,
+    split_states,
+    strip_comments,
+)
 
 __all__ = [
     "MAX_FILE_BYTES",
@@ -48,7 +56,6 @@ __all__ = [
 
 #: Upper bounds on what a file may declare (the largest bnlearn network, diabetes, has a
 #: 5.5 MB file, 413 variables, at most 21 states and 190,000 entries per table).
-MAX_FILE_BYTES = 512 * 2**20
 MAX_VARIABLES = 100_000
 MAX_STATES = 10_000
 MAX_TABLE_ENTRIES = 2**26
@@ -56,10 +63,6 @@ MAX_TABLE_ENTRIES = 2**26
 # A given table is accepted when each of its distributions sums to one within this (the
 # tolerance of :class:`bayesprog.forms.table.Table`).
 SUM_TOLERANCE = 1e-6
-
-
-class BifFormatError(DataError):
-    """A malformed BIF file; the message starts with ``file:line:``."""
 
 
 @dataclass(frozen=True)
@@ -92,106 +95,6 @@ _PROPERTY = re.compile(r"\s*property\b[^;}]*;")
 _CLOSE = re.compile(r"\s*\}")
 _PROB_HEAD = re.compile(r"\s*\(([^)]*)\)\s*\{")
 _STATEMENT_END = re.compile(r"[;}]")
-_COMMENT = re.compile(r'("[^"\\]*(?:\\.[^"\\]*)*")|(/\*.*?\*/|//[^\n]*)', re.DOTALL)
-_NOT_DECIMAL = re.compile(r"[^0-9eE+\-. ]")
-_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?", re.ASCII)
-
-
-class _Source:
-    """The text being parsed, its name, and line numbers of positions (computed on demand)."""
-
-    def __init__(self, text: str, name: str) -> None:
-        self.text = text
-        self.name = name
-
-    def line(self, pos: int) -> int:
-        return self.text.count("\n", 0, max(0, pos)) + 1
-
-    def error(self, pos: int, message: str) -> BifFormatError:
-        return BifFormatError(f"{self.name}:{self.line(pos)}: {message}")
-
-
-def _decode(data: bytes, name: str) -> str:
-    if len(data) > MAX_FILE_BYTES:
-        raise BifFormatError(
-            f"{name}:1: the file has {len(data):,} bytes, more than the {MAX_FILE_BYTES:,} "
-            "a BIF file may have (MAX_FILE_BYTES)"
-        )
-    if data[:2] == b"\x1f\x8b":
-        try:
-            with gzip.GzipFile(fileobj=_Bounded(data)) as f:
-                data = f.read(MAX_FILE_BYTES + 1)
-        except (OSError, EOFError) as exc:
-            raise BifFormatError(f"{name}:1: not a readable gzip file ({exc})") from None
-        if len(data) > MAX_FILE_BYTES:
-            raise BifFormatError(
-                f"{name}:1: the file decompresses to more than {MAX_FILE_BYTES:,} bytes, the "
-                "most a BIF file may have (MAX_FILE_BYTES)"
-            )
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        line = data.count(b"\n", 0, exc.start) + 1
-        column = exc.start - (data.rfind(b"\n", 0, exc.start) + 1) + 1
-        raise BifFormatError(
-            f"{name}:{line}: byte 0x{data[exc.start]:02x} at column {column} is not UTF-8 text"
-        ) from None
-    if text.startswith("\ufeff"):
-        text = text[1:]
-    return text
-
-
-class _Bounded:
-    """A minimal read-only file object over bytes, for gzip."""
-
-    def __init__(self, data: bytes) -> None:
-        self._data = memoryview(data)
-        self._pos = 0
-
-    def read(self, n: int = -1) -> bytes:
-        end = len(self._data) if n is None or n < 0 else min(len(self._data), self._pos + n)
-        out = bytes(self._data[self._pos:end])
-        self._pos = end
-        return out
-
-    def readable(self) -> bool:
-        return True
-
-    def seekable(self) -> bool:
-        return False
-
-
-def _clean(text: str) -> str:
-    """Comments and double quotes replaced by blanks, keeping every newline (so that
-    positions keep their line numbers), as pgmpy's reader removes them."""
-    if "/*" in text or "//" in text:
-        def blank(m: re.Match) -> str:
-            if m.group(1):
-                return m.group(1)
-            return re.sub(r"[^\n]", " ", m.group(2))
-
-        text = _COMMENT.sub(blank, text)
-    if '"' in text:
-        text = text.replace('"', " ")
-    return text
-
-
-def _split_states(raw: str) -> list[str]:
-    if "," in raw:
-        return [s.strip() for s in raw.split(",")]
-    return raw.split()
-
-
-def _skip_blanks(text: str, pos: int) -> int:
-    """The position of the first non-blank character at or after ``pos``."""
-    while pos < len(text) and text[pos].isspace():
-        pos += 1
-    return pos
-
-
-def _describe_found(text: str, pos: int) -> str:
-    snippet = text[pos:pos + 30].strip().split("\n")[0]
-    return repr(snippet) if snippet else "the end of the file"
 
 
 def parse_bif(data: str | bytes, source: str = "<string>") -> BifNetwork:
@@ -209,7 +112,7 @@ def parse_bif(data: str | bytes, source: str = "<string>") -> BifNetwork:
         BifFormatError: for any malformed input, naming ``source`` and the line.
     """
     if isinstance(data, bytes | bytearray | memoryview):
-        text = _decode(bytes(data), source)
+        text = decode_bif(bytes(data), source)
     elif isinstance(data, str):
         if len(data) > MAX_FILE_BYTES:
             raise BifFormatError(
@@ -220,7 +123,7 @@ def parse_bif(data: str | bytes, source: str = "<string>") -> BifNetwork:
     else:
         raise BifFormatError(f"{source}:1: BIF content must be text or bytes, got "
                              f"{type(data).__name__}")
-    src = _Source(_clean(text), source)
+    src = BifSource(strip_comments(text), source)
     text = src.text
     network_name = None
     variables: dict[str, BifVariable] = {}
@@ -233,7 +136,7 @@ def parse_bif(data: str | bytes, source: str = "<string>") -> BifNetwork:
             if rest.strip():
                 at = pos + len(rest) - len(rest.lstrip())
                 raise src.error(at, f"expected 'network', 'variable' or 'probability', found "
-                                    f"{_describe_found(text, at)}")
+                                    f"{describe_found(text, at)}")
             break
         kind, start = m.group(1), m.start(1)
         pos = m.end()
@@ -262,7 +165,7 @@ def parse_bif(data: str | bytes, source: str = "<string>") -> BifNetwork:
     return _assemble(src, network_name, variables, blocks, end)
 
 
-def _parse_variable(src: _Source, start: int, pos: int, variables: dict) -> int:
+def _parse_variable(src: BifSource, start: int, pos: int, variables: dict) -> int:
     text = src.text
     head = _VARIABLE_HEAD.match(text, pos)
     if head is None or not head.group(1):
@@ -286,7 +189,7 @@ def _parse_variable(src: _Source, start: int, pos: int, variables: dict) -> int:
         t = _TYPE.match(text, pos)
         if t is not None:
             if states is not None:
-                raise src.error(_skip_blanks(text, t.start()),
+                raise src.error(skip_blanks(text, t.start()),
                                 f"variable {name} has two type declarations")
             states = _parse_states(src, t, name)
             pos = t.end()
@@ -297,15 +200,15 @@ def _parse_variable(src: _Source, start: int, pos: int, variables: dict) -> int:
             continue
         at = pos + len(text[pos:]) - len(text[pos:].lstrip())
         raise src.error(at, f"in variable {name}: expected 'type discrete [ N ] {{ ... }};', "
-                            f"'property ...;' or '}}', found {_describe_found(text, at)}")
+                            f"'property ...;' or '}}', found {describe_found(text, at)}")
     if states is None:
         raise src.error(start, f"variable {name} has no 'type discrete [ N ] {{ ... }};'")
     variables[name] = BifVariable(name, states, start)
     return pos
 
 
-def _parse_states(src: _Source, t: re.Match, name: str) -> tuple[str, ...]:
-    at = _skip_blanks(src.text, t.start())
+def _parse_states(src: BifSource, t: re.Match, name: str) -> tuple[str, ...]:
+    at = skip_blanks(src.text, t.start())
     count_text = t.group(1)
     if not (count_text.isascii() and count_text.isdigit()):
         raise src.error(at, f"variable {name}: the number of states [{count_text}] is "
@@ -317,7 +220,7 @@ def _parse_states(src: _Source, t: re.Match, name: str) -> tuple[str, ...]:
         raise src.error(at, f"variable {name} declares {shown} states, more than the "
                                    f"{MAX_STATES:,} a variable may have (MAX_STATES)")
     count = int(count_text)
-    states = _split_states(t.group(2))
+    states = split_states(t.group(2))
     if any(not s for s in states) or not states:
         raise src.error(at, f"variable {name}: an empty state name in "
                                    f"{{{t.group(2).strip()}}}")
@@ -330,7 +233,7 @@ def _parse_states(src: _Source, t: re.Match, name: str) -> tuple[str, ...]:
     return tuple(states)
 
 
-def _parse_header(src: _Source, start: int, inside: str) -> tuple[str, list[str]]:
+def _parse_header(src: BifSource, start: int, inside: str) -> tuple[str, list[str]]:
     if "|" in inside:
         child_text, _, parent_text = inside.partition("|")
         child = child_text.strip()
@@ -347,7 +250,7 @@ def _parse_header(src: _Source, start: int, inside: str) -> tuple[str, list[str]
     return child, parents
 
 
-def _resolve(src: _Source, pos: int, name: str, variables: dict, folded: dict) -> str:
+def _resolve(src: BifSource, pos: int, name: str, variables: dict, folded: dict) -> str:
     if name in variables:
         return name
     match = folded.get(name.lower())
@@ -357,7 +260,7 @@ def _resolve(src: _Source, pos: int, name: str, variables: dict, folded: dict) -
                          "block)")
 
 
-def _assemble(src: _Source, network_name, variables: dict, blocks: list, end: int) -> BifNetwork:
+def _assemble(src: BifSource, network_name, variables: dict, blocks: list, end: int) -> BifNetwork:
     folded: dict[str, str | None] = {}
     for n in variables:
         key = n.lower()
@@ -387,35 +290,7 @@ def _assemble(src: _Source, network_name, variables: dict, blocks: list, end: in
     return BifNetwork(network_name, tuple(variables.values()), parents, tables, src.name)
 
 
-def _numbers(src: _Source, tokens: list[str], where: Sequence[tuple[int, str]],
-             per: int) -> np.ndarray:
-    """The tokens as floats, checked: plain decimals, finite, >= 0.  ``where[i // per]`` is
-    the (position, description) of the statement that holds token i, for error messages."""
-    try:
-        values = np.array(tokens, dtype=float)
-        ok = True
-    except ValueError:
-        ok = False
-    if ok and values.size and np.isfinite(values).all() and values.min() >= 0:
-        # numpy also reads forms such as '1_0' or 'infinity': only plain decimals count.
-        if _NOT_DECIMAL.search(" ".join(tokens)) is None:
-            return values
-    for i, t in enumerate(tokens):
-        pos, what = where[i // per]
-        try:
-            v = float(t)
-        except ValueError:
-            v = None
-        if v is not None and not math.isfinite(v):
-            raise src.error(pos, f"{what}: the probability {t} is not finite")
-        if v is None or not _NUMBER.fullmatch(t):
-            raise src.error(pos, f"{what}: {t!r} is not a number")
-        if v < 0:
-            raise src.error(pos, f"{what}: the probability {t} is negative")
-    raise AssertionError("unreachable")  # pragma: no cover
-
-
-def _parse_table(src: _Source, start: int, child: str, ps: list[str], variables: dict,
+def _parse_table(src: BifSource, start: int, child: str, ps: list[str], variables: dict,
                  body: int, close: int) -> np.ndarray:
     text = src.text
     n_child = len(variables[child].states)
@@ -444,12 +319,13 @@ def _parse_table(src: _Source, start: int, child: str, ps: list[str], variables:
             pos = stmt_end + 1
             continue
         if semi < 0:
-            raise src.error(at, f"in {label}: missing ';' after {_describe_found(text, at)}")
+            raise src.error(at, f"in {label}: missing ';' after {describe_found(text, at)}")
         if stripped.startswith("table") and (len(stripped) == 5 or not stripped[5].isalnum()):
             if table is not None or rows or default is not None:
                 raise src.error(at, f"in {label}: 'table' must be the only entry of the block")
             tokens = stripped[5:].replace(",", " ").split()
-            values = _numbers(src, tokens, [(at, f"the table of {label}")], max(1, len(tokens)))
+            values = probabilities(src, tokens, [(at, f"the table of {label}")],
+                                   max(1, len(tokens)))
             if values.size != n_child * n_cols:
                 raise src.error(at, f"the table of {label} has {values.size} numbers, expected "
                                     f"{n_child * n_cols} ({n_child} states of {child}"
@@ -463,7 +339,7 @@ def _parse_table(src: _Source, start: int, child: str, ps: list[str], variables:
             if default is not None or table is not None:
                 raise src.error(at, f"in {label}: a second 'default' or a 'table' with it")
             tokens = stripped[7:].replace(",", " ").split()
-            values = _numbers(src, tokens, [(at, f"the default row of {label}")],
+            values = probabilities(src, tokens, [(at, f"the default row of {label}")],
                               max(1, len(tokens)))
             if values.size != n_child:
                 raise src.error(at, f"the default row of {label} has {values.size} numbers, "
@@ -475,7 +351,7 @@ def _parse_table(src: _Source, start: int, child: str, ps: list[str], variables:
             shut = stripped.find(")")
             if shut < 0:
                 raise src.error(at, f"in {label}: a row's parent states lack their ')'")
-            given = _split_states(stripped[1:shut])
+            given = split_states(stripped[1:shut])
             if len(given) != len(ps):
                 raise src.error(at, f"in {label}: the row ({stripped[1:shut].strip()}) gives "
                                     f"{len(given)} parent states, expected {len(ps)}")
@@ -496,7 +372,7 @@ def _parse_table(src: _Source, start: int, child: str, ps: list[str], variables:
             row_pos.append(at)
         else:
             raise src.error(at, f"in {label}: expected 'table', 'default' or '(parent states)', "
-                                f"found {_describe_found(text, at)}")
+                                f"found {describe_found(text, at)}")
         pos = stmt_end + 1
     if table is None:
         table = np.empty((n_child, n_cols))
@@ -510,7 +386,7 @@ def _parse_table(src: _Source, start: int, child: str, ps: list[str], variables:
                 raise src.error(second, f"in {label}: a second row for "
                                         f"({_config(variables, ps, cards, dup)})")
             where = [(p, f"in {label}") for p in row_pos]
-            table[:, cols] = _numbers(src, rows, where, n_child).reshape(len(cols), n_child).T
+            table[:, cols] = probabilities(src, rows, where, n_child).reshape(len(cols), n_child).T
             given_cols[cols] = True
         if not given_cols.all():
             if default is None:
@@ -537,7 +413,7 @@ def _config(variables: dict, ps: list[str], cards: list[int], col: int) -> str:
     return ", ".join(variables[p].states[i] for p, i in zip(ps, idx, strict=True))
 
 
-def _check_acyclic(src: _Source, variables: dict, parents: dict, lines: dict) -> None:
+def _check_acyclic(src: BifSource, variables: dict, parents: dict, lines: dict) -> None:
     children: dict[str, list[str]] = {n: [] for n in variables}
     waiting = {n: len(parents[n]) for n in variables}
     for n, ps in parents.items():

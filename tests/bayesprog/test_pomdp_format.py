@@ -342,6 +342,10 @@ def test_wrong_number_of_entries():
 def test_bad_values():
     assert "line 6: expected a number in the T entry, found 'half'" in _error(
         HEADER + "T: go : a : a half\n" + BODY)
+    # float() reads these; the format does not
+    for token in ("1_0", "\u0661.0", "0.\u0665"):
+        assert f"expected a number in the T entry, found {token!r}" in _error(
+            HEADER + f"T: go : a : a {token}\n" + BODY)
     assert "expected a probability in [0, 1]" in _error(HEADER + "T: go : a : a 1.5\n" + BODY)
     assert "line 2: 'values:' expects 'reward' or 'cost'" in _error(
         HEADER.replace("values: reward", "values: utility") + BODY)
