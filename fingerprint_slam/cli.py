@@ -343,6 +343,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "(default 0)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_evaluate_log)
+
+    from fingerprint_slam.sweep.command import add_sweep_command
+
+    add_sweep_command(sub)
     return parser
 
 
