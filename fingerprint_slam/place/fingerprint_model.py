@@ -26,7 +26,7 @@ from bayesprog.errors import DomainError
 from fingerprint_slam.alignment import EncodedReferences, best_rotation, encode_references
 from fingerprint_slam.cost import CostModel, EncodedFingerprint
 from fingerprint_slam.features.extract import place_fingerprint
-from fingerprint_slam.fingerprint import Feature, Fingerprint, wrap_angle
+from fingerprint_slam.fingerprint import SYMBOLS, Feature, Fingerprint, wrap_angle
 from fingerprint_slam.likelihood import log_match, match_probability
 from fingerprint_slam.place.model import NodeSummary, Reading, register_place_model
 from fingerprint_slam.place.stability import correspondence, long_term_map
@@ -37,6 +37,7 @@ __all__ = [
     "COSTS",
     "FingerprintModel",
     "NodeViews",
+    "fingerprint_keys",
     "mean_fingerprint",
     "node_views",
     "place_category",
@@ -168,6 +169,25 @@ def node_views(topomap: TopologicalMap, exemplars: int) -> tuple[list[Fingerprin
     return views, np.array(owner, dtype=np.int64)
 
 
+def fingerprint_keys(codes: np.ndarray, gap: np.ndarray, length: np.ndarray) -> np.ndarray:
+    """(R, |SYMBOLS|) the occlusion cost each fingerprint carries per symbol: key[r, y] =
+    Σ_i w_ri g(y) over the features i of fingerprint r with symbol y, from encoded arrays
+    ``codes``, ``gap`` (R, L) and ``length`` (R,).
+
+    The key ignores bearings, so it is invariant to any rotation, and a symbol that one
+    fingerprint has more of than the other must be occluded or substituted by an
+    alignment: the L1 distance of two keys tracks their global-alignment cost, which is
+    what a candidate search by key needs.
+    """
+    codes = np.atleast_2d(codes)
+    gap = np.atleast_2d(gap)
+    rows, width = codes.shape
+    used = np.arange(width)[None, :] < np.asarray(length).reshape(-1, 1)
+    flat = (np.arange(rows)[:, None] * len(SYMBOLS) + codes)[used]
+    return np.bincount(flat, weights=gap[used], minlength=rows * len(SYMBOLS)
+                       ).reshape(rows, len(SYMBOLS))
+
+
 @dataclass(frozen=True, eq=False)
 class NodeViews:
     """The encoded references of a map's nodes: the mean fingerprints, and the member
@@ -196,6 +216,40 @@ class NodeViews:
         if self.exemplars is not None:
             np.minimum.at(out, self.owner, best_rotation(observed, self.exemplars, cost)[0])
         return out
+
+    def costs_at(self, fingerprint: Fingerprint | EncodedFingerprint, cost: CostModel,
+                 nodes: np.ndarray) -> np.ndarray:
+        """(M,) GA*(o, s) for the nodes ``nodes`` (M,) only: :meth:`costs` at those entries."""
+        nodes = np.asarray(nodes, dtype=np.int64)
+        observed = fingerprint if isinstance(fingerprint, EncodedFingerprint) \
+            else cost.encode(fingerprint)
+        out = best_rotation(observed, _rows(self.means, nodes), cost)[0]
+        if self.exemplars is not None:
+            # the exemplars are stored node by node: each node's are one contiguous run
+            starts = np.searchsorted(self.owner, nodes, side="left")
+            stops = np.searchsorted(self.owner, nodes, side="right")
+            counts = stops - starts
+            if counts.sum():
+                rows = np.repeat(stops - counts.cumsum(), counts) + np.arange(counts.sum())
+                local = np.repeat(np.arange(nodes.size), counts)
+                ex = best_rotation(observed, _rows(self.exemplars, rows), cost)[0]
+                np.minimum.at(out, local, ex)
+        return out
+
+    def keys(self) -> tuple[np.ndarray, np.ndarray]:
+        """(V, K) the :func:`fingerprint_keys` of every view (means first, then exemplars)
+        and (V,) the node of each."""
+        parts = [fingerprint_keys(self.means.codes, self.means.gap, self.means.length)]
+        owner = [np.arange(self.means.codes.shape[0])]
+        if self.exemplars is not None:
+            parts.append(fingerprint_keys(self.exemplars.codes, self.exemplars.gap,
+                                          self.exemplars.length))
+            owner.append(self.owner)
+        return np.concatenate(parts), np.concatenate(owner)
+
+
+def _rows(references: EncodedReferences, rows: np.ndarray) -> EncodedReferences:
+    return EncodedReferences(*(np.ascontiguousarray(a[rows]) for a in references))
 
 
 def update_node(node: MapNode, observed: Fingerprint, cost: CostModel,
@@ -336,6 +390,20 @@ class FingerprintModel:
     def scores(self, views: NodeViews, descriptor: Fingerprint) -> np.ndarray:
         """(N,) s(o, n) = −log(1 + GA*(o, n))."""
         return log_match(self.costs_of(views, descriptor))
+
+    def scores_at(self, views: NodeViews, descriptor: Fingerprint, nodes: np.ndarray
+                  ) -> np.ndarray:
+        """(M,) s(o, n) for the nodes ``nodes`` (M,): :meth:`scores` at those entries."""
+        return log_match(views.costs_at(descriptor, self.cost_model, nodes))
+
+    def key(self, descriptor: Fingerprint) -> np.ndarray:
+        """(K,) the descriptor's cheap key for candidate search (:func:`fingerprint_keys`)."""
+        e = self.cost_model.encode(descriptor)
+        return fingerprint_keys(e.codes[None], e.gap[None], e.length.reshape(1))[0]
+
+    def view_keys(self, views: NodeViews) -> tuple[np.ndarray, np.ndarray]:
+        """(V, K) the keys of every view and (V,) the node of each (:meth:`NodeViews.keys`)."""
+        return views.keys()
 
     def dissimilarity(self, descriptor: Fingerprint, references: Sequence[Fingerprint]
                       ) -> float:

@@ -15,6 +15,11 @@ a reading looks like.  It says
 * the vectorised match of a descriptor against every node: ``scores(views, descriptor)``
   gives s(o, n) ≤ 0 for each node n, the log of the match of o with the node's best view;
   the observation term is OS(o, n) = exp(β s(o, n)), β = ``sharpness``;
+* optionally, what belief-gated matching needs (:mod:`fingerprint_slam.slam.gating`):
+  ``key(descriptor)`` a cheap rotation-invariant key (K,), ``view_keys(views)`` the keys of
+  every view (V, K) with each view's node (V,), and ``scores_at(views, descriptor, nodes)``
+  the scores of the given nodes only; a model without them is matched in full at every
+  step;
 * the dissimilarity that opens a new node: ``dissimilarity(descriptor, references)``, in
   [0, 1), 1 − exp(max_r s(o, r)) over the references of the open node;
 * the map update after a confident step: ``update(node, descriptor)`` (a new node, or None

@@ -1,6 +1,8 @@
 """Topological SLAM with any place model: the map, mapping, motion, the localizer (the
-engine's compilation of the POMDP program), map update, loop closing, route consistency."""
+engine's compilation of the POMDP program) and its belief-gated matching, map update, loop
+closing, route consistency."""
 
+from fingerprint_slam.slam.gating import GatedMatch, GatingConfig, NodeIndex
 from fingerprint_slam.slam.localizer import (
     Localizer,
     LocalizerConfig,
@@ -28,6 +30,8 @@ from fingerprint_slam.slam.update import UpdateConfig, update_map
 __all__ = [
     "DEFAULT_THETA",
     "DEFAULT_THETA_LASER",
+    "GatedMatch",
+    "GatingConfig",
     "Localizer",
     "LocalizerConfig",
     "LoopConfig",
@@ -36,6 +40,7 @@ __all__ = [
     "MapNode",
     "MappingConfig",
     "MotionConfig",
+    "NodeIndex",
     "NodeMotion",
     "ResetConfig",
     "RouteConfig",

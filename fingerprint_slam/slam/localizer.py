@@ -12,8 +12,10 @@ node (:mod:`fingerprint_slam.place.model`; for fingerprints (1 / (1 + GA*))^β),
 motion term.  :class:`Localizer` builds :func:`programs.pomdp_localization.
 pomdp_localization` from these two terms (and sensor resetting, :class:`ResetConfig`) and
 runs the filter the engine compiles from it (:meth:`bayesprog.BayesFilter.from_slice`):
-the program is what runs.  The entropy of the belief (nats) is reported at every step: low
-means confident, high means lost.
+the program is what runs.  On a large map a step matches the reading only against the
+nodes that can matter (:mod:`fingerprint_slam.slam.gating`, :class:`LocalizerConfig`'s
+``gating``); the full match is ``gating.exact``.  The entropy of the belief (nats) is
+reported at every step: low means confident, high means lost.
 """
 
 from __future__ import annotations
@@ -30,6 +32,13 @@ import bayesprog as bp
 from bayesprog.errors import DomainError
 from bayesprog.filtering import entropy
 from fingerprint_slam.place.model import PlaceModel
+from fingerprint_slam.slam.gating import (
+    GatedMatch,
+    GatingConfig,
+    NodeIndex,
+    gated_match,
+    gated_scores,
+)
 from fingerprint_slam.slam.motion import MotionConfig, NodeMotion, node_extents, node_motion
 from fingerprint_slam.slam.topomap import TopologicalMap
 from programs.pomdp_localization import pomdp_localization
@@ -67,12 +76,14 @@ class LocalizerConfig:
     """POMDP localization: the motion states and transition (:class:`~fingerprint_slam.
     slam.motion.MotionConfig`), sensor resetting (None: the plain POMDP of the thesis) and
     ``confident``, the entropy (nats) under which the belief is trusted (map update, loop
-    closing, convergence).  The observation term's parameters (β, exemplars) belong to the
-    place model."""
+    closing, convergence) and ``gating``, which nodes a step matches (:class:`~fingerprint_
+    slam.slam.gating.GatingConfig`).  The observation term's parameters (β, exemplars)
+    belong to the place model."""
 
     motion: MotionConfig = field(default_factory=MotionConfig)
     reset: ResetConfig | None = None
     confident: float = 1.0
+    gating: GatingConfig = field(default_factory=GatingConfig)
 
     def __post_init__(self) -> None:
         if not self.confident > 0:
@@ -83,14 +94,17 @@ class LocalizerConfig:
 class StepResult(NamedTuple):
     """One belief update: the posterior over nodes (N,), its entropy (nats), the most
     probable node's index, the place model's scores of the reading against every node
-    (N,; NaN without a reading) and the posterior over the motion states (S,), which the
-    next step starts from."""
+    (N,; NaN without a reading; a node the step did not match holds the gated default,
+    :mod:`~fingerprint_slam.slam.gating`), the posterior over the motion states (S,),
+    which the next step starts from, and which nodes were matched (:class:`~fingerprint_
+    slam.slam.gating.GatedMatch`; its ``nodes`` None for a full match)."""
 
     belief: np.ndarray
     entropy: float
     best: int
     scores: np.ndarray
     state: np.ndarray
+    match: GatedMatch = GatedMatch(None, False, 0.0)
 
 
 class RunResult(NamedTuple):
@@ -148,7 +162,9 @@ class Localizer:
     """POMDP localization on ``topomap`` with ``model`` (module docstring): beliefs are
     numpy vectors over the motion states (the map's nodes in order by default), passed in
     and returned (no hidden state); results give them over nodes too.  ``program`` is the
-    slice program and ``filter`` the engine's compilation of it."""
+    slice program and ``filter`` the engine's compilation of it; ``index`` the key index
+    of gated matching (None when the place model has no keys or gating is off: every step
+    then matches every node)."""
 
     topomap: TopologicalMap
     model: PlaceModel
@@ -170,6 +186,18 @@ class Localizer:
     def filter(self) -> bp.BayesFilter:
         """The engine's filter of :attr:`program`, from a uniform prior over the nodes."""
         return bp.BayesFilter.from_slice(self.program, prior=self.uniform())
+
+    @cached_property
+    def index(self) -> NodeIndex | None:
+        """The global index over the keys of every node's views (:mod:`~fingerprint_slam.
+        slam.gating`), for a place model with ``key``, ``view_keys`` and ``scores_at``."""
+        gating = self.config.gating
+        if not gating.gates(len(self.topomap)) or not all(
+                callable(getattr(self.model, m, None))
+                for m in ("key", "view_keys", "scores_at")):
+            return None
+        keys, owner = self.model.view_keys(self.views)
+        return NodeIndex(keys, owner, len(self.topomap))
 
     @property
     def num_states(self) -> int:
@@ -208,25 +236,47 @@ class Localizer:
              index: int | None = None) -> StepResult:
         """SE'(s') ∝ OS(o, s') Σ_s T(s, d, s') SE(s) for one step; ``distance`` None is a
         step without motion, ``descriptor`` None one without observation; ``index`` names
-        the step in errors."""
+        the step in errors.  With a key :attr:`index` the step predicts first and matches
+        the reading only against the nodes that prediction and the index gate
+        (:func:`~fingerprint_slam.slam.gating.gated_match`; the others get the lowest
+        matched score); ``match`` in the result says which."""
         belief = np.asarray(belief, dtype=float)
         if belief.shape != (self.num_states,):
             raise DomainError(f"belief must have {self.num_states} entries (the motion "
                               f"states), got {belief.shape}")
         n = len(self.topomap)
-        scores = np.full(n, np.nan) if descriptor is None else self.scores(descriptor)
-        state = self.filter.step(belief, None if distance is None else float(distance),
-                                 None if descriptor is None else scores, encoded=True,
-                                 index=index)
-        nodes = self.motion.node_belief(state)
-        return StepResult(nodes, float(entropy(nodes)), int(np.argmax(nodes)),
-                          scores, state)
+        distance = None if distance is None else float(distance)
+        match, nodes = GatedMatch(None, False, 0.0), None
+        if descriptor is None:
+            scores = np.full(n, np.nan)
+            state = self.filter.step(belief, distance, None, index=index)
+        elif self.index is None:
+            scores = self.scores(descriptor)
+            state = self.filter.step(belief, distance, scores, encoded=True, index=index)
+        else:
+            # the prediction first: it says which nodes the reading must be matched against
+            predicted = (belief if distance is None
+                         else self.filter.step(belief, distance, None, index=index))
+            nodes, matched, spread, outside = gated_match(
+                self.motion.node_belief(predicted), self.model.key(descriptor), self.index,
+                self.model.sharpness, self.config.gating,
+                lambda at: self.model.scores_at(self.views, descriptor, at))
+            scores = gated_scores(n, nodes, matched)
+            state = self.filter.step(predicted, None, scores, encoded=True, index=index)
+        node_belief = self.motion.node_belief(state)
+        if nodes is not None:
+            unmatched = max(0.0, float(1.0 - node_belief[nodes].sum()))
+            match = GatedMatch(nodes, spread, unmatched, outside)
+        return StepResult(node_belief, float(entropy(node_belief)),
+                          int(np.argmax(node_belief)), scores, state, match)
 
     def run(self, distances: Sequence[float | None], descriptors: Sequence[Any],
             belief: np.ndarray | None = None) -> RunResult:
         """The filter over a drive: step t moves ``distances[t]`` metres (None: no move),
         then observes ``descriptors[t]``; from ``belief`` (default uniform).  Matching
-        first (the place model's kernel), then one compiled scan of the belief updates."""
+        first (the place model's kernel, every node: this batch path is not gated, since
+        gating needs each step's prediction before its match), then one compiled scan of
+        the belief updates."""
         if len(distances) != len(descriptors) or not len(descriptors):
             raise DomainError(f"run needs one distance per reading, got {len(distances)} "
                               f"and {len(descriptors)}")

@@ -116,9 +116,12 @@ class NodeMotion:
         """P(node) from a belief over the motion states: (..., S) to (..., N)."""
         belief = np.asarray(belief, dtype=float)
         node = np.asarray(self.node)
-        out = np.zeros((*belief.shape[:-1], int(node.max()) + 1))
-        np.add.at(out, (..., node), belief)
-        return out
+        n = int(node.max()) + 1
+        rows = belief.reshape(-1, belief.shape[-1])
+        # one bincount over (row, node) bins: np.add.at is ten times slower
+        bins = (node[None, :] + n * np.arange(rows.shape[0])[:, None]).reshape(-1)
+        out = np.bincount(bins, weights=rows.reshape(-1), minlength=rows.shape[0] * n)
+        return out.reshape(*belief.shape[:-1], n)
 
 
 def map_delta_d(topomap: TopologicalMap) -> float:
