@@ -30,8 +30,8 @@ again 2° off.  Two filters run it from a flat belief: the gated one
 * memory per node: the bytes of the arrays a localizer holds (encoded views, key index,
   motion states), and the process's resident memory growth while building map and
   localizer;
-* the key index: ranking every node by brute force (what the gated search uses) against
-  scipy's cKDTree asked for the 64 and the 8192 nearest keys.
+* the key index: scipy's cKDTree (what the gated search uses) asked for the 64 and the 8192
+  nearest keys, against ranking every view by brute force.
 
     python benchmarks/scale.py --nodes 1000 10000 100000 [--repeats 7] [--plot FILE]
 
@@ -265,7 +265,11 @@ def measure(nodes: int, mapped, revisited, repeats: int, seed: int, verbose: boo
 
         key = model.key(fp)
         tree = cKDTree(gated.index.keys)
-        index_ms = {"brute_order": median_ms(lambda: gated.index.order(key), repeats),
+        def brute():
+            d = np.abs(gated.index.keys - key).sum(axis=1)
+            return np.argsort(d)
+
+        index_ms = {"brute_order": median_ms(brute, repeats),
                     "kdtree_64": median_ms(lambda: tree.query(key, k=64, p=1), repeats),
                     "kdtree_8192": median_ms(lambda: tree.query(key, k=8192, p=1), repeats)}
 
@@ -350,7 +354,7 @@ def main() -> None:
     for r in rows:
         if r["index_ms"]:
             i = r["index_ms"]
-            print(f"key index at {r['nodes']} nodes: every node ranked by brute force "
+            print(f"key index at {r['nodes']} nodes: every view ranked by brute force "
                   f"{i['brute_order']:.2f} ms; cKDTree 64 nearest {i['kdtree_64']:.2f} ms, "
                   f"8192 nearest {i['kdtree_8192']:.2f} ms")
     if len(rows) > 1 or args.plot is not None:

@@ -176,8 +176,8 @@ def fingerprint_keys(codes: np.ndarray, gap: np.ndarray, length: np.ndarray) -> 
 
     The key ignores bearings, so it is invariant to any rotation, and a symbol that one
     fingerprint has more of than the other must be occluded or substituted by an
-    alignment: the L1 distance of two keys tracks their global-alignment cost, which is
-    what a candidate search by key needs.
+    alignment: the L1 distance of two keys loosely tracks their global-alignment cost,
+    which is what a first candidate search by key needs.
     """
     codes = np.atleast_2d(codes)
     gap = np.atleast_2d(gap)
@@ -229,8 +229,11 @@ class NodeViews:
             starts = np.searchsorted(self.owner, nodes, side="left")
             stops = np.searchsorted(self.owner, nodes, side="right")
             counts = stops - starts
-            if counts.sum():
-                rows = np.repeat(stops - counts.cumsum(), counts) + np.arange(counts.sum())
+            total = int(counts.sum())
+            if total:
+                # the runs laid end to end: row = the run's start + the position within it
+                offsets = np.cumsum(counts) - counts
+                rows = np.repeat(starts - offsets, counts) + np.arange(total)
                 local = np.repeat(np.arange(nodes.size), counts)
                 ex = best_rotation(observed, _rows(self.exemplars, rows), cost)[0]
                 np.minimum.at(out, local, ex)

@@ -14,7 +14,7 @@ the reading only against
   the belief-gated nodes hold less than ``1 − spread`` of the predicted mass: at the start,
   after a kidnapping), then ``growth`` times as many, and so on up to ``max_candidates``, while
   the posterior mass the nodes left out hold is estimated above ``tolerance``
-  (:func:`outside_mass`, from a few nodes probed in each stratum of them by key rank: the
+  (:func:`outside_mass`, from a few nodes probed in strata of them by key rank: the
   kidnap floor gives every node some predicted mass, and a reading that many places match
   about as well spreads it over all of them);
 
@@ -38,6 +38,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from bayesprog.errors import DomainError
 
@@ -109,10 +110,9 @@ class GatingConfig:
 
 @dataclass(frozen=True, eq=False)
 class NodeIndex:
-    """The keys of every view of a map's nodes, searched by L1 distance (brute force over
-    the keys in numpy: a whole ranking costs one pass and one sort, which the candidate
-    search needs, and a K-d tree gains nothing in the 20 dimensions of a key;
-    ``benchmarks/scale.py`` times scipy's cKDTree beside it).
+    """The keys of every view of a map's nodes, searched by L1 distance in a K-d tree
+    (scipy's cKDTree: ``benchmarks/scale.py`` times it against ranking every node by brute
+    force, which costs a pass and a sort over all the keys).
 
     ``keys`` (V, K) float64, one per view; ``owner`` (V,) int64 the node of each view;
     ``nodes`` the number of nodes.
@@ -136,18 +136,26 @@ class NodeIndex:
             raise DomainError("NodeIndex: the keys must be finite")
         object.__setattr__(self, "keys", keys)
         object.__setattr__(self, "owner", owner)
-
-    def order(self, key: np.ndarray) -> np.ndarray:
-        """(N,) every node, by the L1 distance of its nearest view's key to ``key`` (K,),
-        nearest first (ties: the lower view index first)."""
-        d = np.abs(self.keys - np.asarray(key, dtype=np.float64)).sum(axis=1)
-        owners = self.owner[np.argsort(d, kind="stable")]
-        _, first = np.unique(owners, return_index=True)
-        return owners[np.sort(first)]
+        object.__setattr__(self, "_tree", cKDTree(keys))
+        object.__setattr__(self, "_views_per_node", -(-keys.shape[0] // self.nodes))
 
     def ranked(self, key: np.ndarray, count: int) -> np.ndarray:
-        """The ``count`` nodes of :meth:`order` nearest ``key``."""
-        return self.order(key)[:max(0, count)]
+        """The ``count`` nodes (fewer when some have several views) whose nearest view's
+        key lies nearest ``key`` (K,) in L1 distance, nearest first; every node when
+        ``count`` reaches their number."""
+        count = min(max(0, int(count)), self.nodes)
+        if count == 0:
+            return np.zeros(0, np.int64)
+        views = min(self.keys.shape[0], count * self._views_per_node)
+        if views == self.keys.shape[0]:
+            d = np.abs(self.keys - np.asarray(key, dtype=np.float64)).sum(axis=1)
+            near = np.argsort(d, kind="stable")
+        else:
+            near = np.atleast_1d(self._tree.query(np.asarray(key, dtype=np.float64),
+                                                  k=views, p=1)[1])
+        owners = self.owner[near]
+        _, first = np.unique(owners, return_index=True)
+        return owners[np.sort(first)][:count]
 
 
 class GatedMatch(NamedTuple):
@@ -226,22 +234,31 @@ def gated_match(node_mass: np.ndarray, key: np.ndarray, index: NodeIndex, scale:
     gated = belief_nodes(node_mass, config)
     spread = float(node_mass[gated].sum()) < 1.0 - config.spread
     count = min(config.spread_candidates if spread else config.candidates, n)
-    order = index.order(key)
-    off_belief = order[~np.isin(order, gated, assume_unique=True)]
     nodes = np.zeros(0, np.int64)
     scores = np.zeros(0)
     while True:
-        probes, weights = probe_strata(off_belief[count:], config.probes)
-        wanted = np.union1d(np.union1d(gated, off_belief[:count]), probes)
+        # the key ranking up to four times the candidates: the strata of the probes; the
+        # nodes past it are one more stratum, probed evenly
+        near = index.ranked(key, min(n, 4 * count))
+        near = near[~np.isin(near, gated, assume_unique=True)]
+        far = np.setdiff1d(np.arange(n), np.union1d(near, gated), assume_unique=True)
+        probes, weights = probe_strata(near[count:], config.probes)
+        if far.size:
+            k = min(config.probes, far.size)
+            probes = np.concatenate([probes, far[np.linspace(0, far.size - 1, k
+                                                             ).astype(np.int64)]])
+            weights = np.concatenate([weights, np.full(k, far.size / k)])
+        wanted = np.union1d(np.union1d(gated, near[:count]), probes)
         new = np.setdiff1d(wanted, nodes, assume_unique=True)
         if new.size:
             nodes, at = np.unique(np.concatenate([nodes, new]), return_index=True)
             scores = np.concatenate([scores, np.asarray(match(new), dtype=float)])[at]
         outside = outside_mass(node_mass, nodes, scale * scores,
                                np.searchsorted(nodes, probes), weights)
-        if outside <= config.tolerance or count >= min(config.max_candidates, off_belief.size):
+        off_belief = n - gated.size
+        if outside <= config.tolerance or count >= min(config.max_candidates, off_belief):
             return nodes, scores, spread, outside
-        count = min(config.growth * count, config.max_candidates, off_belief.size)
+        count = min(config.growth * count, config.max_candidates, off_belief)
 
 
 def gated_scores(n: int, nodes: np.ndarray, matched: np.ndarray) -> np.ndarray:

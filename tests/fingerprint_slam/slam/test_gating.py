@@ -89,8 +89,8 @@ def test_the_index_ranks_nodes_by_their_nearest_view():
     d = np.abs(keys - query).sum(axis=1)
     per_node = np.array([d[owner == k].min() for k in range(100)])
     expected = np.argsort(per_node, kind="stable")
-    assert np.array_equal(index.order(query), expected)
     assert np.array_equal(index.ranked(query, 10), expected[:10])
+    assert np.array_equal(index.ranked(query, 100), expected)
     with pytest.raises(DomainError, match="owners"):
         NodeIndex(keys, owner + 1, 100)
     with pytest.raises(DomainError, match="needs a view"):
