@@ -45,6 +45,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from bayesprog.errors import BayesProgError
 from fingerprint_slam.mission.config import ConfigError
 from fingerprint_slam.sweep.cells import Cell
 
@@ -72,7 +73,7 @@ _OUTPUT_TAIL = 4000
 _FUNCTION = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*:[A-Za-z_][A-Za-z0-9_]*")
 
 
-class CellError(RuntimeError):
+class CellError(BayesProgError):
     """A cell's job raised: ``summary`` is its one-line error, ``details`` the traceback and
     the tail of what the job printed.  (Both live in ``args`` so that the error crosses a
     process boundary intact.)"""

@@ -58,7 +58,9 @@ def test_hsi_round_trip(hue_deg, saturation, fraction):
     intensity = fraction / (1 + 2 * saturation)  # inside the RGB cube for every hue
     rgb = hsi_to_rgb(hue_deg, saturation, intensity)
     hue, sat, inten = rgb_to_hsi(np.array(rgb))
-    assert abs((float(hue) - hue_deg * 256 / 360 + 128) % 256 - 128) < 0.01
+    # the hue is an arccos in float32: near 0° its error grows to sqrt(2 ε32) ≈ 5e-4 rad
+    # (0.02 of the 256 steps), which the example hue 0.002° reached
+    assert abs((float(hue) - hue_deg * 256 / 360 + 128) % 256 - 128) < 0.03
     assert float(sat) == pytest.approx(saturation, abs=1e-5)
     assert float(inten) == pytest.approx(intensity, abs=1e-6)
     with pytest.raises(ValueError, match="outside the RGB cube"):
