@@ -47,6 +47,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from timing import median_time
 
 from bayesprog.errors import DomainError
 from fingerprint_slam import FingerprintModel, Localizer, place_fingerprint
@@ -72,12 +73,7 @@ SHARPNESS = 8.0
 
 
 def median_ms(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return 1e3 * float(np.median(times))
+    return 1e3 * median_time(fn, repeats)
 
 
 def resident_bytes() -> int:

@@ -27,11 +27,11 @@ our kernel's with the same plain costs first.  Medians of repeats; the ratios ar
 from __future__ import annotations
 
 import argparse
-import time
 
 import numpy as np
 from Bio import Align
 from Bio.Align import substitution_matrices
+from timing import median_time
 
 from fingerprint_slam import CostModel, FingerprintModel, Localizer, place_fingerprint
 from fingerprint_slam.alignment import best_rotation
@@ -52,12 +52,7 @@ READINGS = 250
 
 
 def median_ms(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return 1e3 * float(np.median(times))
+    return 1e3 * median_time(fn, repeats)
 
 
 def office_readings(count: int):

@@ -44,14 +44,13 @@ atomically, so a failure leaves the previous file as it was.
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any
 
 from bayesprog.errors import BayesProgError, DataError, FileFormatError, short_repr
 from fingerprint_slam.fingerprint import MAX_FEATURES, Feature, Fingerprint
 from fingerprint_slam.io.atomic import atomic_write_text
-from fingerprint_slam.io.strict_json import load_json_file
+from fingerprint_slam.io.strict_json import finite_number, load_json_file
 from fingerprint_slam.slam.topomap import MapEdge, MapNode, TopologicalMap
 
 __all__ = [
@@ -210,13 +209,8 @@ def _int(value: Any, where: str) -> int:
 
 
 def _number(value: Any, where: str) -> float:
-    number = None
-    if not isinstance(value, bool) and isinstance(value, int | float):
-        try:
-            number = float(value)
-        except OverflowError:  # an int beyond the float range
-            number = None
-    if number is None or not math.isfinite(number):
+    number = finite_number(value)
+    if number is None:
         raise _fail(where, f"must be a finite number, got {short_repr(value)}")
     return number
 

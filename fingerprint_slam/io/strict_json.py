@@ -32,7 +32,14 @@ import numpy as np
 
 from bayesprog.errors import FileFormatError
 
-__all__ = ["MAX_BYTES", "MAX_DEPTH", "MAX_INTEGER_DIGITS", "load_json_file", "loads_json"]
+__all__ = [
+    "MAX_BYTES",
+    "MAX_DEPTH",
+    "MAX_INTEGER_DIGITS",
+    "finite_number",
+    "load_json_file",
+    "loads_json",
+]
 
 #: deepest nesting of arrays and objects accepted
 MAX_DEPTH = 100
@@ -218,6 +225,18 @@ def loads_json(
         raise fail("invalid JSON", err.lineno, err.colno, f": {err.msg}{hint}") from None
     except RecursionError:  # pragma: no cover - the depth scan comes first
         raise fail(f"arrays and objects nested too deep (limit {MAX_DEPTH})") from None
+
+
+def finite_number(value: Any) -> float | None:
+    """A decoded JSON value as a finite float, or None when it is not a number (a bool, a
+    string, null, an array or object) or is an integer beyond the float range."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None
+    try:
+        number = float(value)
+    except OverflowError:
+        return None
+    return number if math.isfinite(number) else None
 
 
 def load_json_file(

@@ -79,6 +79,7 @@ from pathlib import Path
 from typing import Any
 
 from bayesprog.errors import short_repr
+from fingerprint_slam.io.strict_json import finite_number, load_json_file, loads_json
 from fingerprint_slam.sim.world import (
     BUILTIN_WORLDS,
     DOOR_STATES,
@@ -153,13 +154,8 @@ def _check_keys(where: str, raw: Any, known: set[str], required: tuple[str, ...]
 
 
 def _number(where: str, key: str, value: Any, *, positive: bool = False) -> float:
-    number = None
-    if not isinstance(value, bool) and isinstance(value, int | float):
-        try:
-            number = float(value)
-        except OverflowError:  # an int beyond the float range
-            number = None
-    if number is None or not math.isfinite(number):
+    number = finite_number(value)
+    if number is None:
         raise _fail(where, f'"{key}" must be a finite number, got {short_repr(value)}')
     if positive and number <= 0:
         raise _fail(where, f'"{key}" must be > 0, got {value!r}')
@@ -490,8 +486,6 @@ def load_world(source: str | Path) -> World:
         :class:`WorldFormatError` naming the file and the line or element; a missing file
         raises FileNotFoundError.
     """
-    from fingerprint_slam.io.strict_json import load_json_file, loads_json
-
     if isinstance(source, str) and source in BUILTIN_WORLDS:
         shipped = resources.files("fingerprint_slam.sim").joinpath("worlds", f"{source}.json")
         data = shipped.read_bytes()

@@ -234,6 +234,7 @@ def gated_match(node_mass: np.ndarray, key: np.ndarray, index: NodeIndex, scale:
     gated = belief_nodes(node_mass, config)
     spread = float(node_mass[gated].sum()) < 1.0 - config.spread
     count = min(config.spread_candidates if spread else config.candidates, n)
+    off_belief = n - gated.size
     nodes = np.zeros(0, np.int64)
     scores = np.zeros(0)
     while True:
@@ -241,7 +242,9 @@ def gated_match(node_mass: np.ndarray, key: np.ndarray, index: NodeIndex, scale:
         # nodes past it are one more stratum, probed evenly
         near = index.ranked(key, min(n, 4 * count))
         near = near[~np.isin(near, gated, assume_unique=True)]
-        far = np.setdiff1d(np.arange(n), np.union1d(near, gated), assume_unique=True)
+        beyond = np.ones(n, bool)
+        beyond[near] = beyond[gated] = False
+        far = np.flatnonzero(beyond)
         probes, weights = probe_strata(near[count:], config.probes)
         if far.size:
             k = min(config.probes, far.size)
@@ -255,7 +258,6 @@ def gated_match(node_mass: np.ndarray, key: np.ndarray, index: NodeIndex, scale:
             scores = np.concatenate([scores, np.asarray(match(new), dtype=float)])[at]
         outside = outside_mass(node_mass, nodes, scale * scores,
                                np.searchsorted(nodes, probes), weights)
-        off_belief = n - gated.size
         if outside <= config.tolerance or count >= min(config.max_candidates, off_belief):
             return nodes, scores, spread, outside
         count = min(config.growth * count, config.max_candidates, off_belief)

@@ -7,28 +7,16 @@ import gzip
 
 import pytest
 
-from fingerprint_slam.cli import main
 from fingerprint_slam.io.mapfile import save_map
 from fingerprint_slam.slam.topomap import MapNode, TopologicalMap
 from tests.conftest import shared_path
+from tests.fingerprint_slam.cli_support import fails_in_one_line
 from tests.fingerprint_slam.slam.factories import random_fingerprint
 
 
-def _fails(argv, capsys) -> str:
-    try:
-        code = main(argv)
-    except SystemExit as exit_:  # argparse
-        code = exit_.code
-    err = capsys.readouterr().err
-    assert code == 2, err
-    assert "Traceback" not in err
-    lines = [line for line in err.splitlines() if line.strip()]
-    assert len(lines) == 1, err
-    return lines[0]
-
-
 def test_an_unknown_world_lists_the_worlds(tmp_path, capsys):
-    line = _fails(["mission", "--world", "nosuchworld", "--out", str(tmp_path / "m")], capsys)
+    line = fails_in_one_line(["mission", "--world", "nosuchworld", "--out", str(tmp_path / "m")],
+                              capsys)
     assert "'nosuchworld'" in line and "office, symmetric, campus" in line
     assert not (tmp_path / "m").exists()
 
@@ -45,7 +33,7 @@ def test_an_unknown_world_lists_the_worlds(tmp_path, capsys):
 def test_bad_arguments_name_themselves(argv, fragment, tmp_path, capsys):
     log = str(shared_path("carmen/orebro-corrected.log.gz"))
     argv = [log if a == "LOG" else str(tmp_path / "out") if a == "OUT" else a for a in argv]
-    assert fragment in _fails(argv, capsys)
+    assert fragment in fails_in_one_line(argv, capsys)
     assert not (tmp_path / "out").exists()
 
 
@@ -53,8 +41,8 @@ def test_a_truncated_log_names_its_file(tmp_path, capsys):
     data = gzip.open(shared_path("carmen/orebro-corrected.log.gz")).read()
     broken = tmp_path / "broken.log.gz"
     broken.write_bytes(gzip.compress(data)[:5000])
-    line = _fails(["map", str(broken), "--out", str(tmp_path / "out" / "m.json"),
-                   "--no-progress"], capsys)
+    line = fails_in_one_line(["map", str(broken), "--out", str(tmp_path / "out" / "m.json"),
+                              "--no-progress"], capsys)
     assert "broken.log.gz" in line
     assert not (tmp_path / "out").exists()
 
@@ -66,8 +54,9 @@ def test_a_simulated_map_is_refused_for_a_real_log(tmp_path, capsys):
     node = MapNode(0, fp, (fp,), None, 1, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
     path = save_map(TopologicalMap((node,), (), "office", {"world": "office"}),
                     tmp_path / "office.json")
-    line = _fails(["localize", str(shared_path("carmen/orebro-corrected.log.gz")), "--map",
-                   str(path), "--out", str(tmp_path / "loc"), "--no-progress"], capsys)
+    line = fails_in_one_line(["localize", str(shared_path("carmen/orebro-corrected.log.gz")),
+                              "--map", str(path), "--out", str(tmp_path / "loc"),
+                              "--no-progress"], capsys)
     assert "simulated world 'office'" in line and "orebro-corrected.log.gz" in line
     assert not (tmp_path / "loc").exists()
 
@@ -80,7 +69,7 @@ def test_a_simulated_map_is_refused_for_a_real_log(tmp_path, capsys):
 def test_a_bad_configuration_file_names_the_field(text, fragment, tmp_path, capsys):
     config = tmp_path / "bad.toml"
     config.write_text(text)
-    line = _fails(["mission", "--quick", "--config", str(config), "--out", str(tmp_path / "m")],
-                  capsys)
+    line = fails_in_one_line(["mission", "--quick", "--config", str(config), "--out",
+                              str(tmp_path / "m")], capsys)
     assert fragment in line
     assert not (tmp_path / "m").exists()

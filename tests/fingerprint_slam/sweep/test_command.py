@@ -6,21 +6,9 @@ import pytest
 
 from fingerprint_slam.cli import build_parser, main
 from fingerprint_slam.sweep import EXAMPLE_SPEC, parse_spec
+from tests.fingerprint_slam.cli_support import fails_in_one_line
 
 JOBS = "tests.fingerprint_slam.sweep.jobs"
-
-
-def _fails(argv, capsys) -> str:
-    try:
-        code = main(argv)
-    except SystemExit as exit_:  # argparse
-        code = exit_.code
-    err = capsys.readouterr().err
-    assert code == 2, err
-    assert "Traceback" not in err
-    lines = [line for line in err.splitlines() if line.strip()]
-    assert len(lines) == 1, err
-    return lines[0]
 
 
 def test_the_example_prints_a_valid_spec(capsys) -> None:
@@ -41,7 +29,7 @@ def test_the_help_documents_the_spec_format() -> None:
 def test_a_bad_spec_is_one_line_and_writes_nothing(tmp_path, capsys) -> None:
     spec = tmp_path / "bad.toml"
     spec.write_text("[[jobs]]\njob = 'mission'\n[jobs.overrides]\n'slam.mapping.thetaa' = [1]\n")
-    line = _fails(["sweep", str(spec), "--out", str(tmp_path / "out")], capsys)
+    line = fails_in_one_line(["sweep", str(spec), "--out", str(tmp_path / "out")], capsys)
     assert line.startswith("fpslam sweep: error: ") and str(spec) in line
     assert "unknown configuration key slam.mapping.thetaa" in line
     assert not (tmp_path / "out").exists()
@@ -55,7 +43,7 @@ def test_a_bad_spec_is_one_line_and_writes_nothing(tmp_path, capsys) -> None:
     (["sweep", "x.toml", "--out", "OUT", "--workers", "0"], "--workers: 0 must be >= 1"),
 ])
 def test_bad_arguments_are_one_line(argv, fragment, capsys) -> None:
-    assert fragment in _fails(argv, capsys)
+    assert fragment in fails_in_one_line(argv, capsys)
 
 
 def test_failed_cells_are_listed_and_exit_1_and_a_rerun_runs_nothing_new(tmp_path, capsys):
