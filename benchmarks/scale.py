@@ -70,6 +70,8 @@ DETAILS = 3
 SHORTCUT_EVERY = 4
 CHAIN_TRAVERSALS = 3
 SHARPNESS = 8.0
+#: the issue's bound on the TV distance after convergence
+TV_BOUND = 1e-6
 
 
 def median_ms(fn, repeats: int) -> float:
@@ -233,6 +235,15 @@ def measure(nodes: int, mapped, revisited, repeats: int, seed: int, verbose: boo
     tvs = np.array([0.5 * float(np.abs(g.belief - f.belief).sum())
                     for g, f in zip(g_steps, f_steps, strict=True)])
     tv = float(tvs[after].max())
+    # the least posterior mass any gated step matching ``cap`` nodes can leave unmatched: the
+    # full posterior's mass outside its ``cap`` most probable nodes (the nodes an oracle
+    # ranking by the exact posterior would match)
+    gating_config = config.gating
+    cap = min(nodes, gating_config.belief_nodes + gating_config.max_candidates)
+    tail = float(max(np.sort(f_steps[t].belief)[:nodes - cap].sum() for t in after))
+    # and how many nodes such an oracle must match to leave at most TV_BOUND out
+    needed = max(nodes - int(np.searchsorted(np.cumsum(np.sort(f_steps[t].belief)), TV_BOUND,
+                                             side="right")) for t in after)
     if verbose:
         for t, (g, f) in enumerate(zip(g_steps, f_steps, strict=True)):
             m = g.match
@@ -280,6 +291,7 @@ def measure(nodes: int, mapped, revisited, repeats: int, seed: int, verbose: boo
         recover[name] = next((k + 1 for k in range(len(ok)) if all(ok[k:k + 3])), None)
     return {"nodes": nodes, "states": gated.num_states, "views": len(gated.views.owner) + nodes,
             "converged_ms": converged_ms, "flat_ms": flat_ms, "full_ms": full_ms, "tv": tv,
+            "tail": tail, "cap": cap, "needed": needed,
             "converged_at": int(after[0]), "entropy": entropy_after,
             "unmatched_mass": unmatched,
             "matched_converged": matched, "matched_flat": matched_flat,
@@ -332,21 +344,28 @@ def main() -> None:
     rows = [measure(n, mapped, revisited, args.repeats, args.seed + n, args.verbose, gating)
             for n in args.nodes]
     print(f"{'nodes':>7} {'states':>8} {'conv ms':>8} {'flat ms':>8} {'full ms':>8} "
-          f"{'matched':>9} {'tv':>9} {'G_O':>9} {'H':>5} {'kidnap':>7} {'B/node':>7} "
-          f"{'RSS/node':>9}")
+          f"{'matched':>9} {'tv':>9} {'tail':>9} {'G_O':>9} {'H':>5} {'kidnap':>7} "
+          f"{'B/node':>7} {'RSS/node':>9}")
     for r in rows:
         kid = f"{r['recover_gated']}/{r['recover_full']}"
         print(f"{r['nodes']:>7} {r['states']:>8} {r['converged_ms']:>8.2f} {r['flat_ms']:>8.2f} "
               f"{r['full_ms']:>8.2f} {r['matched_converged']:>4}/{r['matched_flat']:<4} "
-              f"{r['tv']:>9.2e} {r['unmatched_mass']:>9.2e} {r['entropy']:>5.2f} {kid:>7} "
+              f"{r['tv']:>9.2e} {r['tail']:>9.2e} {r['unmatched_mass']:>9.2e} "
+              f"{r['entropy']:>5.2f} {kid:>7} "
               f"{r['bytes_per_node']:>7.0f} {r['rss_per_node']:>9.0f}")
     print("matched: nodes matched by a converged (median) / a flat gated step; tv: the "
           "largest TV distance between the gated and full beliefs after convergence (both "
-          "confident and right from then on); G_O: the "
+          "confident and right from then on); tail: the largest full-posterior mass outside "
+          "its (belief_nodes + max_candidates) most probable nodes then, the least a gated step "
+          "matching that many nodes can leave out; G_O: the "
           "largest gated mass on unmatched nodes then; H: median entropy (nats) then; kidnap: "
           "steps to recover (most probable node the true one for 3 steps), gated/full; "
           "B/node: localizer arrays per node; RSS/node: resident memory growth per node "
           "(map + localizer)")
+    for r in rows:
+        print(f"at {r['nodes']} nodes the full posterior puts up to {r['tail']:.2e} outside its "
+              f"{r['cap']} most probable nodes; leaving at most {TV_BOUND:.0e} out takes its "
+              f"{r['needed']} most probable nodes")
     for r in rows:
         if r["index_ms"]:
             i = r["index_ms"]
