@@ -115,6 +115,10 @@ def _mission_config(args: argparse.Namespace):
         top["quick"] = True
     if args.laser_only:
         top["camera"] = False
+    if args.realism is not None:
+        from fingerprint_slam.sim.realism import REALISM_PRESETS
+
+        top["realism"] = REALISM_PRESETS[args.realism]
     evaluation = {k: v for k, v in (("paths", args.paths), ("min_path_length_m", args.min_length),
                                     ("kidnappings", args.kidnappings)) if v is not None}
     slam = config.slam
@@ -275,6 +279,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="map-building threshold θ (default: calibrated on the first 5 m)")
     p.add_argument("--laser-only", action="store_true",
                    help="fingerprints from the laser alone (no camera)")
+    p.add_argument("--realism", default=None, choices=("clean", "realistic"),
+                   help="the simulated building's realism preset: clutter, people, lighting, "
+                   "wheel slip (default: the configuration's, realistic)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_mission)
 

@@ -4,6 +4,7 @@ One tree per command, every knob reachable::
 
     MissionConfig                     fpslam mission
       world, seed, quick, camera
+      realism: RealismConfig          clutter, people, lighting, wheel slip (sim/realism.py)
       slam: SlamConfig                the SLAM pipeline (shared with the real-log commands)
         place: PlaceConfig            the place model and its options (β, exemplars, …)
         mapping: MappingConfig        θ, Δd (metres between readings), node extent …
@@ -18,7 +19,10 @@ resetting: the POMDP of paper 001) and ``"mission"`` (the mission's localizer: a
 stay in 4 phases and the neighbour it was entered from, sensor resetting at 3 nats).
 :func:`load_config` reads a TOML file over a base tree (tables name the branches, e.g.
 ``[slam.place] model = "fingerprint"``; ``"none"`` stands for None; an unknown key is an
-error naming it); :func:`config_to_toml` writes a tree back, so that a run can be repeated
+error naming it); a top-level ``realism_preset`` key starts the ``realism`` branch from
+:data:`~fingerprint_slam.sim.realism.REALISM_PRESETS` (``"clean"``: the bare world of
+earlier versions; ``"realistic"``: the default), a ``[realism]`` table then changes single
+settings; :func:`config_to_toml` writes a tree back, so that a run can be repeated
 from its report.
 """
 
@@ -35,6 +39,7 @@ from typing import Any
 
 from bayesprog.errors import BayesProgError, DomainError
 from fingerprint_slam.place.model import PlaceModel, resolve_place_model
+from fingerprint_slam.sim.realism import REALISM_PRESETS, RealismConfig
 from fingerprint_slam.slam.localizer import LocalizerConfig, ResetConfig
 from fingerprint_slam.slam.loops import LoopConfig
 from fingerprint_slam.slam.mapping import MappingConfig
@@ -150,14 +155,16 @@ class MissionConfig:
 
     world: a built-in world name or a world-file path; seed: every random choice; quick:
     small sizes (what the tests use): exploration of the first 4 regions, 2 paths of 6 m,
-    1 kidnapping; camera: False for laser-only readings; slam, calibration, evaluation:
-    the branches of the tree (module docstring).
+    1 kidnapping; camera: False for laser-only readings; realism: how hard the simulated
+    building is (default: the ``"realistic"`` preset; ``RealismConfig.clean()`` for the
+    bare world); slam, calibration, evaluation: the branches of the tree (module docstring).
     """
 
     world: str = "office"
     seed: int = 0
     quick: bool = False
     camera: bool = True
+    realism: RealismConfig = field(default_factory=lambda: REALISM_PRESETS["realistic"])
     slam: SlamConfig = field(default_factory=lambda: PRESETS["mission"])
     calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
     evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
@@ -266,7 +273,8 @@ def _build(cls, raw: Mapping[str, Any], where: str, base: Any = None) -> Any:
 def config_from_dict(raw: Mapping[str, Any], base: MissionConfig | None = None,
                      cls: type = MissionConfig) -> Any:
     """A tree from nested mappings over ``base`` (the defaults when None); a ``preset`` key
-    at the top level starts from :data:`PRESETS` for the ``slam`` branch."""
+    at the top level starts from :data:`PRESETS` for the ``slam`` branch, a
+    ``realism_preset`` key from :data:`REALISM_PRESETS` for the ``realism`` branch."""
     raw = dict(raw)
     base = base if base is not None else cls()
     preset = raw.pop("preset", None)
@@ -274,6 +282,14 @@ def config_from_dict(raw: Mapping[str, Any], base: MissionConfig | None = None,
         if preset not in PRESETS:
             raise ConfigError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
         base = replace(base, slam=PRESETS[preset])
+    realism = raw.pop("realism_preset", None)
+    if realism is not None:
+        if not any(f.name == "realism" for f in fields(base)):
+            raise ConfigError(f"unknown configuration key realism_preset for {cls.__name__}")
+        if realism not in REALISM_PRESETS:
+            raise ConfigError(f"unknown realism_preset {realism!r}; choose one of "
+                              f"{', '.join(REALISM_PRESETS)}")
+        base = replace(base, realism=REALISM_PRESETS[realism])
     return _build(type(base), raw, "", base)
 
 

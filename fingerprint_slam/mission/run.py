@@ -34,11 +34,10 @@ from fingerprint_slam.mission.evaluation import (
 from fingerprint_slam.mission.report import write_mission
 from fingerprint_slam.place.model import PlaceModel, calibrate_sharpness
 from fingerprint_slam.sensors import Odometry
-from fingerprint_slam.sim.camera import render_panorama
+from fingerprint_slam.sim.clutter import add_clutter
 from fingerprint_slam.sim.drive import Drive, drive
 from fingerprint_slam.sim.exploration import exploration_route, region_targets
 from fingerprint_slam.sim.geometry import Geometry, compile_world
-from fingerprint_slam.sim.lidar import simulate_scan
 from fingerprint_slam.sim.planning import (
     FreeSpace,
     Planner,
@@ -46,6 +45,7 @@ from fingerprint_slam.sim.planning import (
     plan_path,
     resample_path,
 )
+from fingerprint_slam.sim.realism import RealismConfig, drive_sensors, realism_odometry
 from fingerprint_slam.sim.world import World
 from fingerprint_slam.sim.world_file import load_world
 from fingerprint_slam.slam.localizer import Localizer
@@ -66,10 +66,13 @@ __all__ = [
 
 
 class MissionSetup(NamedTuple):
-    """A mission's world and what is derived from it: the compiled geometry, the free
-    floor, the planner, each region's centre of free space (metres), the simulated
-    sensors (``sense(pose, rng) -> (scan, panorama or None)``), the odometry noise model
-    and the place model (before calibration)."""
+    """A mission's world and what is derived from it: the world (its clutter added), the
+    compiled geometry, the free floor, the planner, each region's centre of free space
+    (metres), the simulated sensors of the static world (``sense(pose, rng) -> (scan,
+    panorama or None)``: no people, no lighting change), the odometry noise model (with
+    the wheel slip of the realism settings), the place model (before calibration), the
+    realism settings and ``drive_sense(rng)``, which draws a drive's people and lighting
+    from ``rng`` and returns that drive's ``sense``."""
 
     world: World
     geometry: Geometry
@@ -79,21 +82,41 @@ class MissionSetup(NamedTuple):
     sense: Callable
     odometry: Odometry
     model: PlaceModel
+    realism: RealismConfig | None = None
+    drive_sense: Callable | None = None
+
+
+#: the stream of the seed that places the clutter (apart from the mission's own draws)
+CLUTTER_STREAM = 17
 
 
 def mission_setup(config: MissionConfig) -> MissionSetup:
-    """The setup of ``config``'s world (loaded, compiled, rasterised) and place model."""
+    """The setup of ``config``'s world (loaded, its clutter placed from the seed, compiled,
+    rasterised), sensors, odometry and place model."""
+    realism = config.realism
     world = load_world(config.world)
+    if realism.has_clutter:
+        world = add_clutter(world, realism.clutter_room_density,
+                            realism.clutter_corridor_density,
+                            np.random.default_rng([config.seed, CLUTTER_STREAM]),
+                            realism.clutter_door_clearance_m, realism.clutter_passage_m)
     geometry = compile_world(world)
     space = free_space_grid(world, geometry)
+    static = replace(realism, people_density=0.0, hue_sigma_deg=0.0, saturation_sigma=0.0,
+                     brightness_sigma=0.0)
+    sense = drive_sensors(geometry, space, static, config.camera, np.random.default_rng(0))
 
-    def sense(pose, rng):
-        scan = simulate_scan(geometry, pose, rng=rng)
-        image = render_panorama(geometry, pose, rng=rng) if config.camera else None
-        return scan, image
+    def drive_sense(rng: np.random.Generator) -> Callable:
+        return drive_sensors(geometry, space, realism, config.camera, rng)
 
     return MissionSetup(world, geometry, space, Planner(space), region_targets(space), sense,
-                        Odometry(), config.slam.place.build())
+                        realism_odometry(realism), config.slam.place.build(), realism,
+                        drive_sense)
+
+
+def _sense(setup: MissionSetup, rng: np.random.Generator) -> Callable:
+    """A new drive's sensors (its people and lighting drawn from ``rng``)."""
+    return setup.drive_sense(rng) if setup.drive_sense is not None else setup.sense
 
 
 def start_region(world: World, targets: dict) -> str:
@@ -118,7 +141,8 @@ def explore(setup: MissionSetup, config: MissionConfig, rng: np.random.Generator
                                      regions or None)
     poses = resample_path(plan_path(setup.planner, waypoints), config.slam.mapping.delta_d)
     with _progress(progress, len(poses), "exploring") as bar:
-        return drive(setup.world, [poses], setup.sense, setup.model, setup.odometry, rng, bar)
+        return drive(setup.world, [poses], _sense(setup, rng), setup.model, setup.odometry,
+                     rng, bar)
 
 
 def calibrate(explored: Drive, model: PlaceModel, config: MissionConfig
@@ -271,7 +295,8 @@ def run_mission(config: MissionConfig, out: str | Path, *, progress: bool = True
     clock = time.perf_counter()
     with _progress(progress, sum(len(s) for segs in paths for s in segs), "localizing") as bar:
         for segments in paths:
-            d = drive(setup.world, segments, setup.sense, model, setup.odometry, rng, bar)
+            d = drive(setup.world, segments, _sense(setup, rng), model, setup.odometry, rng,
+                      bar)
             topomap, rec = localize_drive(topomap, d, model, config, member_xy, member_node)
             rec["drive"] = d
             records.append(rec)
