@@ -45,7 +45,7 @@ from fingerprint_slam.sim.planning import (
     plan_path,
     resample_path,
 )
-from fingerprint_slam.sim.realism import RealismConfig, drive_sensors, realism_odometry
+from fingerprint_slam.sim.realism import DriveSensors, RealismConfig, realism_odometry
 from fingerprint_slam.sim.world import World
 from fingerprint_slam.sim.world_file import load_world
 from fingerprint_slam.slam.localizer import Localizer
@@ -104,10 +104,10 @@ def mission_setup(config: MissionConfig) -> MissionSetup:
     space = free_space_grid(world, geometry)
     static = replace(realism, people_density=0.0, hue_sigma_deg=0.0, saturation_sigma=0.0,
                      brightness_sigma=0.0)
-    sense = drive_sensors(geometry, space, static, config.camera, np.random.default_rng(0))
+    sense = DriveSensors(geometry, space, static, config.camera, np.random.default_rng(0))
 
     def drive_sense(rng: np.random.Generator) -> Callable:
-        return drive_sensors(geometry, space, realism, config.camera, rng)
+        return DriveSensors(geometry, space, realism, config.camera, rng)
 
     return MissionSetup(world, geometry, space, Planner(space), region_targets(space), sense,
                         realism_odometry(realism), config.slam.place.build(), realism,

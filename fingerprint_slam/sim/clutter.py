@@ -160,7 +160,8 @@ def _fits(box: Furniture, where: str, poly: np.ndarray, a: np.ndarray, b: np.nda
         if math.dist(other.center, box.center) < radius + 0.5 * math.hypot(*other.size) + GAP:
             return False
     if where == "free":
-        return bool(_distance(corners, a, b).min() >= FREE_CLEARANCE)
+        outline = np.concatenate([corners, 0.5 * (corners + np.roll(corners, -1, axis=0))])
+        return bool(_distance(outline, a, b).min() >= FREE_CLEARANCE)
     # against a wall: both back corners on a wall, the front clear of every segment
     back = corners[:2]
     if _distance(back, a, b).max() > ON_WALL + 0.03:

@@ -27,15 +27,20 @@ import numpy as np
 from matplotlib.colors import hsv_to_rgb, rgb_to_hsv
 
 from bayesprog.errors import DomainError
-from fingerprint_slam.sensors import Odometry, PanoramicImage
+from fingerprint_slam.sensors import LaserScan, Odometry, PanoramicImage
+from fingerprint_slam.sim.camera import CameraConfig, render_panorama
+from fingerprint_slam.sim.crowd import Crowd, with_people
+from fingerprint_slam.sim.geometry import Geometry
+from fingerprint_slam.sim.lidar import simulate_scan
+from fingerprint_slam.sim.planning import FreeSpace
 
 __all__ = [
     "REALISM_PRESETS",
+    "DriveSensors",
     "Lighting",
     "RealismConfig",
     "SlippingOdometry",
     "draw_lighting",
-    "drive_sensors",
     "realism_odometry",
     "relit",
     "shift_lighting",
@@ -274,46 +279,48 @@ def realism_odometry(config: RealismConfig, base: Odometry | None = None) -> Odo
 MAX_STEP_S = 2.0
 
 
-def drive_sensors(geometry, space, config: RealismConfig, camera: bool,
-                  rng: np.random.Generator):
-    """The simulated sensors of one drive: ``sense(pose, rng) -> (scan, panorama or
-    None)`` over ``geometry`` (the static world, clutter included) with this drive's
-    lighting and crowd drawn from ``rng`` now (nothing drawn for what ``config`` leaves
-    out, so the clean preset senses exactly as the bare simulator).
+class DriveSensors:
+    """The simulated sensors of one drive, called as ``sense(pose, rng) -> (scan,
+    panorama or None)``, over ``geometry`` (the static world, clutter included) with the
+    drive's lighting and crowd drawn from ``rng`` at construction (nothing drawn for what
+    ``config`` leaves out, so the clean preset senses exactly as the bare simulator).
 
     At every call the crowd first walks for the time the robot took from the last pose
     (distance / ``robot_speed_m_s``, at most ``MAX_STEP_S``) and steps out of its way;
     the laser and the camera then see the world with the people in it, and the panorama
-    is shifted by the drive's lighting (:func:`shift_lighting`).
+    is shifted by the drive's lighting (:func:`shift_lighting`).  The crowd is the one
+    state that changes along the drive: a drive's sensors are not shared between drives.
     """
-    from fingerprint_slam.sim.camera import CameraConfig, render_panorama
-    from fingerprint_slam.sim.crowd import Crowd, with_people
-    from fingerprint_slam.sim.lidar import simulate_scan
 
-    lighting = draw_lighting(config, rng)
-    crowd = (Crowd.draw(space, config.people_density, config.person_diameter_m,
-                        config.person_height_m, rng) if config.has_people else None)
-    camera_config = (CameraConfig(layers=config.camera_layers)
-                     if config.has_people or config.has_clutter else CameraConfig())
-    state = {"crowd": crowd, "last": None}
+    def __init__(self, geometry: Geometry, space: FreeSpace, config: RealismConfig,
+                 camera: bool, rng: np.random.Generator) -> None:
+        self.geometry, self.space, self.config, self.camera = geometry, space, config, camera
+        self.lighting = draw_lighting(config, rng)
+        self.crowd: Crowd | None = (
+            Crowd.draw(space, config.people_density, config.person_diameter_m,
+                       config.person_height_m, rng) if config.has_people else None)
+        self.camera_config = (CameraConfig(layers=config.camera_layers)
+                              if config.has_people or config.has_clutter else CameraConfig())
+        self._last: np.ndarray | None = None
 
-    def sense(pose, rng):
+    def world_at(self, pose: np.ndarray, rng: np.random.Generator) -> Geometry:
+        """The crowd moved on to the time of ``pose``; the geometry with it in."""
+        if self.crowd is None:
+            return self.geometry
+        config = self.config
+        dt = 0.0 if self._last is None else min(
+            MAX_STEP_S, math.dist(pose[:2], self._last[:2]) / config.robot_speed_m_s)
+        self.crowd = self.crowd.walk(dt, config.person_speed_m_s, pose[:2],
+                                     config.person_keep_off_m, rng)
+        self._last = pose
+        return with_people(self.geometry, self.crowd)
+
+    def __call__(self, pose, rng: np.random.Generator
+                 ) -> tuple[LaserScan, PanoramicImage | None]:
         pose = np.asarray(pose, dtype=float)
-        seen = geometry
-        if state["crowd"] is not None:
-            last = state["last"]
-            dt = 0.0 if last is None else min(
-                MAX_STEP_S, math.dist(pose[:2], last[:2]) / config.robot_speed_m_s)
-            state["crowd"] = state["crowd"].walk(dt, config.person_speed_m_s, pose[:2],
-                                                 config.person_keep_off_m, rng)
-            state["last"] = pose
-            seen = with_people(geometry, state["crowd"])
+        seen = self.world_at(pose, rng)
         scan = simulate_scan(seen, pose, rng=rng)
-        image = render_panorama(seen, pose, camera_config, rng=rng) if camera else None
-        if image is not None:
-            image = relit(image, lighting)
-        return scan, image
-
-    sense.crowd = lambda: state["crowd"]
-    sense.lighting = lighting
-    return sense
+        if not self.camera:
+            return scan, None
+        return scan, relit(render_panorama(seen, pose, self.camera_config, rng=rng),
+                           self.lighting)

@@ -82,12 +82,20 @@ def test_the_default_mission_is_realistic_and_its_static_world_holds_no_people()
     rng = np.random.default_rng(3)
     pose = np.array([*setup.targets["corridor-a-west"], 0.0])
     sense = setup.drive_sense(rng)
-    assert len(sense.crowd().xy) > 0
-    sense(pose, rng)
+    start = sense.crowd.xy
+    assert len(start) > 0
+    step = np.array([0.15, 0.0, 0.0])
+    scans = [sense(pose + k * step, rng)[0] for k in range(2)]
+    # the people walked between the two steps (0.5 s at the robot's 0.3 m/s)
+    moved = np.hypot(*(sense.crowd.xy - start).T)
+    assert np.median(moved) == pytest.approx(0.5 * sense.config.person_speed_m_s, rel=0.05)
+    static = setup.sense(pose + step, rng)[0]
+    # people only ever shorten beams (beyond the 5 mm range noise)
+    assert np.mean(static.ranges >= scans[1].ranges - 0.03) > 0.99
     again = setup.drive_sense(rng)
     # each drive draws its own people and lighting
     assert again.lighting != sense.lighting
-    assert not np.allclose(again.crowd().xy[:3], sense.crowd().xy[:3])
+    assert not np.allclose(again.crowd.xy[:3], sense.crowd.xy[:3])
 
 
 # ------------------------------------------------------------------ people
