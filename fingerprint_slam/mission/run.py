@@ -71,8 +71,10 @@ class MissionSetup(NamedTuple):
     (metres), the simulated sensors of the static world (``sense(pose, rng) -> (scan,
     panorama or None)``: no people, no lighting change), the odometry noise model (with
     the wheel slip of the realism settings), the place model (before calibration), the
-    realism settings and ``drive_sense(rng)``, which draws a drive's people and lighting
-    from ``rng`` and returns that drive's ``sense``."""
+    realism settings and ``drive_sense(stream=None)``, which draws a drive's people and
+    lighting and returns that drive's ``sense`` (from ``stream``; None: the setup's own
+    realism stream, seeded from the mission's seed apart from the mission's own draws, so
+    that switching an effect on leaves the paths and the sensor noise as they were)."""
 
     world: World
     geometry: Geometry
@@ -86,8 +88,9 @@ class MissionSetup(NamedTuple):
     drive_sense: Callable | None = None
 
 
-#: the stream of the seed that places the clutter (apart from the mission's own draws)
-CLUTTER_STREAM = 17
+#: the streams of the seed that place the clutter, draw the people and lighting of each
+#: drive and the wheel slips (apart from the mission's own draws)
+CLUTTER_STREAM, DRIVE_STREAM, SLIP_STREAM = 17, 18, 19
 
 
 def mission_setup(config: MissionConfig) -> MissionSetup:
@@ -105,18 +108,21 @@ def mission_setup(config: MissionConfig) -> MissionSetup:
     static = replace(realism, people_density=0.0, hue_sigma_deg=0.0, saturation_sigma=0.0,
                      brightness_sigma=0.0)
     sense = DriveSensors(geometry, space, static, config.camera, np.random.default_rng(0))
+    own = np.random.default_rng([config.seed, DRIVE_STREAM])
 
-    def drive_sense(rng: np.random.Generator) -> Callable:
-        return DriveSensors(geometry, space, realism, config.camera, rng)
+    def drive_sense(stream: np.random.Generator | None = None) -> Callable:
+        return DriveSensors(geometry, space, realism, config.camera,
+                            own if stream is None else stream)
 
+    odometry = realism_odometry(realism, stream=np.random.default_rng([config.seed,
+                                                                        SLIP_STREAM]))
     return MissionSetup(world, geometry, space, Planner(space), region_targets(space), sense,
-                        realism_odometry(realism), config.slam.place.build(), realism,
-                        drive_sense)
+                        odometry, config.slam.place.build(), realism, drive_sense)
 
 
-def _sense(setup: MissionSetup, rng: np.random.Generator) -> Callable:
-    """A new drive's sensors (its people and lighting drawn from ``rng``)."""
-    return setup.drive_sense(rng) if setup.drive_sense is not None else setup.sense
+def _sense(setup: MissionSetup) -> Callable:
+    """A new drive's sensors (its people and lighting drawn from the setup's stream)."""
+    return setup.drive_sense() if setup.drive_sense is not None else setup.sense
 
 
 def start_region(world: World, targets: dict) -> str:
@@ -141,7 +147,7 @@ def explore(setup: MissionSetup, config: MissionConfig, rng: np.random.Generator
                                      regions or None)
     poses = resample_path(plan_path(setup.planner, waypoints), config.slam.mapping.delta_d)
     with _progress(progress, len(poses), "exploring") as bar:
-        return drive(setup.world, [poses], _sense(setup, rng), setup.model, setup.odometry,
+        return drive(setup.world, [poses], _sense(setup), setup.model, setup.odometry,
                      rng, bar)
 
 
@@ -295,7 +301,7 @@ def run_mission(config: MissionConfig, out: str | Path, *, progress: bool = True
     clock = time.perf_counter()
     with _progress(progress, sum(len(s) for segs in paths for s in segs), "localizing") as bar:
         for segments in paths:
-            d = drive(setup.world, segments, _sense(setup, rng), model, setup.odometry, rng,
+            d = drive(setup.world, segments, _sense(setup), model, setup.odometry, rng,
                       bar)
             topomap, rec = localize_drive(topomap, d, model, config, member_xy, member_node)
             rec["drive"] = d

@@ -21,7 +21,7 @@ tuned from one number per effect.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 from matplotlib.colors import hsv_to_rgb, rgb_to_hsv
@@ -244,10 +244,12 @@ def slip_wheels(rng: np.random.Generator, d_right, d_left, probability: float, s
 class SlippingOdometry(Odometry):
     """:class:`~fingerprint_slam.sensors.Odometry` whose encoders also slip: eq. 2.2's
     noise, then :func:`slip_wheels` with ``slip_probability`` per step and relative
-    ``slip_sigma``."""
+    ``slip_sigma``; the slips are drawn from ``stream`` when given (so the generator
+    passed to :meth:`measure` draws as much as without slip), else from that generator."""
 
     slip_probability: float = 0.0
     slip_sigma: float = 0.0
+    stream: np.random.Generator | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -260,17 +262,20 @@ class SlippingOdometry(Odometry):
     def measure(self, rng: np.random.Generator, d_right, d_left) -> tuple[np.ndarray, np.ndarray]:
         """Eq. 2.2's noise, then occasional slip."""
         right, left = super().measure(rng, d_right, d_left)
-        return slip_wheels(rng, right, left, self.slip_probability, self.slip_sigma)
+        return slip_wheels(self.stream if self.stream is not None else rng, right, left,
+                           self.slip_probability, self.slip_sigma)
 
 
-def realism_odometry(config: RealismConfig, base: Odometry | None = None) -> Odometry:
+def realism_odometry(config: RealismConfig, base: Odometry | None = None,
+                     stream: np.random.Generator | None = None) -> Odometry:
     """The mission's odometry: ``base`` (the thesis's constants when None) as it is when
-    there is no slip, else the same constants with slip."""
+    there is no slip, else the same constants with slip drawn from ``stream`` (None: from
+    the generator each measurement is given)."""
     base = base or Odometry()
     if not config.has_slip:
         return base
     return SlippingOdometry(base.wheelbase, base.k_right, base.k_left,
-                            config.slip_probability, config.slip_sigma)
+                            config.slip_probability, config.slip_sigma, stream)
 
 
 # --------------------------------------------------------------------------- sensing
@@ -282,8 +287,10 @@ MAX_STEP_S = 2.0
 class DriveSensors:
     """The simulated sensors of one drive, called as ``sense(pose, rng) -> (scan,
     panorama or None)``, over ``geometry`` (the static world, clutter included) with the
-    drive's lighting and crowd drawn from ``rng`` at construction (nothing drawn for what
-    ``config`` leaves out, so the clean preset senses exactly as the bare simulator).
+    drive's lighting and crowd drawn from ``stream`` at construction; the crowd walks with
+    draws from ``stream`` too, so the ``rng`` of each call gives the sensor noise alone and
+    draws as much as the bare simulator's (nothing is drawn for what ``config`` leaves out:
+    the clean preset senses exactly as the bare simulator).
 
     At every call the crowd first walks for the time the robot took from the last pose
     (distance / ``robot_speed_m_s``, at most ``MAX_STEP_S``) and steps out of its way;
@@ -293,17 +300,18 @@ class DriveSensors:
     """
 
     def __init__(self, geometry: Geometry, space: FreeSpace, config: RealismConfig,
-                 camera: bool, rng: np.random.Generator) -> None:
+                 camera: bool, stream: np.random.Generator) -> None:
         self.geometry, self.space, self.config, self.camera = geometry, space, config, camera
-        self.lighting = draw_lighting(config, rng)
+        self.stream = stream
+        self.lighting = draw_lighting(config, stream)
         self.crowd: Crowd | None = (
             Crowd.draw(space, config.people_density, config.person_diameter_m,
-                       config.person_height_m, rng) if config.has_people else None)
+                       config.person_height_m, stream) if config.has_people else None)
         self.camera_config = (CameraConfig(layers=config.camera_layers)
                               if config.has_people or config.has_clutter else CameraConfig())
         self._last: np.ndarray | None = None
 
-    def world_at(self, pose: np.ndarray, rng: np.random.Generator) -> Geometry:
+    def world_at(self, pose: np.ndarray) -> Geometry:
         """The crowd moved on to the time of ``pose``; the geometry with it in."""
         if self.crowd is None:
             return self.geometry
@@ -311,14 +319,14 @@ class DriveSensors:
         dt = 0.0 if self._last is None else min(
             MAX_STEP_S, math.dist(pose[:2], self._last[:2]) / config.robot_speed_m_s)
         self.crowd = self.crowd.walk(dt, config.person_speed_m_s, pose[:2],
-                                     config.person_keep_off_m, rng)
+                                     config.person_keep_off_m, self.stream)
         self._last = pose
         return with_people(self.geometry, self.crowd)
 
     def __call__(self, pose, rng: np.random.Generator
                  ) -> tuple[LaserScan, PanoramicImage | None]:
         pose = np.asarray(pose, dtype=float)
-        seen = self.world_at(pose, rng)
+        seen = self.world_at(pose)
         scan = simulate_scan(seen, pose, rng=rng)
         if not self.camera:
             return scan, None

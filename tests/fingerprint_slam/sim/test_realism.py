@@ -73,6 +73,24 @@ def test_the_clean_preset_senses_and_drives_exactly_as_the_bare_simulator():
                for x, y in zip(new.descriptors, today.descriptors, strict=True))
 
 
+def test_people_lighting_and_slip_leave_the_missions_own_draws_as_they_were():
+    """Each effect draws from its own stream of the seed: the mission's generator (paths,
+    sensor noise, eq. 2.2) ends a drive in the same state with the effect on or off."""
+    model = resolve_place_model("fingerprint", {})
+    states = []
+    for realism in (RealismConfig.clean(), replace(RealismConfig.clean(), people_density=3.0),
+                    replace(RealismConfig.clean(), brightness_sigma=0.2),
+                    replace(RealismConfig.clean(), slip_probability=0.5, slip_sigma=0.3)):
+        setup = mission_setup(MissionConfig(realism=realism))
+        a, b = setup.targets["corridor-a-west"], setup.targets["crossing-centre"]
+        poses = resample_path(setup.planner.path(a, b), 0.15)[:15]
+        rng = np.random.default_rng(6)
+        d = drive(setup.world, [poses], setup.drive_sense(), model, setup.odometry, rng)
+        states.append((rng.bit_generator.state, d))
+    assert all(state == states[0][0] for state, _ in states)
+    assert not np.array_equal(states[3][1].odometry, states[0][1].odometry)
+
+
 def test_the_default_mission_is_realistic_and_its_static_world_holds_no_people():
     setup = mission_setup(MissionConfig())
     assert setup.realism == REALISM_PRESETS["realistic"] == MissionConfig().realism
