@@ -274,6 +274,9 @@ def run_mission(config: MissionConfig, out: str | Path, *, progress: bool = True
        globally on each from a uniform belief, the map updated when confident;
     3. compare POMDP, stability mode and route consistency on the same drives under noise
        and occlusion.
+
+    The world carries the clutter of ``config.realism``; every drive (the exploration and
+    each path) has people and lighting of its own and the odometry slips (:func:`mission_setup`).
     """
     rng = np.random.default_rng(config.seed)
     setup = mission_setup(config)

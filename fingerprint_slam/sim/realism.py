@@ -50,31 +50,34 @@ __all__ = [
 
 @dataclass(frozen=True)
 class RealismConfig:
-    """The realism of a simulated mission (defaults: the ``"realistic"`` preset).
+    """The realism of a simulated mission; the defaults (in brackets) are the
+    ``"realistic"`` preset.
 
     Clutter (part of the static world, placed from the seed):
         clutter_room_density: items per m² of room floor (tables, shelves, cabinets,
-            bins, plants).
+            bins, plants) [0.12: a 6 × 5 m office gets 3 to 4 besides its desk].
         clutter_corridor_density: items per metre of corridor, hallway and crossing wall
-            (shallow items only: shelves, bins, plants).
-        clutter_door_clearance_m: no item closer than this (metres) to a door's centre.
-        clutter_passage_m: free width (metres) an item must leave in front of it.
+            (shallow items only: shelves, bins, plants) [0.08: one every 12.5 m of wall].
+        clutter_door_clearance_m: no item closer than this to a door's centre, metres [1.0].
+        clutter_passage_m: free width an item must leave in front of it, metres [1.2].
     People (a new crowd per drive, moving between steps):
-        people_density: people per 100 m² of walkable floor.
-        person_diameter_m, person_height_m: the cylinder of a person (metres).
-        person_speed_m_s: walking speed (m/s).
-        robot_speed_m_s: the robot's speed (m/s): sets the time between two steps.
-        person_keep_off_m: people step aside to stay this far (metres) from the robot.
+        people_density: people per 100 m² of walkable floor [1.5].
+        person_diameter_m, person_height_m: the cylinder of a person, metres [0.35, 1.7].
+        person_speed_m_s: walking speed, m/s [1.0].
+        robot_speed_m_s: the robot's speed, m/s: sets the time between two steps [0.3].
+        person_keep_off_m: people step aside to stay this far from the robot, metres [0.6].
     Lighting (one draw per drive):
-        hue_sigma_deg: σ of the hue shift (degrees).
-        saturation_sigma: σ of the relative saturation change (S × (1 + δ)).
-        brightness_sigma: σ of the relative brightness change (V × (1 + δ)).
+        hue_sigma_deg: σ of the hue shift, degrees [6].
+        saturation_sigma: σ of the relative saturation change, S × (1 + δ) [0.12].
+        brightness_sigma: σ of the relative brightness change, V × (1 + δ) [0.15].
     Wheel slip:
-        slip_probability: chance per odometry step that the wheels slip.
-        slip_sigma: σ of the relative error of each wheel's displacement in a slip step.
+        slip_probability: chance per odometry step that the wheels slip [0.02: about once
+            every 7.5 m at Δd = 0.15 m].
+        slip_sigma: σ of the relative error of each wheel's displacement in a slip step
+            [0.25].
     Rendering:
         camera_layers: depth layers the camera keeps per ray when clutter or people are
-            present (they put more faces in front of the walls).
+            present (they put more faces in front of the walls) [6].
     """
 
     clutter_room_density: float = 0.12
