@@ -134,7 +134,8 @@ def _cmd_mission(args: argparse.Namespace) -> int:
     config = _mission_config(args)
     report = run_mission(config, args.out, progress=not args.no_progress)
     print(f"wrote {args.out}/report.md, report.json, map.json and the pictures")
-    for key in ("nodes", "rooms_visited", "localization_success", "ga_only_success",
+    for key in ("nodes", "rooms_visited", "rooms_recognised", "localization_success",
+                "localization_success_lenient", "ga_only_success", "ga_only_success_lenient",
                 "kidnappings_recovered", "kidnappings", "loop_closures_detected",
                 "loop_closures", "false_merges", "mean_step_ms"):
         print(f"  {key}: {report[key]}")

@@ -2,6 +2,9 @@
 
 * :func:`plot_map` — the floor plan with the topological map over it (nodes at their true
   poses when known, else odometric; edges; node ids), optionally a path;
+* :func:`plot_node_regions` — the floor plan coloured by node region (the positions
+  nearer to one of a node's mapping readings than to any other node's: the strict truth),
+  with the mapping readings;
 * :func:`plot_beliefs` — the belief over nodes along a drive (a heat map), with the true
   node;
 * :func:`plot_entropy` — the belief's entropy over time (nats), with marked steps
@@ -30,7 +33,8 @@ from fingerprint_slam.fingerprint import HUE_LETTERS, Fingerprint, hue_letter_an
 from fingerprint_slam.io.atomic import atomic_write_bytes
 from fingerprint_slam.slam.topomap import TopologicalMap
 
-__all__ = ["plot_beliefs", "plot_entropy", "plot_fingerprints", "plot_map", "save_figure"]
+__all__ = ["plot_beliefs", "plot_entropy", "plot_fingerprints", "plot_map",
+           "plot_node_regions", "save_figure"]
 
 _SYMBOL_COLOURS = {"v": "0.35", "c": "tab:red", "f": "tab:purple", "n": "0.85"}
 
@@ -69,6 +73,44 @@ def plot_map(topomap: TopologicalMap, geometry=None, *, path: np.ndarray | None 
     ax.set_ylabel("y (m)")
     ax.set_title(title or f"{topomap.name}: {len(topomap)} nodes, {len(topomap.edges)} edges")
     ax.legend(loc="upper right", fontsize=7)
+    return ax
+
+
+def plot_node_regions(region: np.ndarray, extent: tuple[float, float, float, float],
+                      geometry=None, *, readings: np.ndarray | None = None,
+                      names: Sequence[str] | None = None, ax=None, title: str | None = None):
+    """The node regions over the floor plan: ``region`` (rows, cols) the state index of
+    the node owning each cell (−1: off the floor), cells spanning ``extent`` (x0, x1, y0,
+    y1 metres); neighbouring nodes get distinct colours from a repeating palette, each
+    region its node's name (``names``, default the index) at its centroid; ``readings``
+    (M, 2) the mapping readings' true positions.  Returns the axes."""
+    ax = _axes(ax, (12, 7))
+    palette = np.array([hsv_to_rgb((h, s, v)) for h in np.linspace(0, 1, 12, endpoint=False)
+                        for s, v in ((0.45, 0.95), (0.8, 0.75))])
+    rgb = np.ones((*region.shape, 3))
+    on = region >= 0
+    # a scattered order so that consecutive nodes (neighbours along the drive) differ
+    rgb[on] = palette[(region[on] * 7) % len(palette)]
+    ax.imshow(rgb, origin="lower", extent=extent, interpolation="nearest", alpha=0.8)
+    if geometry is not None:
+        for a, b, z in zip(geometry.start, geometry.end, geometry.zlo, strict=True):
+            ax.plot([a[0], b[0]], [a[1], b[1]], color="0.1" if z <= 0.05 else "0.5", lw=0.8)
+    if readings is not None:
+        ax.scatter(readings[:, 0], readings[:, 1], s=1, color="0.2", label="mapping readings")
+    ys, xs = np.mgrid[0 : region.shape[0], 0 : region.shape[1]]
+    x0, x1, y0, y1 = extent
+    for k in np.unique(region[on]):
+        mask = region == k
+        cx = x0 + (xs[mask].mean() + 0.5) * (x1 - x0) / region.shape[1]
+        cy = y0 + (ys[mask].mean() + 0.5) * (y1 - y0) / region.shape[0]
+        ax.annotate(str(names[k]) if names is not None else str(k), (cx, cy), fontsize=5,
+                    ha="center", va="center")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(title or "node regions: the node of the nearest mapping reading")
+    if readings is not None:
+        ax.legend(loc="upper right", fontsize=7)
     return ax
 
 

@@ -63,7 +63,9 @@ def compare_localizers(topomap: TopologicalMap, parts: Sequence[Drive], model: P
     """POMDP, the stability mode and the route-consistency localizer on the same drives
     under the conditions of paper 004 (fingerprint descriptors; other descriptors are
     compared in the original condition only): success and AEL at the observed places of
-    each drive (where the route localizer gives its estimates), for each condition."""
+    each drive (where the route localizer gives its estimates), for each condition.
+    ``success`` is strict (the estimate is the node whose region holds the robot),
+    ``success_lenient`` against :func:`~fingerprint_slam.mission.evaluation.truth_sets`."""
     fingerprints = all(isinstance(d, Fingerprint) for p in parts for d in p.descriptors)
     conditions = CONDITIONS if fingerprints else CONDITIONS[:1]
     methods = {"pomdp": Localizer(topomap, model, localizer)}
@@ -74,7 +76,7 @@ def compare_localizers(topomap: TopologicalMap, parts: Sequence[Drive], model: P
     with tqdm(total=len(conditions) * len(parts), desc="comparing", leave=False,
               disable=not progress) as bar:
         for name, noise, occlusion in conditions:
-            scores = {m: {"correct": 0, "total": 0, "ael": 0.0}
+            scores = {m: {"correct": 0, "correct_lenient": 0, "total": 0, "ael": 0.0}
                       for m in (*methods, "route")}
             for part in parts:
                 bar.update(1)
@@ -94,10 +96,14 @@ def compare_localizers(topomap: TopologicalMap, parts: Sequence[Drive], model: P
                     run = loc.run(part.steps, descriptors)
                     results[method] = (run.best[at], run.beliefs[at])
                 for method, (estimate, weights) in results.items():
-                    scores[method]["correct"] += int(right[np.arange(len(at)), estimate].sum())
+                    estimate = np.asarray(estimate)
+                    scores[method]["correct"] += int((estimate == truth).sum())
+                    scores[method]["correct_lenient"] += int(
+                        right[np.arange(len(at)), estimate].sum())
                     scores[method]["total"] += len(truth)
                     scores[method]["ael"] += ael(weights, truth)
             for method in scores.values():
                 method["success"] = method["correct"] / max(1, method["total"])
+                method["success_lenient"] = method["correct_lenient"] / max(1, method["total"])
             out[name] = scores
     return out

@@ -4,6 +4,8 @@ One tree per command, every knob reachable::
 
     MissionConfig                     fpslam mission
       world, seed, quick, camera
+      exploration: ExplorationConfig  doors while mapping, loops through the rooms
+      doors: DoorsConfig              doors changed on the later paths
       slam: SlamConfig                the SLAM pipeline (shared with the real-log commands)
         place: PlaceConfig            the place model and its options (β, exemplars, …)
         mapping: MappingConfig        θ, Δd (metres between readings), node extent …
@@ -45,7 +47,9 @@ __all__ = [
     "PRESETS",
     "CalibrationConfig",
     "ConfigError",
+    "DoorsConfig",
     "EvaluationConfig",
+    "ExplorationConfig",
     "MissionConfig",
     "PlaceConfig",
     "SlamConfig",
@@ -111,8 +115,12 @@ class EvaluationConfig:
     paths: new paths driven after mapping; min_path_length_m: the shortest; kidnappings:
     paths with a kidnapping (at most one each); recovery_steps: the steps a kidnapped robot
     has to find its node again; explore_regions: regions explored (None: all);
-    truth_tolerance_m: a node is the robot's place when one of its mapping readings lies
-    within this many metres of the nearest mapping reading's distance.
+    truth_tolerance_m: for the lenient figures only, a node is the robot's place when one
+    of its mapping readings lies within this many metres of the nearest mapping reading's
+    distance (the headline figures are strict: the node of the nearest mapping reading);
+    endpoint_clearance_m: a path's ends are drawn among the free cells of a region at
+    least this many metres from every floor segment (a narrower region: within 10 % of
+    its largest clearance).
     """
 
     paths: int | None = None
@@ -121,6 +129,7 @@ class EvaluationConfig:
     recovery_steps: int = 5
     explore_regions: int | None = None
     truth_tolerance_m: float = 0.75
+    endpoint_clearance_m: float = 1.0
 
     def __post_init__(self) -> None:
         for name in ("paths", "kidnappings", "explore_regions"):
@@ -134,6 +143,59 @@ class EvaluationConfig:
             raise ConfigError("evaluation.recovery_steps must be at least 1")
         if not self.truth_tolerance_m >= 0:
             raise ConfigError("evaluation.truth_tolerance_m must be >= 0 metres")
+        if not self.endpoint_clearance_m > 0:
+            raise ConfigError("evaluation.endpoint_clearance_m must be > 0 metres")
+
+
+@dataclass(frozen=True)
+class ExplorationConfig:
+    """How the world is explored for mapping.
+
+    doors: ``"open"`` (default: every door with a leaf open while mapping, as when the
+    thesis's robot mapped its floor, so that every room is entered) or ``"as-built"``
+    (the world file's door states; only rooms behind open doors or empty doorways are
+    entered); room_loops: on its first visit a room is driven round a loop through its
+    free floor (:func:`~fingerprint_slam.sim.exploration.room_loop`) besides its centre;
+    room_loop_clearance_m: the loop's corners are free cells at least this many metres
+    from every floor segment (walls, furniture).
+    """
+
+    doors: str = "open"
+    room_loops: bool = True
+    room_loop_clearance_m: float = 1.2
+
+    def __post_init__(self) -> None:
+        if self.doors not in ("open", "as-built"):
+            raise ConfigError(f"exploration.doors = {self.doors!r}: must be 'open' or "
+                              "'as-built'")
+        if not self.room_loop_clearance_m > 0:
+            raise ConfigError("exploration.room_loop_clearance_m must be > 0 metres")
+
+
+@dataclass(frozen=True)
+class DoorsConfig:
+    """Doors that change between mapping and the later localization paths.
+
+    change_share: for each localization path, this share of the doors with a leaf (0–1;
+    default 0.2, rounded to a whole number of doors) is found in another state than while
+    mapping, drawn from the mission's random generator among the doors the path does not
+    pass (:func:`~fingerprint_slam.sim.doors.doors_on_path`: the path planned in the
+    mapped world stays drivable); states: the states a changed door is drawn from (its
+    mapping state excluded).
+    """
+
+    change_share: float = 0.2
+    states: tuple[str, ...] = ("closed", "open", "partly-open-left", "partly-open-right")
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.change_share <= 1.0:
+            raise ConfigError(f"doors.change_share = {self.change_share!r}: must lie in "
+                              "[0, 1]")
+        allowed = ("closed", "open", "partly-open-left", "partly-open-right")
+        bad = [s for s in self.states if s not in allowed]
+        if bad or not self.states:
+            raise ConfigError(f"doors.states: {bad[0] if bad else 'empty'!r}; each must be "
+                              f"one of {', '.join(allowed)}")
 
 
 #: named SLAM settings (see the module docstring)
@@ -150,14 +212,16 @@ class MissionConfig:
 
     world: a built-in world name or a world-file path; seed: every random choice; quick:
     small sizes (what the tests use): exploration of the first 4 regions, 2 paths of 6 m,
-    1 kidnapping; camera: False for laser-only readings; slam, calibration, evaluation:
-    the branches of the tree (module docstring).
+    1 kidnapping; camera: False for laser-only readings; exploration, doors, slam,
+    calibration, evaluation: the branches of the tree (module docstring).
     """
 
     world: str = "office"
     seed: int = 0
     quick: bool = False
     camera: bool = True
+    exploration: ExplorationConfig = field(default_factory=ExplorationConfig)
+    doors: DoorsConfig = field(default_factory=DoorsConfig)
     slam: SlamConfig = field(default_factory=lambda: PRESETS["mission"])
     calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
     evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)

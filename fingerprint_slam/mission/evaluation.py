@@ -1,11 +1,14 @@
 """Scoring a mission against ground truth: the robot's true place, localization, loops.
 
 The true place of a position is defined once, from the mapping readings: the node owning
-the mapping reading nearest to it (:func:`truth_nodes`, the strict truth), or, leniently,
-every node one of whose mapping readings lies within a tolerance of that nearest distance
-(:func:`truth_sets`: the neighbour across a place boundary, a node mapped twice over the
-same place).  :func:`path_scores` counts a localization drive's successes after
-convergence; :func:`revisit_episodes` and :func:`score_loops` grade loop closing.
+the mapping reading nearest to it (:func:`truth_nodes`, the strict truth: a node's region
+is the set of positions nearer to one of its mapping readings than to any other node's),
+or, leniently, every node one of whose mapping readings lies within a tolerance of that
+nearest distance (:func:`truth_sets`: the neighbour across a place boundary, a node mapped
+twice over the same place).  :func:`path_scores` counts a localization drive's successes
+after convergence, strict first; :func:`strict_error_causes` sorts its strict errors by
+cause; :func:`node_regions` labels a raster with the node regions;
+:func:`revisit_episodes` and :func:`score_loops` grade loop closing.
 """
 
 from __future__ import annotations
@@ -14,12 +17,13 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from fingerprint_slam.sim.drive import Drive
 from fingerprint_slam.slam.topomap import TopologicalMap
 
-__all__ = ["convergence", "path_scores", "revisit_episodes", "score_loops", "truth_nodes",
-           "truth_sets"]
+__all__ = ["convergence", "node_regions", "path_scores", "revisit_episodes", "score_loops",
+           "strict_error_causes", "truth_nodes", "truth_sets"]
 
 
 def truth_nodes(topomap: TopologicalMap, member_xy: np.ndarray, member_node: np.ndarray,
@@ -115,30 +119,81 @@ def convergence(entropy: np.ndarray, threshold: float) -> int:
 def path_scores(rec: dict, kidnapped: Sequence[int], confident: float, recovery: int) -> dict:
     """The scores of one localization drive: ``rec`` holds per step the most probable node
     (``best``), the entropy (nats), the node the scores alone pick (``ga_best``), the
-    lenient truth (``places``, (T, N) booleans) and the strict one (``truth``); success is
-    counted from the first step under ``confident`` nats, without the ``recovery`` steps
-    after each kidnapping; a kidnapping is recovered when a right node is found again
-    within them."""
+    strict truth (``truth``, (T,) state indices) and the lenient one (``places``, (T, N)
+    booleans); success is counted from the first step under ``confident`` nats, without
+    the ``recovery`` steps after each kidnapping; a kidnapping is recovered when the true
+    node is found again within them.  ``correct``, ``ga_correct``, ``final_correct`` and
+    ``recovered`` are strict; the ``_lenient`` keys count against ``places``.  ``counted``
+    is also returned per step (``counted_mask``, (T,) booleans) for per-region figures."""
     steps = np.arange(len(rec["best"]))
-    ok = rec["places"][steps, rec["best"]]
+    lenient = rec["places"][steps, rec["best"]]
     strict = rec["best"] == rec["truth"]
     conv = convergence(rec["entropy"], confident)
-    counted = np.zeros(len(ok), dtype=bool)
+    counted = np.zeros(len(strict), dtype=bool)
     counted[conv:] = True
-    recovered = []
+    recovered, recovered_lenient = [], []
     for k in kidnapped:
         counted[k : k + recovery] = False
         window = slice(k, k + recovery)
-        recovered.append(bool(ok[window].any()))
+        recovered.append(bool(strict[window].any()))
+        recovered_lenient.append(bool(lenient[window].any()))
     return {
-        "steps": len(ok),
+        "steps": len(strict),
         "converged_at": conv,
         "counted": int(counted.sum()),
-        "correct": int((ok & counted).sum()),
-        "correct_nearest": int((strict & counted).sum()),
-        "ga_correct": int(rec["places"][steps, rec["ga_best"]].sum()),
-        "ga_correct_nearest": int((rec["ga_best"] == rec["truth"]).sum()),
-        "final_correct": bool(ok[-1]),
+        "correct": int((strict & counted).sum()),
+        "correct_lenient": int((lenient & counted).sum()),
+        "ga_correct": int((rec["ga_best"] == rec["truth"]).sum()),
+        "ga_correct_lenient": int(rec["places"][steps, rec["ga_best"]].sum()),
+        "final_correct": bool(strict[-1]),
+        "final_correct_lenient": bool(lenient[-1]),
         "recovered": recovered,
+        "recovered_lenient": recovered_lenient,
         "updates": int(rec["updates"]),
+        "counted_mask": counted,
     }
+
+
+def strict_error_causes(rec: dict, topomap: TopologicalMap, member_xy: np.ndarray,
+                        member_node: np.ndarray, counted: np.ndarray) -> dict:
+    """Why the counted steps of one drive (``rec`` of a localization with its ``drive``)
+    miss the true node: each strict error (most
+    probable node ≠ true node) is counted under every cause that holds.
+
+    ``lag``: the most probable node is the true node of one of the 3 steps before (the
+    belief still in the node just left) and ``early``: of one of the 3 steps after;
+    ``neighbour``: a map edge joins it to the true node; ``lenient``: right by the
+    lenient truth (``rec["places"]``); ``margin_m``: per error, how much farther (metres)
+    the robot is from the chosen node's nearest mapping reading than from the true node's
+    (small: a node boundary, or two nodes mapped over one place).  Returns the counts,
+    the errors, and the margins' quartiles."""
+    best, truth = np.asarray(rec["best"]), np.asarray(rec["truth"])
+    xy = rec["drive"].true_poses[:, :2]
+    member_xy = np.asarray(member_xy, dtype=float)
+    index = np.array([topomap.index(int(i)) for i in member_node])
+    ids = [n.id for n in topomap.nodes]
+    wrong = np.flatnonzero(counted & (best != truth))
+    out = {"errors": int(wrong.size), "lag": 0, "early": 0, "neighbour": 0, "lenient": 0}
+    margins = []
+    for t in wrong:
+        b = int(best[t])
+        out["lag"] += int(b in truth[max(0, t - 3):t])
+        out["early"] += int(b in truth[t + 1:t + 4])
+        out["neighbour"] += int(topomap.edge(ids[b], ids[int(truth[t])]) is not None
+                                or topomap.edge(ids[int(truth[t])], ids[b]) is not None)
+        out["lenient"] += int(rec["places"][t, b])
+        d = np.hypot(*(member_xy - xy[t]).T)
+        mine = d[index == b]
+        margins.append(float(mine.min() - d.min()) if mine.size else math.inf)
+    out["margin_m"] = margins
+    return out
+
+
+def node_regions(topomap: TopologicalMap, member_xy: np.ndarray, member_node: np.ndarray,
+                 points: np.ndarray) -> np.ndarray:
+    """(K,) the state index of the node whose region holds each of the (K, 2) ``points``
+    (metres): the node of the nearest mapping reading (:func:`truth_nodes`, by a k-d
+    tree)."""
+    index = np.array([topomap.index(int(i)) for i in member_node])
+    _, nearest = cKDTree(np.asarray(member_xy, dtype=float)).query(np.asarray(points))
+    return index[nearest]

@@ -19,16 +19,18 @@ from fingerprint_slam.fingerprint import Fingerprint
 from fingerprint_slam.io.atomic import atomic_write_text
 from fingerprint_slam.io.mapfile import save_map
 from fingerprint_slam.mission.config import config_to_dict, config_to_toml
+from fingerprint_slam.mission.evaluation import node_regions
 from fingerprint_slam.plots import (
     plot_beliefs,
     plot_entropy,
     plot_fingerprints,
     plot_map,
+    plot_node_regions,
     save_figure,
 )
 
-__all__ = ["PAPER_TABLE_1", "json_value", "report_markdown", "summary", "write_mission",
-           "write_report"]
+__all__ = ["PAPER_TABLE_1", "json_value", "node_owners", "per_region", "report_markdown",
+           "summary", "write_mission", "write_report"]
 
 #: Table 1 of paper 001 (indoor localization with POMDP)
 PAPER_TABLE_1 = {
@@ -42,16 +44,72 @@ PAPER_TABLE_1 = {
 }
 
 
+def node_owners(topomap, labels, member_node) -> dict[int, str | None]:
+    """Each node's region: the region label (from ``labels``, one per mapping reading)
+    of more than half of its mapping readings (``member_node``: each reading's node id),
+    None when no region holds a majority."""
+    owners = {}
+    member_node = np.asarray(member_node)
+    for node in topomap.nodes:
+        mine = [labels[k] for k in np.flatnonzero(member_node == node.id)]
+        top = max(set(mine), key=mine.count, default=None) if mine else None
+        owners[node.id] = top if top is not None and mine.count(top) * 2 > len(mine) else None
+    return owners
+
+
+def per_region(records, regions: list[str]) -> dict[str, dict]:
+    """For each region of ``regions``: the counted localization steps taken in it and the
+    strict (and lenient) success over them."""
+    out = {}
+    for name in regions:
+        n = right = lenient = 0
+        for rec in records:
+            here = np.array([lab == name for lab in rec["drive"].labels]) & rec["counted"]
+            steps = np.flatnonzero(here)
+            n += len(steps)
+            right += int((rec["best"][steps] == rec["truth"][steps]).sum())
+            lenient += int(rec["places"][steps, rec["best"][steps]].sum())
+        out[name] = {"steps": n, "success": right / n if n else None,
+                     "success_lenient": lenient / n if n else None}
+    return out
+
+
+def _error_summary(scores) -> dict:
+    keys = ("errors", "lag", "early", "neighbour", "lenient")
+    out = {k: int(sum(s["strict_errors"][k] for s in scores)) for k in keys}
+    margins = np.array([m for s in scores for m in s["strict_errors"]["margin_m"]])
+    margins = margins[np.isfinite(margins)]
+    out["counted"] = int(sum(s["counted"] for s in scores))
+    out["margin_quartiles_m"] = ([round(float(q), 3) for q in np.quantile(margins,
+                                                                       [0.25, 0.5, 0.75])]
+                                 if margins.size else [])
+    out["margin_under_0.5m"] = int((margins < 0.5).sum())
+    return out
+
+
 def summary(config, setup, explore, slam, topomap, loops, records, scores, comparison,
-            theta, beta, timings) -> dict:
-    """The report's JSON object (see :func:`report_markdown` for what each figure means)."""
+            theta, beta, timings, member_xy=None, member_node=None) -> dict:
+    """The report's JSON object (see :func:`report_markdown` for what each figure means).
+
+    The success figures without a suffix are strict (the most probable node is the node
+    whose region, from the mapping readings, holds the robot); ``_lenient`` the lenient
+    ones (any node with a mapping reading within the truth tolerance of the nearest)."""
+    member_node = slam.assignment if member_node is None else member_node
     kinds = {r.id: r.kind for r in setup.world.regions}
     rooms = sorted(r for r, k in kinds.items() if k == "room")
-    visited_rooms = sorted({lab for lab in explore.labels if lab in rooms})
-    labels = [n.label for n in topomap.nodes]
+    owners = node_owners(topomap, explore.labels, member_node)
+    owned = list(owners.values())
+    visited_rooms = sorted({lab for lab in owned if lab in rooms})
     steps = sum(s["steps"] for s in scores)
+    counted = max(1, sum(s["counted"] for s in scores))
     ms = np.concatenate([rec["ms"] + rec["drive"].extract_ms for rec in records])
     recovered = [r for s in scores for r in s["recovered"]]
+    recovered_lenient = [r for s in scores for r in s["recovered_lenient"]]
+    room_success = per_region(records, rooms)
+    leaves = sum(1 for d in setup.world.doors if d.state != "none")
+    scores_out = [{k: v for k, v in s.items() if k != "strict_errors"}
+                  | {"strict_errors": {k: v for k, v in s["strict_errors"].items()
+                                       if k != "margin_m"}} for s in scores]
     return {
         "world": setup.world.name,
         "seed": config.seed,
@@ -60,24 +118,32 @@ def summary(config, setup, explore, slam, topomap, loops, records, scores, compa
         "edges": len(topomap.edges),
         "rooms": len(rooms),
         "rooms_visited": len(visited_rooms),
-        "nodes_per_visited_room": {r: labels.count(r) for r in visited_rooms},
-        "corridor_nodes": sum(1 for lab in labels if lab is not None and kinds.get(lab) in
+        "nodes_per_room": {r: owned.count(r) for r in rooms},
+        "rooms_recognised": sum(1 for r in visited_rooms if room_success[r]["steps"]
+                                and room_success[r]["success"] > 0.5),
+        "per_room": room_success,
+        "corridor_nodes": sum(1 for lab in owned if lab is not None and kinds.get(lab) in
                               ("corridor", "crossing", "hallway", "outdoor")),
         "exploration_m": round(float(explore.travelled[-1]), 2),
         "exploration_samples": len(explore),
+        "exploration_doors": config.exploration.doors,
         "paths": len(records),
         "samples": steps,
         "distance_m": round(float(sum(rec["drive"].travelled[-1] for rec in records)), 2),
-        "localization_success": sum(s["correct"] for s in scores)
-        / max(1, sum(s["counted"] for s in scores)),
+        "localization_success": sum(s["correct"] for s in scores) / counted,
+        "localization_success_lenient": sum(s["correct_lenient"] for s in scores) / counted,
         "ga_only_success": sum(s["ga_correct"] for s in scores) / max(1, steps),
-        "localization_success_nearest": sum(s["correct_nearest"] for s in scores)
-        / max(1, sum(s["counted"] for s in scores)),
-        "ga_only_success_nearest": sum(s["ga_correct_nearest"] for s in scores) / max(1, steps),
+        "ga_only_success_lenient": sum(s["ga_correct_lenient"] for s in scores) / max(1, steps),
+        "strict_errors": _error_summary(scores),
         "scenarios_successful": sum(1 for s in scores if s["converged_at"] < s["steps"]
                                     and s["final_correct"]),
         "kidnappings": len(recovered),
         "kidnappings_recovered": int(sum(recovered)),
+        "kidnappings_recovered_lenient": int(sum(recovered_lenient)),
+        "doors_with_leaf": leaves,
+        "doors_changed_share": (float(np.mean([len(s["doors_changed"]) / leaves
+                                               for s in scores])) if leaves and scores
+                                else 0.0),
         "loop_closures": len(loops["episodes"]),
         "loop_closures_detected": int(sum(loops["detected"])),
         "loops_closed": len(loops["events"]),
@@ -86,7 +152,7 @@ def summary(config, setup, explore, slam, topomap, loops, records, scores, compa
         "map_updates": int(sum(s["updates"] for s in scores)),
         "theta": theta,
         "sharpness": beta,
-        "per_path": scores,
+        "per_path": scores_out,
         "loops": loops,
         "comparison": comparison,
         "timings_s": {k: round(v, 1) for k, v in timings.items()},
@@ -96,10 +162,24 @@ def summary(config, setup, explore, slam, topomap, loops, records, scores, compa
     }
 
 
-def _figures(out: Path, setup, explore, slam, topomap, records, confident: float) -> None:
-    """map.png, belief.png, entropy.png and, for fingerprints, fingerprints.png."""
+def _figures(out: Path, setup, explore, slam, topomap, records, confident: float,
+             member_xy, member_node) -> None:
+    """map.png, node-regions.png, belief.png, entropy.png and, for fingerprints,
+    fingerprints.png."""
     ax = plot_map(topomap, setup.geometry, path=explore.true_poses)
     save_figure(ax.figure, out / "map.png")
+    space = setup.space
+    rows, cols = np.nonzero(space.label >= 0)
+    region = np.full(space.shape, -1, dtype=np.int64)
+    region[rows, cols] = node_regions(topomap, member_xy, member_node, space.xy(rows, cols))
+    h = 0.5 * space.resolution
+    extent = (space.x0 - h, space.x0 + space.shape[1] * space.resolution - h,
+              space.y0 - h, space.y0 + space.shape[0] * space.resolution - h)
+    ax = plot_node_regions(region, extent, setup.geometry, readings=np.asarray(member_xy),
+                           names=[str(n.id) for n in topomap.nodes],
+                           title=f"{len(topomap)} node regions (the strict truth): the node of "
+                                 "the nearest mapping reading")
+    save_figure(ax.figure, out / "node-regions.png")
     rec = records[0]
     ax = plot_beliefs(rec["beliefs"], rec["truth"], title="belief over the nodes, path 1")
     save_figure(ax.figure, out / "belief.png")
@@ -132,8 +212,11 @@ def report_markdown(report: dict) -> str:
         ("Scenarios", PAPER_TABLE_1["scenarios"], f"{r['scenarios_successful']}/{r['paths']}"),
         ("Kidnapping", PAPER_TABLE_1["kidnapping"],
          f"{r['kidnappings_recovered']}/{r['kidnappings']}"),
-        ("Fingerprint Matching (GA)", PAPER_TABLE_1["ga"], _pct(r["ga_only_success"])),
-        ("POMDP localization", PAPER_TABLE_1["pomdp"], _pct(r["localization_success"])),
+        ("Fingerprint Matching (GA)", PAPER_TABLE_1["ga"],
+         f"{_pct(r['ga_only_success'])} (lenient {_pct(r['ga_only_success_lenient'])})"),
+        ("POMDP localization", PAPER_TABLE_1["pomdp"],
+         f"{_pct(r['localization_success'])} (lenient "
+         f"{_pct(r['localization_success_lenient'])})"),
         ("Loop closing", PAPER_TABLE_1["loops"],
          f"{r['loop_closures_detected']}/{r['loop_closures']} "
          f"({r['false_merges']} false merges)"),
@@ -150,40 +233,64 @@ def report_markdown(report: dict) -> str:
         "",
         f"{r['nodes']} nodes and {r['edges']} edges from {r['exploration_samples']} fingerprints "
         f"over {r['exploration_m']:.0f} m of exploration (θ = {r['theta']:.2f}, calibrated on "
-        f"the first 5 m; β = {r['sharpness']:.2f}, calibrated on the exploration's own map). "
-        f"Ground truth: {r['rooms']} rooms, {r['rooms_visited']} visited (the others are behind "
-        f"closed or half-open doors); {r['corridor_nodes']} nodes lie in corridors, crossings "
-        "and halls.",
-        "",
-        markdown_table(("visited room", "nodes"),
-                       tuple(r["nodes_per_visited_room"].items())),
+        f"the first 5 m; β = {r['sharpness']:.2f}, calibrated on the exploration's own map), "
+        f"explored with the doors {_doors_text(r['exploration_doors'])}. Ground truth: "
+        f"{r['rooms']} rooms, {r['rooms_visited']} with a node of their own (a node most of "
+        f"whose mapping readings lie in the room); {r['corridor_nodes']} nodes lie in "
+        "corridors, crossings and halls.",
         "",
         "![map](map.png)",
+        "",
+        "The truth of every figure below is defined once, from the mapping readings: the "
+        "robot is in the node of the mapping reading nearest to it (the node's region: the "
+        "positions nearer to one of its readings than to any other node's).",
+        "",
+        "![node regions](node-regions.png)",
         "",
         "## Localization",
         "",
         f"{r['paths']} new paths, {r['samples']} fingerprints, {r['distance_m']:.0f} m, global "
         f"localization from a uniform belief on each; {r['kidnappings']} kidnappings. "
         f"Place model: `{r['place_model']}`. {_motion_text(r['config'])} A step "
-        "succeeds when the most probable node is the robot's place: a node one of whose "
-        "mapping readings lies within 0.75 m of the distance to the nearest mapping reading "
-        "(the nearest node, the one across a place boundary, a node mapped twice over the "
-        "same place). Success is counted from the first step whose entropy is under the "
+        "succeeds (strictly) when the most probable node is the node whose region holds the "
+        "robot. Success is counted from the first step whose entropy is under the "
         "confidence level (1 nat), without the 5 recovery steps after each kidnapping; a "
-        "scenario succeeds when its path ends on a right node; a kidnapping is recovered when "
-        "a right node is found again within 5 steps. With the nearest node only as the truth: "
-        f"POMDP {_pct(r['localization_success_nearest'])}, GA alone "
-        f"{_pct(r['ga_only_success_nearest'])}. "
+        "scenario succeeds when its path ends on the true node; a kidnapping is recovered "
+        "when the true node is found again within 5 steps "
+        f"({r['kidnappings_recovered_lenient']}/{r['kidnappings']} leniently). Lenient "
+        "figures, beside the strict ones: a node is right when one of its mapping readings "
+        f"lies within {r['config']['evaluation']['truth_tolerance_m']:g} m of the distance "
+        "to the nearest mapping reading (the node across a place boundary, a node mapped "
+        "twice over the same place): POMDP "
+        f"{_pct(r['localization_success_lenient'])}, GA alone "
+        f"{_pct(r['ga_only_success_lenient'])}. On each path "
+        f"{_pct(r['doors_changed_share'])} of the {r['doors_with_leaf']} doors with a leaf "
+        "were in another state than while mapping (never a door the path passes). "
         f"Mean step: {r['mean_step_ms']:.1f} ms (feature extraction, matching, belief update; "
         f"the simulator's rendering excluded). Map updates: {r['map_updates']}.",
         "",
         markdown_table(("path", "steps", "converged at", "success after convergence",
-                        "GA only", "kidnappings recovered"),
+                        "lenient", "GA only", "kidnappings recovered", "doors changed"),
                        tuple((k + 1, s["steps"], s["converged_at"],
                               _pct(s["correct"] / max(1, s["counted"])),
+                              _pct(s["correct_lenient"] / max(1, s["counted"])),
                               _pct(s["ga_correct"] / max(1, s["steps"])),
-                              f"{sum(s['recovered'])}/{len(s['recovered'])}")
+                              f"{sum(s['recovered'])}/{len(s['recovered'])}",
+                              ", ".join(f"{d} {v}" for d, v in s["doors_changed"].items())
+                              or "—")
                              for k, s in enumerate(r["per_path"]))),
+        "",
+        *_errors_text(r["strict_errors"]),
+        "Per room (the counted steps taken in the room; nodes: those most of whose mapping "
+        f"readings lie in it); {r['rooms_recognised']} of {r['rooms']} rooms have a node "
+        "of their own and most of their counted steps strictly right:",
+        "",
+        markdown_table(("room", "nodes", "steps", "success", "lenient"),
+                       tuple((name, r["nodes_per_room"][name], v["steps"],
+                              "—" if v["success"] is None else _pct(v["success"]),
+                              "—" if v["success_lenient"] is None
+                              else _pct(v["success_lenient"]))
+                             for name, v in r["per_room"].items())),
         "",
         "![belief](belief.png)",
         "",
@@ -194,13 +301,14 @@ def report_markdown(report: dict) -> str:
         "The same drives (split at the kidnappings), evaluated at the places the route "
         "localizer detects; conditions after paper 004 (noise: 2° bearing jitter and 3 "
         "spurious features; occlusion: a random sector of the circle hidden). AEL is paper "
-        "003's accumulated error (lower is better).",
+        "003's accumulated error (lower is better). Success is strict, the lenient figure "
+        "in brackets.",
         "",
         markdown_table(
             ("condition", "POMDP", "stability (LTM)", "route consistency", "AEL POMDP",
              "AEL stability", "AEL route", "places"),
-            tuple((name, _pct(c["pomdp"]["success"]), _maybe(c, "stability", "success"),
-                   _pct(c["route"]["success"]), round(c["pomdp"]["ael"], 2),
+            tuple((name, _both(c["pomdp"]), _maybe(c, "stability", "success"),
+                   _both(c["route"]), round(c["pomdp"]["ael"], 2),
                    _maybe(c, "stability", "ael"), round(c["route"]["ael"], 2),
                    c["pomdp"]["total"]) for name, c in r["comparison"].items())),
         "",
@@ -225,11 +333,34 @@ def report_markdown(report: dict) -> str:
     return "\n".join(lines)
 
 
+def _both(method: dict) -> str:
+    return f"{_pct(method['success'])} ({_pct(method['success_lenient'])})"
+
+
 def _maybe(comparison: dict, method: str, key: str) -> str:
     if method not in comparison:
         return "—"
     value = comparison[method][key]
-    return _pct(value) if key == "success" else str(round(value, 2))
+    return _both(comparison[method]) if key == "success" else str(round(value, 2))
+
+
+def _doors_text(doors: str) -> str:
+    return "open" if doors == "open" else "as the world file has them"
+
+
+def _errors_text(e: dict) -> list[str]:
+    """Where the strict errors come from (see
+    :func:`~fingerprint_slam.mission.evaluation.strict_error_causes`)."""
+    if not e["errors"]:
+        return ["No strict error among the counted steps.", ""]
+    q = e["margin_quartiles_m"]
+    return [f"Strict errors: {e['errors']} of {e['counted']} counted steps. Of them "
+            f"{e['lag']} name the true node of one of the 3 steps before (the belief lags "
+            f"behind a node boundary), {e['early']} that of one of the 3 steps after, "
+            f"{e['neighbour']} a neighbour of the true node, {e['lenient']} a node right by "
+            f"the lenient truth; {e['margin_under_0.5m']} are within 0.5 m of the true "
+            "node's region (robot to the chosen node's nearest mapping reading, minus to the "
+            f"nearest; quartiles {', '.join(f'{v:.2f}' for v in q)} m).", ""]
 
 
 def _motion_text(config: dict) -> str:
@@ -264,15 +395,19 @@ def json_value(value):
 
 
 def write_mission(out: Path, config, setup, explore, slam, topomap, loops, records, scores,
-                  comparison, theta, beta, timings) -> dict:
+                  comparison, theta, beta, timings, member_xy=None, member_node=None) -> dict:
     """Write the mission's report, configuration, map and pictures under ``out`` (created
-    now); returns the report's JSON object."""
+    now); returns the report's JSON object.  ``member_xy`` (M, 2) and ``member_node``
+    (M,) are the mapping readings' true positions and node ids (default: the
+    exploration's and the mapping's assignment)."""
+    member_xy = explore.true_poses[:, :2] if member_xy is None else member_xy
+    member_node = slam.assignment if member_node is None else member_node
     report = summary(config, setup, explore, slam, topomap, loops, records, scores,
-                     comparison, theta, beta, timings)
+                     comparison, theta, beta, timings, member_xy, member_node)
     out.mkdir(parents=True, exist_ok=True)
     save_map(topomap, out / "map.json")
     _figures(out, setup, explore, slam, topomap, records,
-             config.slam.localizer.confident)
+             config.slam.localizer.confident, member_xy, member_node)
     atomic_write_text(out / "config.toml", config_to_toml(config))
     write_report(out, report, report_markdown(report))
     return report

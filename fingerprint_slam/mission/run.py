@@ -28,6 +28,7 @@ from fingerprint_slam.mission.evaluation import (
     path_scores,
     revisit_episodes,
     score_loops,
+    strict_error_causes,
     truth_nodes,
     truth_sets,
 )
@@ -35,6 +36,7 @@ from fingerprint_slam.mission.report import write_mission
 from fingerprint_slam.place.model import PlaceModel, calibrate_sharpness
 from fingerprint_slam.sensors import Odometry
 from fingerprint_slam.sim.camera import render_panorama
+from fingerprint_slam.sim.doors import changed_doors, doors_on_path, doors_opened, with_door_states
 from fingerprint_slam.sim.drive import Drive, drive
 from fingerprint_slam.sim.exploration import exploration_route, region_targets
 from fingerprint_slam.sim.geometry import Geometry, compile_world
@@ -57,19 +59,23 @@ from fingerprint_slam.slam.update import update_map
 __all__ = [
     "MissionSetup",
     "calibrate",
+    "endpoint",
     "explore",
     "localize_drive",
     "mission_setup",
+    "path_world",
     "run_mission",
+    "sensors",
     "start_region",
 ]
 
 
 class MissionSetup(NamedTuple):
-    """A mission's world and what is derived from it: the compiled geometry, the free
-    floor, the planner, each region's centre of free space (metres), the simulated
-    sensors (``sense(pose, rng) -> (scan, panorama or None)``), the odometry noise model
-    and the place model (before calibration)."""
+    """A mission's world as mapped (its doors as ``config.exploration.doors`` says) and
+    what is derived from it: the compiled geometry, the free floor, the planner, each
+    region's centre of free space (metres), the simulated sensors (``sense(pose, rng) ->
+    (scan, panorama or None)``), the odometry noise model and the place model (before
+    calibration)."""
 
     world: World
     geometry: Geometry
@@ -81,19 +87,28 @@ class MissionSetup(NamedTuple):
     model: PlaceModel
 
 
-def mission_setup(config: MissionConfig) -> MissionSetup:
-    """The setup of ``config``'s world (loaded, compiled, rasterised) and place model."""
-    world = load_world(config.world)
-    geometry = compile_world(world)
-    space = free_space_grid(world, geometry)
+def sensors(geometry: Geometry, config: MissionConfig) -> Callable:
+    """The simulated sensors in a compiled world: ``sense(pose, rng) -> (laser scan,
+    panorama or None)``."""
 
     def sense(pose, rng):
         scan = simulate_scan(geometry, pose, rng=rng)
         image = render_panorama(geometry, pose, rng=rng) if config.camera else None
         return scan, image
 
-    return MissionSetup(world, geometry, space, Planner(space), region_targets(space), sense,
-                        Odometry(), config.slam.place.build())
+    return sense
+
+
+def mission_setup(config: MissionConfig) -> MissionSetup:
+    """The setup of ``config``'s world (loaded, its doors opened when the exploration
+    maps with open doors, compiled, rasterised) and place model."""
+    world = load_world(config.world)
+    if config.exploration.doors == "open":
+        world = doors_opened(world)
+    geometry = compile_world(world)
+    space = free_space_grid(world, geometry)
+    return MissionSetup(world, geometry, space, Planner(space), region_targets(space),
+                        sensors(geometry, config), Odometry(), config.slam.place.build())
 
 
 def start_region(world: World, targets: dict) -> str:
@@ -112,10 +127,15 @@ def _progress(enabled: bool, total: int, desc: str):
 
 def explore(setup: MissionSetup, config: MissionConfig, rng: np.random.Generator,
             progress: bool = False) -> Drive:
-    """The exploration drive (§6.3.1.1): depth first through the regions, every Δd metres."""
+    """The exploration drive (§6.3.1.1): depth first through the regions, every Δd metres,
+    round a loop through each room when ``config.exploration.room_loops``."""
     regions = config.sizes()[3]
+    rooms = {r.id for r in setup.world.regions if r.kind == "room"}
+    ex = config.exploration
     _, waypoints = exploration_route(setup.space, start_region(setup.world, setup.targets),
-                                     regions or None)
+                                     regions or None,
+                                     loops=rooms if ex.room_loops else frozenset(),
+                                     loop_clearance=ex.room_loop_clearance_m)
     poses = resample_path(plan_path(setup.planner, waypoints), config.slam.mapping.delta_d)
     with _progress(progress, len(poses), "exploring") as bar:
         return drive(setup.world, [poses], setup.sense, setup.model, setup.odometry, rng, bar)
@@ -183,16 +203,30 @@ def localize_drive(topomap: TopologicalMap, driven: Drive, model: PlaceModel,
     return topomap, out
 
 
+def endpoint(space: FreeSpace, name: str, rng: np.random.Generator,
+             clearance: float = 1.0) -> np.ndarray:
+    """A point (x, y metres) drawn uniformly among the free cells of region ``name`` at
+    least ``clearance`` metres from every floor segment (of a region narrower than that,
+    among those within 10 % of its largest clearance), moved by up to half a cell."""
+    k = space.labels.index(name)
+    inside = space.free & (space.label == k)
+    clear = np.where(inside, space.clearance, 0.0)
+    rows, cols = np.nonzero(inside & (clear >= min(clearance, 0.9 * clear.max())))
+    j = int(rng.integers(rows.size))
+    jitter = rng.uniform(-0.5, 0.5, 2) * space.resolution
+    return space.xy(rows[j : j + 1], cols[j : j + 1])[0] + jitter
+
+
 def _path_between(setup: MissionSetup, rng, names: list[str], min_length: float, step: float,
-                  start: str | None = None):
-    """A new path (true poses every ``step`` m) between two region centres, at least
-    ``min_length`` metres, its waypoints moved by up to 0.3 m."""
+                  start: str | None = None, clearance: float = 1.0):
+    """A new path (true poses every ``step`` m) between two points of two regions
+    (:func:`endpoint`), at least ``min_length`` metres."""
     for _ in range(200):
         a = start or str(rng.choice(names))
         b = str(rng.choice(names))
         if a == b:
             continue
-        ends = [np.asarray(setup.targets[n]) + rng.uniform(-0.3, 0.3, 2) for n in (a, b)]
+        ends = [endpoint(setup.space, n, rng, clearance) for n in (a, b)]
         try:
             pts = setup.planner.path(ends[0], ends[1])
         except DomainError:
@@ -208,19 +242,34 @@ def _test_paths(setup: MissionSetup, config: MissionConfig, rng, visited: list[s
     second starting at least 8 m away."""
     n_paths, min_length, n_kidnap, _ = config.sizes()
     step = config.slam.mapping.delta_d
+    clear = config.evaluation.endpoint_clearance_m
     drives = []
     for i in range(n_paths):
-        first = _path_between(setup, rng, visited, min_length, step)
+        first = _path_between(setup, rng, visited, min_length, step, clearance=clear)
         segments = [first]
         if i < n_kidnap:
             k = int(len(first) * rng.uniform(0.4, 0.6))
             here = first[k, :2]
             far = [n for n in visited if math.dist(setup.targets[n], here) > 8.0] or visited
             rest = _path_between(setup, rng, visited, 0.5 * min_length, step,
-                                 start=str(rng.choice(far)))
+                                 start=str(rng.choice(far)), clearance=clear)
             segments = [first[:k], rest]
         drives.append(segments)
     return drives
+
+
+def path_world(setup: MissionSetup, config: MissionConfig, segments, rng
+               ) -> tuple[World, Callable, dict[str, str]]:
+    """The world one localization path is driven in: ``config.doors.change_share`` of the
+    doors in another state than while mapping, drawn among those the path's ``segments``
+    do not pass; returns it, its sensors and the changed doors (id → state)."""
+    doors = config.doors
+    passed = doors_on_path(setup.world, np.concatenate([s[:, :2] for s in segments]))
+    changes = changed_doors(setup.world, rng, doors.change_share, passed, doors.states)
+    if not changes:
+        return setup.world, setup.sense, changes
+    world = with_door_states(setup.world, changes)
+    return world, sensors(compile_world(world), config), changes
 
 
 def _map_exploration(setup: MissionSetup, config: MissionConfig, explored: Drive,
@@ -271,12 +320,19 @@ def run_mission(config: MissionConfig, out: str | Path, *, progress: bool = True
     clock = time.perf_counter()
     with _progress(progress, sum(len(s) for segs in paths for s in segs), "localizing") as bar:
         for segments in paths:
-            d = drive(setup.world, segments, setup.sense, model, setup.odometry, rng, bar)
+            world, sense, changes = path_world(setup, config, segments, rng)
+            d = drive(world, segments, sense, model, setup.odometry, rng, bar)
             topomap, rec = localize_drive(topomap, d, model, config, member_xy, member_node)
             rec["drive"] = d
+            rec["doors_changed"] = changes
             records.append(rec)
-            scores.append(path_scores(rec, d.kidnapped, config.slam.localizer.confident,
-                                      config.evaluation.recovery_steps))
+            score = path_scores(rec, d.kidnapped, config.slam.localizer.confident,
+                                config.evaluation.recovery_steps)
+            rec["counted"] = score.pop("counted_mask")
+            score["strict_errors"] = strict_error_causes(rec, topomap, member_xy, member_node,
+                                                         rec["counted"])
+            score["doors_changed"] = changes
+            scores.append(score)
     timings["localization_s"] = time.perf_counter() - clock
 
     parts = []
@@ -291,4 +347,4 @@ def run_mission(config: MissionConfig, out: str | Path, *, progress: bool = True
     timings["comparison_s"] = time.perf_counter() - clock
 
     return write_mission(Path(out), config, setup, explored, slam, topomap, loops, records,
-                         scores, comparison, theta, beta, timings)
+                         scores, comparison, theta, beta, timings, member_xy, member_node)

@@ -15,7 +15,7 @@ from bayesprog.errors import DomainError
 from fingerprint_slam.sim.planning import FreeSpace
 
 __all__ = ["exploration_route", "exploration_targets", "passage_points", "region_targets",
-           "touching_regions"]
+           "room_loop", "touching_regions"]
 
 
 def region_targets(space: FreeSpace) -> dict[str, tuple[float, float]]:
@@ -96,11 +96,48 @@ def exploration_targets(space: FreeSpace, start: str) -> list[tuple[str, tuple[f
     return [(name, targets[name]) for name in order]
 
 
+def room_loop(space: FreeSpace, name: str, inner: float = 1.2, spread: float = 1.5,
+              entry: tuple[float, float] | None = None) -> list[tuple[float, float]]:
+    """A loop through the free floor of region ``name``, to map a large room all over
+    rather than at its centre only: one point per quadrant around the region's centre of
+    free space (:func:`region_targets`), the free cell farthest from that centre among
+    those at least ``inner`` metres from every floor segment, in turn around the centre
+    starting from the one nearest to ``entry`` (x, y metres; None: the first by angle).
+    Metres; empty when no such point lies ``spread`` metres or more from the centre (a
+    small room, mapped from its centre)."""
+    k = space.labels.index(name)
+    rows, cols = np.nonzero(space.free & (space.label == k) & (space.clearance >= inner))
+    if rows.size == 0:
+        return []
+    centre = np.asarray(region_targets(space)[name])
+    rel = space.xy(rows, cols) - centre
+    dist = np.hypot(*rel.T)
+    points = []
+    for quadrant in range(4):
+        angle = np.arctan2(rel[:, 1], rel[:, 0])
+        mask = (np.floor((angle + np.pi) / (np.pi / 2)).astype(int) % 4) == quadrant
+        if mask.any() and dist[mask].max() >= spread:
+            j = int(np.flatnonzero(mask)[np.argmax(dist[mask])])
+            points.append(centre + rel[j])
+    if not points:
+        return []
+    if entry is not None:
+        first = int(np.argmin([np.hypot(*(p - np.asarray(entry))) for p in points]))
+        points = points[first:] + points[:first]
+    return [(float(p[0]), float(p[1])) for p in points]
+
+
 def exploration_route(space: FreeSpace, start: str, regions: int | None = None,
-                      wide: float = 2.0) -> tuple[list[str], list[tuple[float, float]]]:
+                      wide: float = 2.0, loops: frozenset[str] | set[str] = frozenset(),
+                      loop_clearance: float = 1.2) -> tuple[list[str], list[tuple[float, float]]]:
     """The exploration drive: the regions of :func:`exploration_targets` from ``start``
     (up to the first arrival in the ``regions + 1``-th distinct one, None: all) and the
     waypoints (metres) through them, back to the start at the end.
+
+    A region of ``loops`` (the mission's rooms) is driven, on its first arrival, to its
+    centre, round the :func:`room_loop` of its free floor and back to its centre, so that
+    a large room is mapped all over (several nodes) and later paths to any part of it pass
+    near a mapping reading; ``loop_clearance`` is the loop's ``inner`` clearance (metres).
 
     A region is driven to its centre of free space, except a wide one (its clearance
     reaches ``wide`` metres: a hall, not a corridor) crossed again from one neighbour to
@@ -126,6 +163,10 @@ def exploration_route(space: FreeSpace, start: str, regions: int | None = None,
             waypoints += [passages[frozenset((before, name))], passages[frozenset((name, after))]]
         else:
             waypoints.append(centre)
+            if name in loops and name not in names[:k]:
+                entry = waypoints[-2] if len(waypoints) > 1 else None
+                ring = room_loop(space, name, loop_clearance, entry=entry)
+                waypoints += [*ring, centre] if ring else []
     # the robot comes back to where it started: the exploration ends by closing a loop
     if names[-1] != names[0]:
         names.append(names[0])

@@ -75,7 +75,7 @@ EXAMPLE_SPEC = """\
 # sensor resetting's mix, two seeds each: a 2 x 2 grid of 4 cells (about a minute on 2
 # cores).  Run:  fpslam sweep THIS.toml --out DIR
 seeds = [0, 1]
-metrics = ["localization_success", "localization_success_nearest", "kidnappings_recovered",
+metrics = ["localization_success", "localization_success_lenient", "kidnappings_recovered",
            "mean_step_ms"]
 
 [[jobs]]

@@ -50,7 +50,9 @@ def _candidates(value):
         return [value * 0.9, value * 1.1, value + 0.05, value - 0.05, 0.5]
     if value is None:
         return [1, 0.5, 2.0, True, -1.0]
-    return {"node": ["previous"], "brute": ["kdtree"]}.get(value, []) \
+    if isinstance(value, tuple):
+        return [value[:1]] if len(value) > 1 else []
+    return {"node": ["previous"], "brute": ["kdtree"], "open": ["as-built"]}.get(value, []) \
         if isinstance(value, str) else []
 
 
@@ -104,6 +106,11 @@ def test_presets_and_none():
     ({"seed": -1}, "seed"),
     ({"preset": "fast"}, "unknown preset 'fast'"),
     ({"evaluation": {"paths": 1.5}}, "evaluation.paths"),
+    ({"exploration": {"doors": "shut"}}, "exploration.doors = 'shut'"),
+    ({"exploration": {"room_loop_clearance_m": 0.0}}, "exploration.room_loop_clearance_m"),
+    ({"doors": {"change_share": 1.5}}, "doors.change_share = 1.5"),
+    ({"doors": {"states": ["none"]}}, "doors.states: 'none'"),
+    ({"evaluation": {"endpoint_clearance_m": -1.0}}, "evaluation.endpoint_clearance_m"),
 ])
 def test_bad_values_name_their_key(raw, message):
     with pytest.raises(ConfigError, match=message):

@@ -18,7 +18,9 @@ from tests.fingerprint_slam.slam.factories import random_fingerprint
 from tests.pictures import unreadable_axes
 
 REPORT_KEYS = ("world", "seed", "nodes", "rooms_visited", "paths", "localization_success",
-               "ga_only_success", "kidnappings", "kidnappings_recovered", "loop_closures",
+               "localization_success_lenient", "ga_only_success", "ga_only_success_lenient",
+               "per_room", "rooms_recognised", "strict_errors", "kidnappings",
+               "kidnappings_recovered", "loop_closures",
                "loop_closures_detected", "false_merges", "mean_step_ms", "config")
 
 
@@ -64,7 +66,8 @@ def quick_mission(tmp_path_factory):
 
 
 def test_every_picture_of_the_mission_reads_without_the_code(quick_mission):
-    assert set(PICTURES) == {"map.png", "belief.png", "entropy.png", "fingerprints.png"}
+    assert set(PICTURES) == {"map.png", "node-regions.png", "belief.png", "entropy.png",
+                             "fingerprints.png"}
     for name, figure in PICTURES.items():
         assert not unreadable_axes(figure), name
     strips = PICTURES["fingerprints.png"].get_axes()[0].get_legend()
@@ -74,18 +77,33 @@ def test_every_picture_of_the_mission_reads_without_the_code(quick_mission):
 def test_quick_mission_writes_the_report_the_pictures_and_the_map(quick_mission):
     code, out = quick_mission
     assert code == 0
-    for name in ("report.md", "report.json", "map.json", "map.png", "belief.png",
-                 "entropy.png", "fingerprints.png"):
+    for name in ("report.md", "report.json", "map.json", "map.png", "node-regions.png",
+                 "belief.png", "entropy.png", "fingerprints.png"):
         assert (out / name).stat().st_size > 0
     report = json.loads((out / "report.json").read_text())
     assert all(key in report for key in REPORT_KEYS)
     assert report["world"] == "office" and report["paths"] == 2
-    assert 0.0 <= report["localization_success"] <= 1.0
-    assert 0.0 <= report["ga_only_success"] <= 1.0
+    # the headline figures are strict: never above the lenient ones
+    assert 0.0 <= report["localization_success"] <= report["localization_success_lenient"] <= 1
+    assert 0.0 <= report["ga_only_success"] <= report["ga_only_success_lenient"] <= 1.0
     assert report["kidnappings"] == 1
     per_path = report["per_path"]
     assert report["localization_success"] == pytest.approx(
         sum(p["correct"] for p in per_path) / sum(p["counted"] for p in per_path))
+    errors = report["strict_errors"]
+    assert errors["errors"] == sum(p["counted"] - p["correct"] for p in per_path)
+    # with the doors open the quick exploration enters rooms, each with a node of its own
+    # and a loop through it (more than one node)
+    assert report["exploration_doors"] == "open" and report["rooms_visited"] >= 1
+    owned = {r: n for r, n in report["nodes_per_room"].items() if n}
+    assert len(owned) == report["rooms_visited"] and max(owned.values()) >= 2
+    rooms = report["per_room"]
+    assert set(rooms) == {f"office-{k}" for k in range(1, 11)}
+    assert sum(v["steps"] for v in rooms.values()) <= sum(p["counted"] for p in per_path)
+    # 20 % of the office's 10 doors with a leaf change on each path, none the path passes
+    assert report["doors_with_leaf"] == 10
+    assert all(len(p["doors_changed"]) == 2 for p in per_path)
+    assert report["doors_changed_share"] == pytest.approx(0.2)
     assert report["nodes"] == len(load_map(out / "map.json"))
     text = (out / "report.md").read_text()
     assert "| POMDP localization | 100% |" in text and "Kidnapping | 7/7" in text

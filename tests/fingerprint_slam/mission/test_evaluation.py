@@ -1,0 +1,67 @@
+"""Strict and lenient scores of a localization drive, and where the strict errors lie."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fingerprint_slam.mission.evaluation import (
+    node_regions,
+    path_scores,
+    strict_error_causes,
+    truth_sets,
+)
+from tests.fingerprint_slam.slam.factories import chain_map
+
+
+class _Drive:
+    def __init__(self, xy):
+        self.true_poses = np.column_stack([xy, np.zeros(len(xy))])
+
+
+def _record():
+    """A drive along the x axis over a chain of 3 nodes (0 on x < 1.5, 1 on 1.5–3.5,
+    2 beyond), the belief one step late at each boundary and once far off."""
+    topomap = chain_map(np.random.default_rng(6), n=3)
+    member_xy = np.array([[x, 0.0] for x in (0.0, 1.0, 2.0, 3.0, 4.0, 5.0)])
+    member_node = np.array([0, 0, 1, 1, 2, 2])
+    xy = np.array([[x, 0.1] for x in np.arange(0.0, 5.01, 0.25)])
+    truth = node_regions(topomap, member_xy, member_node, xy)
+    best = truth.copy()
+    for t in range(1, len(truth)):
+        if truth[t] != truth[t - 1]:
+            best[t] = truth[t - 1]  # one step late
+    best[2] = 2  # at x = 0.5, the far node
+    rec = {"best": best, "truth": truth, "ga_best": truth.copy(),
+           "entropy": np.zeros(len(truth)), "updates": 0, "drive": _Drive(xy),
+           "places": truth_sets(topomap, member_xy, member_node, xy, 0.75)}
+    return topomap, member_xy, member_node, rec
+
+
+def test_the_truth_is_the_region_of_the_nearest_mapping_reading():
+    rec = _record()[3]
+    assert rec["truth"].tolist() == [0] * 7 + [1] * 8 + [2] * 6  # boundaries at 1.5, 3.5 m
+
+
+def test_strict_success_counts_the_true_node_only_and_lenient_more():
+    rec = _record()[3]
+    score = path_scores(rec, (), confident=1.0, recovery=5)
+    assert score["counted"] == 21
+    assert score["correct"] == 21 - 3  # two late steps, one far off
+    assert score["correct_lenient"] == 21 - 1  # the late steps lie within 0.75 m
+    assert score["ga_correct"] == score["ga_correct_lenient"] == 21
+    # a kidnapping is recovered strictly only when the true node is found
+    rec["best"][10:15] = 0
+    score = path_scores(rec, (10,), confident=1.0, recovery=5)
+    assert score["recovered"] == [False] and score["counted"] == 16
+
+
+def test_strict_errors_are_sorted_by_cause():
+    topomap, member_xy, member_node, rec = _record()
+    counted = np.ones(len(rec["best"]), dtype=bool)
+    causes = strict_error_causes(rec, topomap, member_xy, member_node, counted)
+    assert causes["errors"] == 3
+    assert causes["lag"] == 2 and causes["early"] == 0
+    assert causes["neighbour"] == 2 and causes["lenient"] == 2
+    margins = sorted(causes["margin_m"])
+    assert margins[1] < 0.55  # a step (0.25 m) across a boundary midway between readings
+    assert margins[2] > 2.9  # the far node
