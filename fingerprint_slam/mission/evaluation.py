@@ -165,8 +165,9 @@ def strict_error_causes(rec: dict, topomap: TopologicalMap, member_xy: np.ndarra
     ``neighbour``: a map edge joins it to the true node; ``lenient``: right by the
     lenient truth (``rec["places"]``); ``margin_m``: per error, how much farther (metres)
     the robot is from the chosen node's nearest mapping reading than from the true node's
-    (small: a node boundary, or two nodes mapped over one place).  Returns the counts,
-    the errors, and the margins' quartiles."""
+    (small: a node boundary, or two nodes mapped over one place); ``since_boundary``: the
+    errors 0, 1, 2 and 3 or more steps after the true node last changed along the drive.
+    Returns the counts and the margins."""
     best, truth = np.asarray(rec["best"]), np.asarray(rec["truth"])
     xy = rec["drive"].true_poses[:, :2]
     member_xy = np.asarray(member_xy, dtype=float)
@@ -174,6 +175,9 @@ def strict_error_causes(rec: dict, topomap: TopologicalMap, member_xy: np.ndarra
     ids = [n.id for n in topomap.nodes]
     wrong = np.flatnonzero(counted & (best != truth))
     out = {"errors": int(wrong.size), "lag": 0, "early": 0, "neighbour": 0, "lenient": 0}
+    changed = np.concatenate([[0], np.flatnonzero(np.diff(truth) != 0) + 1])
+    since = wrong - changed[np.searchsorted(changed, wrong, side="right") - 1]
+    out["since_boundary"] = np.bincount(np.minimum(since, 3), minlength=4).tolist()
     margins = []
     for t in wrong:
         b = int(best[t])

@@ -80,6 +80,8 @@ def _error_summary(scores) -> dict:
     margins = np.array([m for s in scores for m in s["strict_errors"]["margin_m"]])
     margins = margins[np.isfinite(margins)]
     out["counted"] = int(sum(s["counted"] for s in scores))
+    out["since_boundary"] = np.sum([s["strict_errors"]["since_boundary"] for s in scores],
+                                   axis=0).tolist() if scores else [0, 0, 0, 0]
     out["margin_quartiles_m"] = ([round(float(q), 3) for q in np.quantile(margins,
                                                                        [0.25, 0.5, 0.75])]
                                  if margins.size else [])
@@ -358,7 +360,9 @@ def _errors_text(e: dict) -> list[str]:
             f"{e['lag']} name the true node of one of the 3 steps before (the belief lags "
             f"behind a node boundary), {e['early']} that of one of the 3 steps after, "
             f"{e['neighbour']} a neighbour of the true node, {e['lenient']} a node right by "
-            f"the lenient truth; {e['margin_under_0.5m']} are within 0.5 m of the true "
+            f"the lenient truth; {', '.join(map(str, e['since_boundary'][:3]))} come 0, 1, 2 "
+            f"steps and {e['since_boundary'][3]} 3 or more after the true node changed along "
+            f"the path; {e['margin_under_0.5m']} are within 0.5 m of the true "
             "node's region (robot to the chosen node's nearest mapping reading, minus to the "
             f"nearest; quartiles {', '.join(f'{v:.2f}' for v in q)} m).", ""]
 

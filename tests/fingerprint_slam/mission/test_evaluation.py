@@ -62,6 +62,8 @@ def test_strict_errors_are_sorted_by_cause():
     assert causes["errors"] == 3
     assert causes["lag"] == 2 and causes["early"] == 0
     assert causes["neighbour"] == 2 and causes["lenient"] == 2
+    # the late steps are the first of their node's run, the far one 2 steps into node 0's
+    assert causes["since_boundary"] == [2, 0, 1, 0]
     margins = sorted(causes["margin_m"])
     assert margins[1] < 0.55  # a step (0.25 m) across a boundary midway between readings
     assert margins[2] > 2.9  # the far node
