@@ -5,27 +5,33 @@ model, by the POMDP on the map's long-term-memory features (the stability mode o
 004, for place models that keep feature stability) and by route consistency (paper 003),
 under the test conditions of paper 004 (noise: 2° bearing jitter and 3 spurious features;
 occlusion: a random sector of the circle hidden), and scored at the places the route
-localizer detects.
+localizer detects: success strict (the nearest mapped node) and lenient
+(:func:`~fingerprint_slam.mission.evaluation.truth_sets`), AEL against the strict truth.
+Route consistency runs with its hyperparameters fitted on a validation drive (paper 003,
+§4.2) when one is given, and its AEL is reported for the orders 1, 2, 3 (W'_1, W'_12, W'_123).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 from tqdm.auto import tqdm
 
+from bayesprog.errors import DomainError
 from fingerprint_slam.fingerprint import Feature, Fingerprint, wrap_angle
 from fingerprint_slam.mission.evaluation import truth_nodes, truth_sets
 from fingerprint_slam.place.model import PlaceModel
 from fingerprint_slam.sim.drive import Drive
 from fingerprint_slam.slam.localizer import Localizer, LocalizerConfig
 from fingerprint_slam.slam.mapping import MappingConfig
-from fingerprint_slam.slam.route import ael, observed_nodes, route_localize
+from fingerprint_slam.slam.route import RouteConfig, ael, route_evidence, route_from_evidence
+from fingerprint_slam.slam.route_fit import RouteFitConfig, ael_by_order, fit_route
 from fingerprint_slam.slam.topomap import TopologicalMap
 
-__all__ = ["CONDITIONS", "compare_localizers", "perturb"]
+__all__ = ["CONDITIONS", "compare_localizers", "fit_route_on", "perturb"]
 
 def perturb(fp: Fingerprint, rng: np.random.Generator, noise: bool, occlusion: float
             ) -> Fingerprint:
@@ -56,48 +62,98 @@ CONDITIONS = (("original", False, 0.0), ("noise", True, 0.0),
               ("noise + 25% occlusion", True, 0.25), ("noise + 50% occlusion", True, 0.5))
 
 
+def fit_route_on(topomap: TopologicalMap, validation: Sequence[Drive], model: PlaceModel,
+                 mapping: MappingConfig, member_xy: np.ndarray, member_node: np.ndarray,
+                 route: RouteConfig, grid: RouteFitConfig) -> dict:
+    """Route consistency's hyperparameters fitted on the validation drives (strict truth
+    at the observed places); returns ``{"config", "ael", "edges"}`` (``config`` ``route``
+    itself when the grid is disabled or no drive has two observed places)."""
+    evidence, truths = [], []
+    for part in validation:
+        try:
+            ev = route_evidence(topomap, part.descriptors, part.odometry, model, mapping)
+        except DomainError:
+            continue
+        at = np.array([n.middle for n in ev.nodes])
+        evidence.append(ev)
+        truths.append(truth_nodes(topomap, member_xy, member_node, part.true_poses[at, :2]))
+    if not grid.enabled or not evidence:
+        return {"config": route, "ael": None, "edges": 0}
+    fit = fit_route(evidence, truths, route, grid)
+    return {"config": fit.config, "ael": fit.ael, "edges": fit.edges}
+
+
 def compare_localizers(topomap: TopologicalMap, parts: Sequence[Drive], model: PlaceModel,
                        localizer: LocalizerConfig, mapping: MappingConfig,
                        member_xy: np.ndarray, member_node: np.ndarray,
-                       rng: np.random.Generator, progress: bool = False) -> dict:
+                       rng: np.random.Generator, progress: bool = False,
+                       route: RouteConfig | None = None,
+                       validation: Sequence[Drive] = (),
+                       fit: RouteFitConfig | None = None) -> dict:
     """POMDP, the stability mode and the route-consistency localizer on the same drives
     under the conditions of paper 004 (fingerprint descriptors; other descriptors are
-    compared in the original condition only): success and AEL at the observed places of
-    each drive (where the route localizer gives its estimates), for each condition."""
+    compared in the original condition only): success (strict, and ``success_lenient``)
+    and AEL at the observed places of each drive (where the route localizer gives its
+    estimates), for each condition; the route's entry also holds ``ael_by_order`` (orders
+    1, 2, 3) and, under ``"fit"``, the hyperparameters fitted on ``validation`` (drives
+    apart from ``parts``) and their validation AEL."""
     fingerprints = all(isinstance(d, Fingerprint) for p in parts for d in p.descriptors)
     conditions = CONDITIONS if fingerprints else CONDITIONS[:1]
     methods = {"pomdp": Localizer(topomap, model, localizer)}
     long_term = getattr(model, "long_term", None)
     if long_term is not None:
         methods["stability"] = Localizer(long_term(topomap), model, localizer)
-    out = {}
+    fitted = fit_route_on(topomap, validation, model, mapping, member_xy, member_node,
+                          route or RouteConfig(), fit or RouteFitConfig())
+    route = fitted["config"]
+    fit_summary = {"gamma": route.gamma, "gamma_objects": route.gamma_objects,
+                   "k1": route.k1, "k2": route.k2, "order": route.order, "alpha": route.alpha,
+                   "validation_ael": fitted["ael"], "validation_edges": fitted["edges"]}
+    out: dict = {}
     with tqdm(total=len(conditions) * len(parts), desc="comparing", leave=False,
               disable=not progress) as bar:
         for name, noise, occlusion in conditions:
-            scores = {m: {"correct": 0, "total": 0, "ael": 0.0}
+            scores = {m: {"correct": 0, "correct_lenient": 0, "total": 0, "ael": 0.0}
                       for m in (*methods, "route")}
+            by_order = {1: 0.0, 2: 0.0, 3: 0.0}
+            by_order_w = {1: 0.0, 2: 0.0, 3: 0.0}  # W: without the continuity (α = 1)
             for part in parts:
                 bar.update(1)
                 descriptors = [perturb(d, rng, noise, occlusion) if (noise or occlusion)
                                else d for d in part.descriptors]
-                places = observed_nodes(descriptors, part.odometry, model, mapping)
-                if len(places) < 2:
+                try:
+                    evidence = route_evidence(topomap, descriptors, part.odometry, model,
+                                              mapping)
+                except DomainError:
                     continue
-                at = np.array([p.middle for p in places[1:]])
-                xy = part.true_poses[at, :2]
-                truth = truth_nodes(topomap, member_xy, member_node, xy)
-                right = truth_sets(topomap, member_xy, member_node, xy)
-                route = route_localize(topomap, descriptors, part.odometry, model,
-                                       mapping=mapping)
-                results = {"route": (route.estimate, route.end_weights)}
+                at_all = np.array([p.middle for p in evidence.nodes])
+                truth_all = truth_nodes(topomap, member_xy, member_node,
+                                        part.true_poses[at_all, :2])
+                at, truth = at_all[1:], truth_all[1:]
+                right = truth_sets(topomap, member_xy, member_node, part.true_poses[at, :2])
+                result = route_from_evidence(evidence, route)
+                for k, v in ael_by_order(evidence, truth_all, route, tuple(by_order)).items():
+                    by_order[k] += v
+                for k, v in ael_by_order(evidence, truth_all, replace(route, alpha=1.0),
+                                         tuple(by_order)).items():
+                    by_order_w[k] += v
+                results = {"route": (result.estimate, result.end_weights)}
                 for method, loc in methods.items():
                     run = loc.run(part.steps, descriptors)
                     results[method] = (run.best[at], run.beliefs[at])
                 for method, (estimate, weights) in results.items():
-                    scores[method]["correct"] += int(right[np.arange(len(at)), estimate].sum())
+                    scores[method]["correct"] += int((estimate == truth).sum())
+                    scores[method]["correct_lenient"] += int(
+                        right[np.arange(len(at)), estimate].sum())
                     scores[method]["total"] += len(truth)
                     scores[method]["ael"] += ael(weights, truth)
             for method in scores.values():
                 method["success"] = method["correct"] / max(1, method["total"])
+                method["success_lenient"] = method["correct_lenient"] / max(1, method["total"])
+            scores["route"]["ael_by_order"] = {"first": by_order[1], "second": by_order[2],
+                                               "third": by_order[3]}
+            scores["route"]["ael_by_order_no_continuity"] = {
+                "first": by_order_w[1], "second": by_order_w[2], "third": by_order_w[3]}
+            scores["route"]["fit"] = fit_summary
             out[name] = scores
     return out

@@ -10,6 +10,8 @@ One tree per command, every knob reachable::
         localizer: LocalizerConfig    motion (kidnap, phases, directed …), reset, confident
         update: UpdateConfig          the entropy gate of the map update
         loops: LoopConfig             loop closing
+        route: RouteConfig            route consistency (paper 003), the comparison's
+        route_fit: RouteFitConfig     the grid its hyperparameters are fitted over
       calibration: CalibrationConfig  what the mission calibrates (θ, β) and on how much
       evaluation: EvaluationConfig    the localization test (paths, kidnappings …)
 
@@ -39,6 +41,8 @@ from fingerprint_slam.slam.localizer import LocalizerConfig, ResetConfig
 from fingerprint_slam.slam.loops import LoopConfig
 from fingerprint_slam.slam.mapping import MappingConfig
 from fingerprint_slam.slam.motion import MotionConfig
+from fingerprint_slam.slam.route import RouteConfig
+from fingerprint_slam.slam.route_fit import RouteFitConfig
 from fingerprint_slam.slam.update import UpdateConfig
 
 __all__ = [
@@ -79,13 +83,16 @@ class PlaceConfig:
 
 @dataclass(frozen=True)
 class SlamConfig:
-    """The SLAM pipeline: place model, mapping, localization, map update, loop closing."""
+    """The SLAM pipeline: place model, mapping, localization, map update, loop closing;
+    route consistency (paper 003) and the grid its hyperparameters are fitted over."""
 
     place: PlaceConfig = field(default_factory=PlaceConfig)
     mapping: MappingConfig = field(default_factory=MappingConfig)
     localizer: LocalizerConfig = field(default_factory=LocalizerConfig)
     update: UpdateConfig = field(default_factory=UpdateConfig)
     loops: LoopConfig = field(default_factory=LoopConfig)
+    route: RouteConfig = field(default_factory=RouteConfig)
+    route_fit: RouteFitConfig = field(default_factory=RouteFitConfig)
 
 
 @dataclass(frozen=True)
@@ -112,7 +119,10 @@ class EvaluationConfig:
     paths with a kidnapping (at most one each); recovery_steps: the steps a kidnapped robot
     has to find its node again; explore_regions: regions explored (None: all);
     truth_tolerance_m: a node is the robot's place when one of its mapping readings lies
-    within this many metres of the nearest mapping reading's distance.
+    within this many metres of the nearest mapping reading's distance;
+    route_validation_m: the length (metres) of the validation path driven after the test
+    paths, on which route consistency's hyperparameters are fitted (paper 003, §4.2; None:
+    twice the shortest test path; 0: no validation path, ``slam.route`` as given).
     """
 
     paths: int | None = None
@@ -121,6 +131,7 @@ class EvaluationConfig:
     recovery_steps: int = 5
     explore_regions: int | None = None
     truth_tolerance_m: float = 0.75
+    route_validation_m: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("paths", "kidnappings", "explore_regions"):
@@ -134,6 +145,8 @@ class EvaluationConfig:
             raise ConfigError("evaluation.recovery_steps must be at least 1")
         if not self.truth_tolerance_m >= 0:
             raise ConfigError("evaluation.truth_tolerance_m must be >= 0 metres")
+        if self.route_validation_m is not None and not self.route_validation_m >= 0:
+            raise ConfigError("evaluation.route_validation_m must be >= 0 metres")
 
 
 #: named SLAM settings (see the module docstring)

@@ -27,8 +27,8 @@ from fingerprint_slam.plots import (
     save_figure,
 )
 
-__all__ = ["PAPER_TABLE_1", "json_value", "report_markdown", "summary", "write_mission",
-           "write_report"]
+__all__ = ["PAPER_TABLE_1", "json_value", "report_markdown", "route_summary", "summary",
+           "write_mission", "write_report"]
 
 #: Table 1 of paper 001 (indoor localization with POMDP)
 PAPER_TABLE_1 = {
@@ -89,11 +89,58 @@ def summary(config, setup, explore, slam, topomap, loops, records, scores, compa
         "per_path": scores,
         "loops": loops,
         "comparison": comparison,
+        **route_summary(comparison),
         "timings_s": {k: round(v, 1) for k, v in timings.items()},
         "fingerprints_png": all(isinstance(n.mean, Fingerprint) for n in topomap.nodes),
         "place_model": repr(setup.model),
         "config": config_to_dict(config),
     }
+
+
+def route_summary(comparison: dict) -> dict:
+    """The route-consistency figures of the original condition: ``route_success`` (strict)
+    beside ``route_pomdp_success`` (the POMDP's, same drives and places), the lenient ones,
+    ``route_ael_by_order`` (first, second, third order: W'_1, W'_12, W'_123, paper 003's
+    Fig. 11), the same without the continuity modification (W_1, W_12, W_123) and
+    ``route_fit`` (the hyperparameters fitted on the validation path)."""
+    c = comparison["original"]
+    return {
+        "route_success": c["route"]["success"],
+        "route_pomdp_success": c["pomdp"]["success"],
+        "route_success_lenient": c["route"]["success_lenient"],
+        "route_pomdp_success_lenient": c["pomdp"]["success_lenient"],
+        "route_places": c["route"]["total"],
+        "route_ael_by_order": dict(c["route"]["ael_by_order"]),
+        "route_ael_by_order_no_continuity": dict(c["route"]["ael_by_order_no_continuity"]),
+        "route_fit": dict(c["route"]["fit"]),
+    }
+
+
+def _route_markdown(r: dict) -> list[str]:
+    fit = r["route_fit"]
+    ael = r["route_ael_by_order"]
+    fitted = ("fitted on the validation path by minimising AEL over "
+              f"{fit['validation_edges']} edges (validation AEL {fit['validation_ael']:.2f})"
+              if fit["validation_ael"] is not None else "as configured (no validation fit)")
+    return [
+        "### Route consistency (paper 003)",
+        "",
+        f"Strict success {_pct(r['route_success'])} against the POMDP's "
+        f"{_pct(r['route_pomdp_success'])} at the same {r['route_places']} observed places "
+        f"(lenient: {_pct(r['route_success_lenient'])} and "
+        f"{_pct(r['route_pomdp_success_lenient'])}); order {fit['order']}, α = "
+        f"{fit['alpha']:g}, γ₁ = {fit['gamma']:g}, γ₂ = {fit['gamma_objects']:g}, "
+        f"K₁ = {fit['k1']:g}, K₂ = {fit['k2']:g}, {fitted}.",
+        "",
+        markdown_table(("", "W'_1", "W'_12", "W'_123"),
+                       (("AEL, W' (this run)", round(ael["first"], 2), round(ael["second"], 2),
+                         round(ael["third"], 2)),
+                        ("AEL, W without continuity (this run)",
+                         *(round(r["route_ael_by_order_no_continuity"][k], 2)
+                           for k in ("first", "second", "third"))),
+                        ("AEL (paper 003, test sequence 1)", 0.90, 0.37, 0.32))),
+        "",
+    ]
 
 
 def _figures(out: Path, setup, explore, slam, topomap, records, confident: float) -> None:
@@ -193,8 +240,9 @@ def report_markdown(report: dict) -> str:
         "",
         "The same drives (split at the kidnappings), evaluated at the places the route "
         "localizer detects; conditions after paper 004 (noise: 2° bearing jitter and 3 "
-        "spurious features; occlusion: a random sector of the circle hidden). AEL is paper "
-        "003's accumulated error (lower is better).",
+        "spurious features; occlusion: a random sector of the circle hidden). Success is "
+        "strict (right when the estimate is the nearest mapped node); AEL is paper 003's "
+        "accumulated error against that truth (lower is better).",
         "",
         markdown_table(
             ("condition", "POMDP", "stability (LTM)", "route consistency", "AEL POMDP",
@@ -204,6 +252,7 @@ def report_markdown(report: dict) -> str:
                    _maybe(c, "stability", "ael"), round(c["route"]["ael"], 2),
                    c["pomdp"]["total"]) for name, c in r["comparison"].items())),
         "",
+        *_route_markdown(r),
         "## Loop closing",
         "",
         f"{r['loop_closures']} revisits in the exploration (ground truth: the robot back "

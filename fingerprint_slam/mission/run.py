@@ -223,6 +223,38 @@ def _test_paths(setup: MissionSetup, config: MissionConfig, rng, visited: list[s
     return drives
 
 
+def _validation_drive(setup: MissionSetup, config: MissionConfig, model: PlaceModel,
+                      visited: list[str]) -> list[Drive]:
+    """The validation path of route consistency (paper 003's validation dataset): one new
+    path between mapped places, apart from the test paths, from the seed's third stream."""
+    length = config.evaluation.route_validation_m
+    if length is None:
+        length = 2.0 * config.sizes()[1]
+    if length == 0:
+        return []
+    rng = np.random.default_rng(config.seed + 2)
+    # region to region until long enough: one pair of regions may lie closer than that
+    here, legs, total = str(rng.choice(visited)), [], 0.0
+    for _ in range(200):
+        if total >= length:
+            break
+        there = str(rng.choice(visited))
+        if there == here:
+            continue
+        try:
+            pts = setup.planner.path(np.asarray(setup.targets[here]),
+                                     np.asarray(setup.targets[there]))
+        except DomainError:
+            continue
+        legs.append(pts if not legs else pts[1:])
+        total += float(np.hypot(*np.diff(pts[:, :2], axis=0).T).sum())
+        here = there
+    if not legs:
+        return []
+    poses = resample_path(np.concatenate(legs), config.slam.mapping.delta_d)
+    return [drive(setup.world, [poses], setup.sense, model, setup.odometry, rng)]
+
+
 def _map_exploration(setup: MissionSetup, config: MissionConfig, explored: Drive,
                      model: PlaceModel, mapping: MappingConfig, progress: bool) -> SlamResult:
     slam = config.slam
@@ -243,7 +275,8 @@ def run_mission(config: MissionConfig, out: str | Path, *, progress: bool = True
     2. drive new paths between the mapped places, some with a kidnapping, and localize
        globally on each from a uniform belief, the map updated when confident;
     3. compare POMDP, stability mode and route consistency on the same drives under noise
-       and occlusion.
+       and occlusion, route consistency's hyperparameters fitted on a validation path
+       driven after the test paths (its own random stream: the test paths do not change).
     """
     rng = np.random.default_rng(config.seed)
     setup = mission_setup(config)
@@ -284,10 +317,13 @@ def run_mission(config: MissionConfig, out: str | Path, *, progress: bool = True
         d = rec["drive"]
         cuts = [0, *d.kidnapped, len(d)]
         parts += [d.part(a, b) for a, b in itertools.pairwise(cuts) if b - a > 10]
+    validation = _validation_drive(setup, config, model, visited)
     clock = time.perf_counter()
     comparison = compare_localizers(topomap, parts, model, config.slam.localizer, mapping,
                                     member_xy, member_node,
-                                    np.random.default_rng(config.seed + 1), progress)
+                                    np.random.default_rng(config.seed + 1), progress,
+                                    route=config.slam.route, validation=validation,
+                                    fit=config.slam.route_fit)
     timings["comparison_s"] = time.perf_counter() - clock
 
     return write_mission(Path(out), config, setup, explored, slam, topomap, loops, records,

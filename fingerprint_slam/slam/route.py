@@ -6,29 +6,35 @@ scores, after every observed edge, the routes of the map that could have produce
 last k edges.  The weight of map edge u → v for observed edge i (eq. 1–4 of the paper,
 with fingerprints in the place of detected objects):
 
-    w_i(u, v) = ½ [ f_i · exp(−γ₁ |d_i − d'_uv|) + sqrt(P(fp_i | u) · P(fp_{i+1} | v)) ]
+    w_i(u, v) = ½ [ f_i · exp(−γ₁ |d_i − d'_uv|) + exp(−γ₂ (c_i(u) + c_{i+1}(v)) / 2) ]
 
 * f_i = 1 when the categories of both end nodes agree with those observed, K₁ when one
   differs, K₂ when both (eq. 3); categories come from the place model (for fingerprints
   the open directions: end, corridor, L, T, cross, the laser-signature classes of the
-  paper; a model without categories gives f_i = 1);
+  paper, "corridor" being its non-node; a model without categories gives f_i = 1);
 * d_i the odometric length of the observed edge, d'_uv the map edge's length (metres);
   staying on one node (u = v) is a move of length 0;
-* P(fp | u) = exp(s(fp, u)), the place model's match of the end nodes with the node's
-  summary (for fingerprints 1 / (1 + GA*(fp, fp_u)));
+* c(u) = −s(fp, u) ≥ 0, the place model's discrepancy between the observed node's middle
+  reading and node u (for fingerprints log(1 + GA*(fp, fp_u))); γ₂ weights it as the
+  paper's γ₂, γ₃ weight the objects' position discrepancies (γ₂ = 1 gives
+  sqrt(P(fp_i | u) P(fp_{i+1} | v)) with P = exp(s)).  The paper's K₃ (unmatched objects)
+  has no separate knob: unmatched features are priced inside GA*;
 * an entry is 0 unless u and v are adjacent (or equal) in the map and the observed turn
   agrees with the map's within ``turn_tolerance`` (the adjacency and encoder constraints).
 
-A route's weight is the product over its last k edges (the order-k matrix W_{1..k}); the
-location is the end node of the heaviest route, and routes that do not continue the
-previous estimate are multiplied by α < 1 (the paper's temporal consistency, α = 0.9).
-The products are max-product chains of N × N matrices, so order 3 on a 100-node map costs
-three matrix "multiplications".  :func:`ael` is the paper's accumulated error of
-localization (eq. 6).
+A route's weight is the product over its last k edges (the order-k tensor W_{1..k}: W'_1,
+W'_12, W'_123 for k = 1, 2, 3); the location is the end node of the heaviest route.  The
+trajectory-continuity modification (W'): every route whose second-to-last node is not the
+previous estimate is multiplied by α < 1 (paper: α = 0.9).  The tensors are never stored:
+the heaviest route ending at each node is a max-product chain of N × N matrices
+(:func:`route_end_weights`).  :func:`ael` is the paper's accumulated error of localization
+(eq. 5–6), here of the node localized (the real weight is that of the heaviest route ending
+at the true node); hyperparameters are fitted in :mod:`fingerprint_slam.slam.route_fit`.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -45,11 +51,15 @@ from fingerprint_slam.slam.topomap import TopologicalMap
 __all__ = [
     "ObservedNode",
     "RouteConfig",
+    "RouteEvidence",
     "RouteResult",
     "ael",
     "edge_weights",
     "map_moves",
     "observed_nodes",
+    "route_end_weights",
+    "route_evidence",
+    "route_from_evidence",
     "route_localize",
 ]
 
@@ -80,9 +90,16 @@ def observed_nodes(descriptors: Sequence[Any], odometry: np.ndarray, model: Plac
 
 @dataclass(frozen=True)
 class RouteConfig:
-    """Parameters of route-consistency localization: γ₁ (1/metre), K₁, K₂ (category
-    penalties), the order k (edges per route), α (temporal consistency), the turn
-    tolerance (radians) of the encoder constraint."""
+    """Parameters of route-consistency localization (module doc).
+
+    gamma: γ₁, per metre of edge-length discrepancy; gamma_objects: γ₂, per nat of
+    place-model discrepancy (1: the geometric mean of the two match probabilities); k1,
+    k2: the category penalties K₁ (one end differs), K₂ (both) in (0, 1] (paper's fit:
+    0.7, 0.8); order: k, the edges per route (paper: 3); alpha: the continuity factor α
+    (paper: 0.9; 1 switches it off); turn_tolerance: radians between the encoders' turn
+    and the map's for a move to count as consistent.  The mission refits gamma,
+    gamma_objects, k1 and k2 on a validation drive (:mod:`~fingerprint_slam.slam.route_fit`).
+    """
 
     gamma: float = 0.5
     k1: float = 0.7
@@ -90,6 +107,7 @@ class RouteConfig:
     order: int = 3
     alpha: float = 0.9
     turn_tolerance: float = math.radians(60.0)
+    gamma_objects: float = 1.0
 
     def __post_init__(self) -> None:
         if self.order < 1:
@@ -97,8 +115,10 @@ class RouteConfig:
         for name in ("k1", "k2", "alpha"):
             if not 0 < getattr(self, name) <= 1:
                 raise DomainError(f"RouteConfig.{name} must lie in (0, 1]")
-        if self.gamma < 0 or self.turn_tolerance < 0:
-            raise DomainError("RouteConfig.gamma and turn_tolerance must be >= 0")
+        for name in ("gamma", "gamma_objects", "turn_tolerance"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise DomainError(f"RouteConfig.{name} = {value!r}: must be finite and >= 0")
 
 
 def map_moves(topomap: TopologicalMap) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -127,7 +147,8 @@ def edge_weights(
     """W_i[u, v]: the weight of every map move u → v for one observed edge (module doc).
 
     ``moves`` = (adjacency, lengths, turns) of the map's states (:func:`map_moves`);
-    ``match`` = (P(fp_i | u) for all u, P(fp_{i+1} | v) for all v); ``categories`` the
+    ``match`` = (P(fp_i | u) = exp(−c_i(u)) for all u, the same of fp_{i+1} for all v),
+    each (N,) in (0, 1]; ``categories`` the
     observed categories of the edge's two ends; ``length`` metres and ``turn`` radians of
     the observed edge.
     """
@@ -139,14 +160,47 @@ def edge_weights(
     one = agree_from[:, None] ^ agree_to[None, :]
     f = np.where(both, 1.0, np.where(one, config.k1, config.k2))
     w_nodes = f * np.exp(-config.gamma * np.abs(length - map_length))
-    w_objects = np.sqrt(np.outer(match[0], match[1]))
+    w_objects = np.outer(match[0], match[1]) ** (0.5 * config.gamma_objects)
     turn_error = (turn - map_turn + math.pi) % (2 * math.pi) - math.pi
     turn_ok = np.abs(turn_error) <= config.turn_tolerance
     return np.where(adjacent & turn_ok, 0.5 * (w_nodes + w_objects), 0.0)
 
 
 def _max_product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N, N) max-product: out[u, w] = max_v a[u, v] · b[v, w]."""
     return (a[:, :, None] * b[None, :, :]).max(axis=1)
+
+
+def route_end_weights(history: Sequence[np.ndarray], previous: int | None = None,
+                      alpha: float = 1.0) -> np.ndarray:
+    """(N,) the weight of the heaviest route over the edges of ``history`` ending at each
+    node: max over (y_0 … y_k = v) of Π_i history[i][y_i, y_{i+1}], every route whose
+    second-to-last node y_{k−1} is not ``previous`` multiplied by ``alpha`` (the continuity
+    modification; ``previous`` None: none).
+
+    Args:
+        history: the k ≥ 1 edge-weight matrices (N, N) of the last k observed edges, oldest
+            first.
+        previous: the state index estimated after the edge before the last, or None.
+        alpha: the continuity factor in (0, 1].
+    Returns:
+        (N,) the maximum of the order-k tensor W'_{1..k} over the routes ending at each node.
+    """
+    if not history:
+        raise DomainError("route_end_weights: history holds no edge")
+    last = np.asarray(history[-1], dtype=float)
+    reach = np.ones(last.shape[0])
+    if len(history) > 1:
+        chain = np.asarray(history[0], dtype=float)
+        for m in history[1:-1]:
+            chain = _max_product(chain, np.asarray(m, dtype=float))
+        reach = chain.max(axis=0)
+    routes = reach[:, None] * last
+    if previous is not None:
+        factor = np.full(len(reach), alpha)
+        factor[previous] = 1.0
+        routes = factor[:, None] * routes
+    return routes.max(axis=0)
 
 
 class RouteResult(NamedTuple):
@@ -158,6 +212,61 @@ class RouteResult(NamedTuple):
     nodes: tuple[ObservedNode, ...]
 
 
+class RouteEvidence(NamedTuple):
+    """What a drive tells route consistency, independent of the hyperparameters: the
+    observed nodes (P), the match probabilities exp(s) of each with every state (P, N),
+    the observed categories (P,), the map's (N,), the map's moves (:func:`map_moves`),
+    and each observed edge's odometric length (P − 1,) metres and turn (P − 1,) radians."""
+
+    nodes: tuple[ObservedNode, ...]
+    match: np.ndarray
+    categories: tuple[str | None, ...]
+    map_categories: tuple[str | None, ...]
+    moves: tuple[np.ndarray, np.ndarray, np.ndarray]
+    lengths: np.ndarray
+    turns: np.ndarray
+
+    def weights(self, i: int, config: RouteConfig) -> np.ndarray:
+        """(N, N) W_i, the edge weights of observed edge i (:func:`edge_weights`)."""
+        return edge_weights(self.moves, (self.match[i], self.match[i + 1]),
+                            (self.categories[i], self.categories[i + 1]),
+                            self.map_categories, float(self.lengths[i]),
+                            float(self.turns[i]), config)
+
+
+def route_evidence(topomap: TopologicalMap, descriptors: Sequence[Any], odometry: np.ndarray,
+                   model: PlaceModel, mapping: MappingConfig | None = None) -> RouteEvidence:
+    """The drive's observed nodes and everything edge weights need of them (see
+    :class:`RouteEvidence`); DomainError when it holds fewer than two observed places."""
+    nodes = observed_nodes(descriptors, odometry, model, mapping)
+    if len(nodes) < 2:
+        raise DomainError("route_localize: the drive holds fewer than two observed places")
+    views = model.views(topomap, 0)
+    match = np.stack([np.exp(model.scores(views, descriptors[o.middle])) for o in nodes])
+    lengths = np.array([b.travel - a.travel for a, b in itertools.pairwise(nodes)])
+    turns = np.array([wrap_angle(b.heading - a.heading) for a, b in itertools.pairwise(nodes)])
+    return RouteEvidence(tuple(nodes), match,
+                         tuple(model.category(descriptors[o.middle]) for o in nodes),
+                         tuple(model.category(m) for m in topomap.means), map_moves(topomap),
+                         lengths, turns)
+
+
+def route_from_evidence(evidence: RouteEvidence, config: RouteConfig = RouteConfig()
+                        ) -> RouteResult:
+    """Route-consistency localization over ``evidence``: after each observed edge, the end
+    weights of the order-k tensor with the continuity modification and their argmax."""
+    history: list[np.ndarray] = []
+    estimates, ends = [], []
+    previous = None
+    for i in range(len(evidence.lengths)):
+        history = [*history, evidence.weights(i, config)][-config.order:]
+        end = route_end_weights(history, previous, config.alpha)
+        previous = int(np.argmax(end))
+        estimates.append(previous)
+        ends.append(end)
+    return RouteResult(np.array(estimates), np.array(ends), evidence.nodes)
+
+
 def route_localize(
     topomap: TopologicalMap,
     descriptors: Sequence[Any],
@@ -167,34 +276,8 @@ def route_localize(
     mapping: MappingConfig | None = None,
 ) -> RouteResult:
     """Route-consistency localization of a drive on ``topomap`` (see the module doc)."""
-    nodes = observed_nodes(descriptors, odometry, model, mapping)
-    if len(nodes) < 2:
-        raise DomainError("route_localize: the drive holds fewer than two observed places")
-    views = model.views(topomap, 0)
-    map_categories = [model.category(m) for m in topomap.means]
-    match = [np.exp(model.scores(views, descriptors[o.middle])) for o in nodes]
-    cats = [model.category(descriptors[o.middle]) for o in nodes]
-    moves = map_moves(topomap)
-    adjacent = moves[0]
-    history: list[np.ndarray] = []
-    estimates, ends = [], []
-    previous = None
-    for i in range(len(nodes) - 1):
-        a, b = nodes[i], nodes[i + 1]
-        w = edge_weights(moves, (match[i], match[i + 1]), (cats[i], cats[i + 1]),
-                         map_categories, b.travel - a.travel, wrap_angle(b.heading - a.heading),
-                         config)
-        history = [*history, w][-config.order :]
-        chain = history[0]
-        for m in history[1:]:
-            chain = _max_product(chain, m)
-        end = chain.max(axis=0)
-        if previous is not None:
-            end = np.where(adjacent[previous], end, config.alpha * end)
-        previous = int(np.argmax(end))
-        estimates.append(previous)
-        ends.append(end)
-    return RouteResult(np.array(estimates), np.array(ends), tuple(nodes))
+    return route_from_evidence(route_evidence(topomap, descriptors, odometry, model, mapping),
+                               config)
 
 
 def ael(scores: np.ndarray, truth: np.ndarray) -> float:

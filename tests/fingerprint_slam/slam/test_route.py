@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -12,11 +13,20 @@ from fingerprint_slam.place import FingerprintModel
 from fingerprint_slam.place.fingerprint_model import place_category
 from fingerprint_slam.slam.mapping import MappingConfig
 from fingerprint_slam.slam.route import (
+    ObservedNode,
     RouteConfig,
+    RouteEvidence,
     ael,
     edge_weights,
     map_moves,
+    route_end_weights,
     route_localize,
+)
+from fingerprint_slam.slam.route_fit import (
+    RouteFitConfig,
+    ael_by_order,
+    fit_route,
+    validation_ael,
 )
 from tests.fingerprint_slam.slam.factories import chain_map, noisy_copy
 
@@ -75,3 +85,100 @@ def test_ael_sums_the_shortfalls_of_the_normalised_real_weight():
     # w_norm = 2 (discriminating), 0.5 (an error: contributes 0.5), 1 (ambiguous: 0)
     assert ael(scores, np.array([0, 0, 1])) == pytest.approx(0.5)
     assert ael(scores, np.array([0, 1, 0])) == pytest.approx(0.0)
+
+
+def _brute_force_end_weights(history, previous, alpha):
+    n = history[0].shape[0]
+    best = np.zeros(n)
+    for route in itertools.product(range(n), repeat=len(history) + 1):
+        w = math.prod(m[a, b] for m, a, b in zip(history, route, route[1:], strict=False))
+        if previous is not None and route[-2] != previous:
+            w *= alpha
+        best[route[-1]] = max(best[route[-1]], w)
+    return best
+
+
+@pytest.mark.parametrize("order", [1, 2, 3])
+@pytest.mark.parametrize("previous", [None, 2])
+def test_order_k_max_product_equals_brute_force_over_all_routes(order, previous):
+    rng = np.random.default_rng(order)
+    n = 5
+    adjacent = rng.random((n, n)) < 0.6  # a sparse map: absent moves weigh 0
+    history = [np.where(adjacent, rng.random((n, n)), 0.0) for _ in range(order)]
+    got = route_end_weights(history, previous, alpha=0.9)
+    np.testing.assert_allclose(got, _brute_force_end_weights(history, previous, 0.9))
+
+
+def test_continuity_penalty_scales_routes_that_leave_the_previous_estimate():
+    w = np.array([[0.0, 0.5, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.5]])
+    # two equal routes: 0 -> 1 and 2 -> 2; the previous estimate was node 2
+    ends = route_end_weights([w], previous=2, alpha=0.9)
+    assert ends[2] == pytest.approx(0.5)
+    assert ends[1] == pytest.approx(0.9 * 0.5)  # does not continue from node 2
+    assert int(np.argmax(ends)) == 2
+    # no previous estimate, or α = 1: no penalty
+    np.testing.assert_allclose(route_end_weights([w]), [0.0, 0.5, 0.5])
+    np.testing.assert_allclose(route_end_weights([w], previous=2, alpha=1.0), [0.0, 0.5, 0.5])
+
+
+def test_ael_per_eq_6_by_hand():
+    scores = np.array([[0.2, 0.8, 0.4], [0.9, 0.3, 0.3], [0.6, 0.6, 0.1], [0.1, 0.4, 0.5]])
+    truth = np.array([0, 0, 0, 1])
+    # w_norm: 0.2/0.8 = 0.25 (error 0.75), 3 (no error), 1 (ambiguous: 0), 0.4/0.5 (0.2)
+    assert ael(scores, truth) == pytest.approx(0.75 + 0.2)
+
+
+def _synthetic_evidence(rng, truth, n, lookalike):
+    """Evidence on a ring of n nodes where node k looks like node lookalike[k]."""
+    adjacent, _, turn = map_moves(chain_map(rng, n=n, loop=True))
+    moves = (adjacent, np.where(np.eye(n, dtype=bool), 0.0, 2.0), turn)  # 2 m edges
+    match = np.full((len(truth), n), 0.2)
+    for i, t in enumerate(truth):
+        match[i, lookalike[t]] = rng.uniform(0.75, 0.85)
+        match[i, t] = rng.uniform(0.75, 0.85)
+    nodes = tuple(ObservedNode(i, i + 1, i, 2.0 * i, 0.0) for i in range(len(truth)))
+    return RouteEvidence(nodes, match, ("corridor",) * len(truth), ("corridor",) * n,
+                         moves, np.full(len(truth) - 1, 2.0), np.zeros(len(truth) - 1))
+
+
+def test_fit_returns_the_ael_minimiser_of_the_grid():
+    rng = np.random.default_rng(3)
+    n = 6
+    lookalike = [3, 4, 5, 0, 1, 2]
+    evidence, truths = [], []
+    for start in (0, 2):
+        truth = np.array([(start + i) % n for i in range(6)])
+        evidence.append(_synthetic_evidence(rng, truth, n, lookalike))
+        truths.append(truth)
+    grid = RouteFitConfig(gamma=(0.0, 0.3), gamma_objects=(0.5, 2.0, 6.0), k1=(0.5, 1.0),
+                          k2=(0.8,))
+    fit = fit_route(evidence, truths, RouteConfig(), grid)
+    values = [validation_ael(evidence, truths, c) for c in grid.points(RouteConfig())]
+    assert fit.ael == pytest.approx(min(values))
+    assert fit.config == grid.points(RouteConfig())[int(np.argmin(values))]
+    assert fit.edges == 10
+    assert max(values) > min(values)  # the grid matters: the test can fail
+
+
+#: 8 places in a row or a ring, X B C D Y B C D: every place but X and Y has a look-alike
+#: four places away, so that one edge (B C, C D) is ambiguous, while every route of three
+#: edges holds X or Y (the paper's corridors with discriminative objects)
+LOOKS = (0, 1, 2, 3, 4, 1, 2, 3)
+LOOKALIKE = (0, 5, 6, 7, 4, 1, 2, 3)
+
+
+def test_higher_order_routes_lower_the_ael_on_a_ring_of_look_alikes():
+    """One edge cannot tell a place from its look-alike, three consecutive edges can (paper
+    003, Fig. 11), measured on W (α = 1).  With α = 0.9 this ring shows no decrease: the
+    look-alikes match within ±5 %, so the 10 % continuity penalty keeps a wrong estimate
+    made before a distinctive place entered the window (the mission reports both)."""
+    n = 8
+    totals = {1: 0.0, 3: 0.0}
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        truth = np.array([(seed + i) % n for i in range(10)])
+        evidence = _synthetic_evidence(rng, truth, n, LOOKALIKE)
+        for k, v in ael_by_order(evidence, truth, RouteConfig(alpha=1.0), (1, 3)).items():
+            totals[k] += v
+    assert totals[1] > 0.3
+    assert totals[3] < 0.5 * totals[1]
