@@ -19,8 +19,17 @@ with fingerprints in the place of detected objects):
   paper's γ₂, γ₃ weight the objects' position discrepancies (γ₂ = 1 gives
   sqrt(P(fp_i | u) P(fp_{i+1} | v)) with P = exp(s)).  The paper's K₃ (unmatched objects)
   has no separate knob: unmatched features are priced inside GA*;
-* an entry is 0 unless u and v are adjacent (or equal) in the map and the observed turn
-  agrees with the map's within ``turn_tolerance`` (the adjacency and encoder constraints).
+* an entry is 0 unless u and v are adjacent (or equal) in the map (the adjacency
+  constraint).
+
+The encoder constraint of the paper is on routes of two edges or more ("with a
+first-order matrix it does not make sense to apply turn compatibility"): a route u → v → w
+counts only when the turn the odometry measured between the two observed edges (their
+directions of travel, from the observed nodes' odometric positions) agrees within
+``turn_tolerance`` with the map's turn at v (the directions of travel u → v and v → w, from
+the edges' displacements); a stay (u = v or v = w) has no direction and is not constrained.
+Node headings are not used: a node's heading is the robot's when it was mapped, which at a
+junction or a node passed both ways says nothing of the direction of travel.
 
 A route's weight is the product over its last k edges (the order-k tensor W_{1..k}: W'_1,
 W'_12, W'_123 for k = 1, 2, 3); the location is the end node of the heaviest route.  The
@@ -61,17 +70,21 @@ __all__ = [
     "route_evidence",
     "route_from_evidence",
     "route_localize",
+    "turn_compatible",
 ]
 
 class ObservedNode(NamedTuple):
     """A place the robot detected on its route: readings ``start..stop-1``, its middle
-    reading ``middle``, the travel there (metres) and the odometric heading (radians)."""
+    reading ``middle``, the travel there (metres), the odometric heading (radians) and
+    position (x, y metres) there."""
 
     start: int
     stop: int
     middle: int
     travel: float
     heading: float
+    x: float = 0.0
+    y: float = 0.0
 
 
 def observed_nodes(descriptors: Sequence[Any], odometry: np.ndarray, model: PlaceModel,
@@ -84,7 +97,8 @@ def observed_nodes(descriptors: Sequence[Any], odometry: np.ndarray, model: Plac
     out = []
     for a, b in zip(starts, stops, strict=True):
         mid = int((a + b - 1) // 2)
-        out.append(ObservedNode(int(a), int(b), mid, float(travel[mid]), float(odometry[mid, 2])))
+        out.append(ObservedNode(int(a), int(b), mid, float(travel[mid]), float(odometry[mid, 2]),
+                                float(odometry[mid, 0]), float(odometry[mid, 1])))
     return out
 
 
@@ -97,7 +111,8 @@ class RouteConfig:
     k2: the category penalties K₁ (one end differs), K₂ (both) in (0, 1] (paper's fit:
     0.7, 0.8); order: k, the edges per route (paper: 3); alpha: the continuity factor α
     (paper: 0.9; 1 switches it off); turn_tolerance: radians between the encoders' turn
-    and the map's for a move to count as consistent.  The mission refits gamma,
+    and the map's, between two consecutive edges, for a route to count as consistent
+    (45°: half the spacing of the paper's turn classes 0, ±90°, 180°).  The mission refits gamma,
     gamma_objects, k1 and k2 on a validation drive (:mod:`~fingerprint_slam.slam.route_fit`).
     """
 
@@ -106,7 +121,7 @@ class RouteConfig:
     k2: float = 0.8
     order: int = 3
     alpha: float = 0.9
-    turn_tolerance: float = math.radians(60.0)
+    turn_tolerance: float = math.radians(45.0)
     gamma_objects: float = 1.0
 
     def __post_init__(self) -> None:
@@ -122,17 +137,33 @@ class RouteConfig:
 
 
 def map_moves(topomap: TopologicalMap) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Adjacency (self-loops included), edge lengths (m) and turns (rad) between states."""
+    """(N, N) adjacency (self-loops included), edge lengths (m), and the direction of
+    travel (rad, map frame) of each move u → v between adjacent states (NaN for a stay or
+    no edge), from the edge's displacement in u's frame and u's heading."""
     n = len(topomap)
     adjacent = np.eye(n, dtype=bool)
     length = np.zeros((n, n))
-    turn = np.zeros((n, n))
+    direction = np.full((n, n), np.nan)
     for e in topomap.edges:
         a, b = topomap.index(e.source), topomap.index(e.target)
+        if a == b:
+            continue
         adjacent[a, b] = adjacent[b, a] = True
         length[a, b] = length[b, a] = e.length
-        turn[a, b], turn[b, a] = e.dtheta, -e.dtheta
-    return adjacent, length, turn
+        back = e.reversed()
+        direction[a, b] = wrap_angle(topomap.nodes[a].pose[2] + math.atan2(e.dy, e.dx))
+        direction[b, a] = wrap_angle(topomap.nodes[b].pose[2] + math.atan2(back.dy, back.dx))
+    return adjacent, length, direction
+
+
+def turn_compatible(direction: np.ndarray, turn: float, tolerance: float) -> np.ndarray:
+    """(N, N, N) booleans: whether the route u → v → w agrees with the observed ``turn``
+    (rad) between two consecutive observed edges, within ``tolerance`` (rad): the map's
+    turn at v, direction[v, w] − direction[u, v], is within it, or one of the two moves
+    is a stay (NaN direction: not constrained).  ``direction`` as from :func:`map_moves`."""
+    map_turn = direction[None, :, :] - direction[:, :, None]
+    error = np.abs((turn - map_turn + math.pi) % (2 * math.pi) - math.pi)
+    return np.isnan(map_turn) | (error <= tolerance)
 
 
 def edge_weights(
@@ -141,18 +172,16 @@ def edge_weights(
     categories: tuple[str | None, str | None],
     map_categories: Sequence[str | None],
     length: float,
-    turn: float,
     config: RouteConfig = RouteConfig(),
 ) -> np.ndarray:
     """W_i[u, v]: the weight of every map move u → v for one observed edge (module doc).
 
-    ``moves`` = (adjacency, lengths, turns) of the map's states (:func:`map_moves`);
+    ``moves`` = (adjacency, lengths, directions) of the map's states (:func:`map_moves`);
     ``match`` = (P(fp_i | u) = exp(−c_i(u)) for all u, the same of fp_{i+1} for all v),
     each (N,) in (0, 1]; ``categories`` the
-    observed categories of the edge's two ends; ``length`` metres and ``turn`` radians of
-    the observed edge.
+    observed categories of the edge's two ends; ``length`` metres of the observed edge.
     """
-    adjacent, map_length, map_turn = moves
+    adjacent, map_length, _ = moves
     cats = np.asarray(map_categories)
     agree_from = cats == categories[0]
     agree_to = cats == categories[1]
@@ -161,46 +190,46 @@ def edge_weights(
     f = np.where(both, 1.0, np.where(one, config.k1, config.k2))
     w_nodes = f * np.exp(-config.gamma * np.abs(length - map_length))
     w_objects = np.outer(match[0], match[1]) ** (0.5 * config.gamma_objects)
-    turn_error = (turn - map_turn + math.pi) % (2 * math.pi) - math.pi
-    turn_ok = np.abs(turn_error) <= config.turn_tolerance
-    return np.where(adjacent & turn_ok, 0.5 * (w_nodes + w_objects), 0.0)
-
-
-def _max_product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(N, N) max-product: out[u, w] = max_v a[u, v] · b[v, w]."""
-    return (a[:, :, None] * b[None, :, :]).max(axis=1)
+    return np.where(adjacent, 0.5 * (w_nodes + w_objects), 0.0)
 
 
 def route_end_weights(history: Sequence[np.ndarray], previous: int | None = None,
-                      alpha: float = 1.0) -> np.ndarray:
+                      alpha: float = 1.0,
+                      compatible: Sequence[np.ndarray] | None = None) -> np.ndarray:
     """(N,) the weight of the heaviest route over the edges of ``history`` ending at each
-    node: max over (y_0 … y_k = v) of Π_i history[i][y_i, y_{i+1}], every route whose
-    second-to-last node y_{k−1} is not ``previous`` multiplied by ``alpha`` (the continuity
-    modification; ``previous`` None: none).
+    node: max over (y_0 … y_k = v) of Π_i history[i][y_i, y_{i+1}], over the routes whose
+    every two consecutive moves are ``compatible``, every route whose second-to-last node
+    y_{k−1} is not ``previous`` multiplied by ``alpha`` (the continuity modification;
+    ``previous`` None: none).
 
     Args:
         history: the k ≥ 1 edge-weight matrices (N, N) of the last k observed edges, oldest
             first.
         previous: the state index estimated after the edge before the last, or None.
         alpha: the continuity factor in (0, 1].
+        compatible: k − 1 boolean (N, N, N) arrays, [j][u, v, w]: the moves u → v (edge j)
+            and v → w (edge j + 1) agree with the encoders (:func:`turn_compatible`);
+            None: every route is.
     Returns:
         (N,) the maximum of the order-k tensor W'_{1..k} over the routes ending at each node.
     """
     if not history:
         raise DomainError("route_end_weights: history holds no edge")
-    last = np.asarray(history[-1], dtype=float)
-    reach = np.ones(last.shape[0])
-    if len(history) > 1:
-        chain = np.asarray(history[0], dtype=float)
-        for m in history[1:-1]:
-            chain = _max_product(chain, np.asarray(m, dtype=float))
-        reach = chain.max(axis=0)
-    routes = reach[:, None] * last
+    if compatible is not None and len(compatible) != len(history) - 1:
+        raise DomainError("route_end_weights: compatible needs one mask per pair of edges")
+    # best[v, w]: the heaviest route so far whose last move is v -> w (pairs of states,
+    # because the turn constraint links consecutive moves)
+    best = np.asarray(history[0], dtype=float)
+    for j, w in enumerate(history[1:]):
+        step = best[:, :, None] * np.asarray(w, dtype=float)[None, :, :]
+        if compatible is not None:
+            step = np.where(compatible[j], step, 0.0)
+        best = step.max(axis=0)
     if previous is not None:
-        factor = np.full(len(reach), alpha)
+        factor = np.full(best.shape[0], alpha)
         factor[previous] = 1.0
-        routes = factor[:, None] * routes
-    return routes.max(axis=0)
+        best = factor[:, None] * best
+    return best.max(axis=0)
 
 
 class RouteResult(NamedTuple):
@@ -216,7 +245,8 @@ class RouteEvidence(NamedTuple):
     """What a drive tells route consistency, independent of the hyperparameters: the
     observed nodes (P), the match probabilities exp(s) of each with every state (P, N),
     the observed categories (P,), the map's (N,), the map's moves (:func:`map_moves`),
-    and each observed edge's odometric length (P − 1,) metres and turn (P − 1,) radians."""
+    each observed edge's odometric length (P − 1,) metres and the turn (P − 2,) radians
+    between consecutive observed edges' directions of travel."""
 
     nodes: tuple[ObservedNode, ...]
     match: np.ndarray
@@ -230,8 +260,12 @@ class RouteEvidence(NamedTuple):
         """(N, N) W_i, the edge weights of observed edge i (:func:`edge_weights`)."""
         return edge_weights(self.moves, (self.match[i], self.match[i + 1]),
                             (self.categories[i], self.categories[i + 1]),
-                            self.map_categories, float(self.lengths[i]),
-                            float(self.turns[i]), config)
+                            self.map_categories, float(self.lengths[i]), config)
+
+    def compatible(self, i: int, config: RouteConfig) -> np.ndarray:
+        """(N, N, N) the routes u → v → w over observed edges i, i + 1 that agree with the
+        encoders' turn between them (:func:`turn_compatible`)."""
+        return turn_compatible(self.moves[2], float(self.turns[i]), config.turn_tolerance)
 
 
 def route_evidence(topomap: TopologicalMap, descriptors: Sequence[Any], odometry: np.ndarray,
@@ -244,7 +278,8 @@ def route_evidence(topomap: TopologicalMap, descriptors: Sequence[Any], odometry
     views = model.views(topomap, 0)
     match = np.stack([np.exp(model.scores(views, descriptors[o.middle])) for o in nodes])
     lengths = np.array([b.travel - a.travel for a, b in itertools.pairwise(nodes)])
-    turns = np.array([wrap_angle(b.heading - a.heading) for a, b in itertools.pairwise(nodes)])
+    heading = [math.atan2(b.y - a.y, b.x - a.x) for a, b in itertools.pairwise(nodes)]
+    turns = np.array([wrap_angle(b - a) for a, b in itertools.pairwise(heading)])
     return RouteEvidence(tuple(nodes), match,
                          tuple(model.category(descriptors[o.middle]) for o in nodes),
                          tuple(model.category(m) for m in topomap.means), map_moves(topomap),
@@ -256,11 +291,15 @@ def route_from_evidence(evidence: RouteEvidence, config: RouteConfig = RouteConf
     """Route-consistency localization over ``evidence``: after each observed edge, the end
     weights of the order-k tensor with the continuity modification and their argmax."""
     history: list[np.ndarray] = []
+    compatible: list[np.ndarray] = []
     estimates, ends = [], []
     previous = None
     for i in range(len(evidence.lengths)):
         history = [*history, evidence.weights(i, config)][-config.order:]
-        end = route_end_weights(history, previous, config.alpha)
+        if i > 0 and config.order > 1:
+            compatible = [*compatible, evidence.compatible(i - 1, config)][1 - config.order:]
+        pairs = compatible[1 - len(history):] if len(history) > 1 else []
+        end = route_end_weights(history, previous, config.alpha, pairs)
         previous = int(np.argmax(end))
         estimates.append(previous)
         ends.append(end)

@@ -21,6 +21,7 @@ from fingerprint_slam.slam.route import (
     map_moves,
     route_end_weights,
     route_localize,
+    turn_compatible,
 )
 from fingerprint_slam.slam.route_fit import (
     RouteFitConfig,
@@ -28,6 +29,7 @@ from fingerprint_slam.slam.route_fit import (
     fit_route,
     validation_ael,
 )
+from fingerprint_slam.slam.topomap import MapEdge, MapNode, TopologicalMap
 from tests.fingerprint_slam.slam.factories import chain_map, noisy_copy
 
 MODEL = FingerprintModel()
@@ -55,15 +57,34 @@ def test_edge_weight_follows_eq_1_to_4():
     config = RouteConfig(gamma=0.5, k1=0.7, k2=0.8)
     match = (np.array([0.5, 0.2, 0.1]), np.array([0.1, 0.4, 0.3]))
     cats = ["corridor", "end", "corridor"]
-    w = edge_weights(moves, match, ("corridor", "corridor"), cats, 1.6, 0.0, config)
+    w = edge_weights(moves, match, ("corridor", "corridor"), cats, 1.6, config)
     # 0 -> 1 (a 2 m edge): both categories? from agrees, to differs: K1
     expected = 0.5 * (0.7 * math.exp(-0.5 * abs(1.6 - 2.0)) + math.sqrt(0.5 * 0.4))
     assert w[0, 1] == pytest.approx(expected)
     # staying on node 2: a move of length 0, both categories agree
     assert w[2, 2] == pytest.approx(0.5 * (math.exp(-0.5 * 1.6) + math.sqrt(0.1 * 0.3)))
     assert w[0, 2] == 0.0  # not adjacent
-    turned = edge_weights(moves, match, ("corridor", "corridor"), cats, 1.6, math.pi / 2, config)
-    assert turned[0, 1] == 0.0  # the encoders say the robot turned, the map edge is straight
+    sharper = edge_weights(moves, match, ("corridor", "corridor"), cats, 1.6,
+                           RouteConfig(gamma=0.5, k1=0.7, k2=0.8, gamma_objects=3.0))
+    assert sharper[0, 1] == pytest.approx(
+        0.5 * (0.7 * math.exp(-0.5 * 0.4) + (0.5 * 0.4) ** 1.5))  # γ₂ = 3
+
+
+def test_turns_constrain_consecutive_moves_by_their_directions_of_travel():
+    # an L: 0 -> 1 eastwards, 1 -> 2 northwards (node 1's heading points west: mapped
+    # while driving back, which must not matter)
+    nodes = [MapNode(k, _place(0), (), None, 1, pose, pose, None) for k, pose in
+             enumerate([(0.0, 0.0, 0.0), (2.0, 0.0, math.pi), (2.0, 2.0, math.pi / 2)])]
+    edges = (MapEdge(0, 1, 2.0, 0.0, math.pi, 2.0), MapEdge(1, 2, 0.0, -2.0, -math.pi / 2, 2.0))
+    _, _, direction = map_moves(TopologicalMap(tuple(nodes), edges, "L"))
+    assert direction[0, 1] == pytest.approx(0.0)
+    assert direction[1, 2] == pytest.approx(math.pi / 2)
+    assert abs(direction[1, 0]) == pytest.approx(math.pi)
+    left = turn_compatible(direction, math.pi / 2, math.radians(45))
+    straight = turn_compatible(direction, 0.0, math.radians(45))
+    assert left[0, 1, 2] and not straight[0, 1, 2]
+    assert straight[1, 1, 2] and left[1, 1, 2]  # a stay has no direction
+    assert not straight[2, 1, 0] and not left[2, 1, 0]  # 2 -> 1 -> 0 turns right
 
 
 def test_routes_localize_a_drive_along_a_chain():
@@ -87,11 +108,13 @@ def test_ael_sums_the_shortfalls_of_the_normalised_real_weight():
     assert ael(scores, np.array([0, 1, 0])) == pytest.approx(0.0)
 
 
-def _brute_force_end_weights(history, previous, alpha):
+def _brute_force_end_weights(history, previous, alpha, compatible):
     n = history[0].shape[0]
     best = np.zeros(n)
     for route in itertools.product(range(n), repeat=len(history) + 1):
         w = math.prod(m[a, b] for m, a, b in zip(history, route, route[1:], strict=False))
+        if not all(c[route[j], route[j + 1], route[j + 2]] for j, c in enumerate(compatible)):
+            w = 0.0
         if previous is not None and route[-2] != previous:
             w *= alpha
         best[route[-1]] = max(best[route[-1]], w)
@@ -105,8 +128,13 @@ def test_order_k_max_product_equals_brute_force_over_all_routes(order, previous)
     n = 5
     adjacent = rng.random((n, n)) < 0.6  # a sparse map: absent moves weigh 0
     history = [np.where(adjacent, rng.random((n, n)), 0.0) for _ in range(order)]
-    got = route_end_weights(history, previous, alpha=0.9)
-    np.testing.assert_allclose(got, _brute_force_end_weights(history, previous, 0.9))
+    compatible = [rng.random((n, n, n)) < 0.7 for _ in range(order - 1)]
+    got = route_end_weights(history, previous, 0.9, compatible)
+    np.testing.assert_allclose(got, _brute_force_end_weights(history, previous, 0.9,
+                                                             compatible))
+    unconstrained = route_end_weights(history, previous, 0.9)
+    np.testing.assert_allclose(unconstrained, _brute_force_end_weights(
+        history, previous, 0.9, [np.ones((n, n, n), dtype=bool)] * (order - 1)))
 
 
 def test_continuity_penalty_scales_routes_that_leave_the_previous_estimate():
@@ -130,15 +158,16 @@ def test_ael_per_eq_6_by_hand():
 
 def _synthetic_evidence(rng, truth, n, lookalike):
     """Evidence on a ring of n nodes where node k looks like node lookalike[k]."""
-    adjacent, _, turn = map_moves(chain_map(rng, n=n, loop=True))
-    moves = (adjacent, np.where(np.eye(n, dtype=bool), 0.0, 2.0), turn)  # 2 m edges
+    adjacent, _, _ = map_moves(chain_map(rng, n=n, loop=True))
+    # 2 m edges; no directions: the turns do not constrain (the look-alikes are the test)
+    moves = (adjacent, np.where(np.eye(n, dtype=bool), 0.0, 2.0), np.full((n, n), np.nan))
     match = np.full((len(truth), n), 0.2)
     for i, t in enumerate(truth):
         match[i, lookalike[t]] = rng.uniform(0.75, 0.85)
         match[i, t] = rng.uniform(0.75, 0.85)
     nodes = tuple(ObservedNode(i, i + 1, i, 2.0 * i, 0.0) for i in range(len(truth)))
     return RouteEvidence(nodes, match, ("corridor",) * len(truth), ("corridor",) * n,
-                         moves, np.full(len(truth) - 1, 2.0), np.zeros(len(truth) - 1))
+                         moves, np.full(len(truth) - 1, 2.0), np.zeros(len(truth) - 2))
 
 
 def test_fit_returns_the_ael_minimiser_of_the_grid():
