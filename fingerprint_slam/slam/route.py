@@ -14,8 +14,9 @@ with fingerprints in the place of detected objects):
   paper, "corridor" being its non-node; a model without categories gives f_i = 1);
 * d_i the odometric length of the observed edge, d'_uv the map edge's length (metres);
   staying on one node (u = v) is a move of length 0;
-* c(u) = −s(fp, u) ≥ 0, the place model's discrepancy between the observed node's middle
-  reading and node u (for fingerprints log(1 + GA*(fp, fp_u))); γ₂ weights it as the
+* c(u) ≥ 0, the place model's discrepancy −s(fp, u) between the observed node's readings
+  and node u, averaged over the node's readings (for fingerprints log(1 + GA*(fp, fp_u)));
+  the paper likewise uses every detection along the edge; γ₂ weights it as the
   paper's γ₂, γ₃ weight the objects' position discrepancies (γ₂ = 1 gives
   sqrt(P(fp_i | u) P(fp_{i+1} | v)) with P = exp(s)).  The paper's K₃ (unmatched objects)
   has no separate knob: unmatched features are priced inside GA*;
@@ -243,7 +244,8 @@ class RouteResult(NamedTuple):
 
 class RouteEvidence(NamedTuple):
     """What a drive tells route consistency, independent of the hyperparameters: the
-    observed nodes (P), the match probabilities exp(s) of each with every state (P, N),
+    observed nodes (P), the match exp(mean s) of each (its readings' mean score) with every
+    state (P, N),
     the observed categories (P,), the map's (N,), the map's moves (:func:`map_moves`),
     each observed edge's odometric length (P − 1,) metres and the turn (P − 2,) radians
     between consecutive observed edges' directions of travel."""
@@ -276,7 +278,11 @@ def route_evidence(topomap: TopologicalMap, descriptors: Sequence[Any], odometry
     if len(nodes) < 2:
         raise DomainError("route_localize: the drive holds fewer than two observed places")
     views = model.views(topomap, 0)
-    match = np.stack([np.exp(model.scores(views, descriptors[o.middle])) for o in nodes])
+    # every reading of the observed node, as the paper uses every detection along an edge:
+    # one reading is a coin toss between look-alikes that the node's other readings decide
+    match = np.stack([np.exp(np.mean([model.scores(views, descriptors[t])
+                                      for t in range(o.start, o.stop)], axis=0))
+                      for o in nodes])
     lengths = np.array([b.travel - a.travel for a, b in itertools.pairwise(nodes)])
     heading = [math.atan2(b.y - a.y, b.x - a.x) for a, b in itertools.pairwise(nodes)]
     turns = np.array([wrap_angle(b - a) for a, b in itertools.pairwise(heading)])
