@@ -83,6 +83,23 @@ def fit_route_on(topomap: TopologicalMap, validation: Sequence[Drive], model: Pl
     return {"config": fit.config, "ael": fit.ael, "edges": fit.edges}
 
 
+def _diagnose(counts: dict, evidence, truth: np.ndarray, route: RouteConfig) -> None:
+    """Count where the route model cannot follow the truth: observed edges whose true end
+    nodes are neither equal nor adjacent in the map (the drive's segmentation does not
+    match the map's nodes), true routes u → v → w that the encoders' turn rejects, and the
+    observed places whose true node the place model ranks first."""
+    adjacent = evidence.moves[0]
+    counts["places"] += len(truth)
+    counts["place_model_first"] += int((evidence.match.argmax(axis=1) == truth).sum())
+    counts["edges"] += len(truth) - 1
+    counts["true_move_not_in_map"] += int((~adjacent[truth[:-1], truth[1:]]).sum())
+    for i in range(len(truth) - 2):
+        u, v, w = truth[i:i + 3]
+        if adjacent[u, v] and adjacent[v, w]:
+            counts["turns"] += 1
+            counts["true_turn_rejected"] += int(not evidence.compatible(i, route)[u, v, w])
+
+
 def compare_localizers(topomap: TopologicalMap, parts: Sequence[Drive], model: PlaceModel,
                        localizer: LocalizerConfig, mapping: MappingConfig,
                        member_xy: np.ndarray, member_node: np.ndarray,
@@ -117,6 +134,8 @@ def compare_localizers(topomap: TopologicalMap, parts: Sequence[Drive], model: P
                       for m in (*methods, "route")}
             by_order = {1: 0.0, 2: 0.0, 3: 0.0}
             by_order_w = {1: 0.0, 2: 0.0, 3: 0.0}  # W: without the continuity (α = 1)
+            diagnosis = {"edges": 0, "true_move_not_in_map": 0, "true_turn_rejected": 0,
+                         "turns": 0, "places": 0, "place_model_first": 0}
             for part in parts:
                 bar.update(1)
                 descriptors = [perturb(d, rng, noise, occlusion) if (noise or occlusion)
@@ -132,6 +151,7 @@ def compare_localizers(topomap: TopologicalMap, parts: Sequence[Drive], model: P
                 at, truth = at_all[1:], truth_all[1:]
                 right = truth_sets(topomap, member_xy, member_node, part.true_poses[at, :2])
                 result = route_from_evidence(evidence, route)
+                _diagnose(diagnosis, evidence, truth_all, route)
                 for k, v in ael_by_order(evidence, truth_all, route, tuple(by_order)).items():
                     by_order[k] += v
                 for k, v in ael_by_order(evidence, truth_all, replace(route, alpha=1.0),
@@ -155,5 +175,6 @@ def compare_localizers(topomap: TopologicalMap, parts: Sequence[Drive], model: P
             scores["route"]["ael_by_order_no_continuity"] = {
                 "first": by_order_w[1], "second": by_order_w[2], "third": by_order_w[3]}
             scores["route"]["fit"] = fit_summary
+            scores["route"]["diagnosis"] = diagnosis
             out[name] = scores
     return out

@@ -113,12 +113,14 @@ def route_summary(comparison: dict) -> dict:
         "route_ael_by_order": dict(c["route"]["ael_by_order"]),
         "route_ael_by_order_no_continuity": dict(c["route"]["ael_by_order_no_continuity"]),
         "route_fit": dict(c["route"]["fit"]),
+        "route_diagnosis": dict(c["route"]["diagnosis"]),
     }
 
 
 def _route_markdown(r: dict) -> list[str]:
     fit = r["route_fit"]
     ael = r["route_ael_by_order"]
+    d = r["route_diagnosis"]
     fitted = ("fitted on the validation path by minimising AEL over "
               f"{fit['validation_edges']} edges (validation AEL {fit['validation_ael']:.2f})"
               if fit["validation_ael"] is not None else "as configured (no validation fit)")
@@ -139,6 +141,16 @@ def _route_markdown(r: dict) -> list[str]:
                          *(round(r["route_ael_by_order_no_continuity"][k], 2)
                            for k in ("first", "second", "third"))),
                         ("AEL (paper 003, test sequence 1)", 0.90, 0.37, 0.32))),
+        "",
+        "Where the route model cannot follow the truth: of the "
+        f"{d['edges']} observed edges, {d['true_move_not_in_map']} join true nodes that are "
+        "neither equal nor adjacent in the map (the drive's segmentation into places does "
+        "not match the map's nodes, so no route of the map is the real one); of "
+        f"{d['turns']} true routes of two moves, the encoders' turn rejects "
+        f"{d['true_turn_rejected']}; the place model ranks the true node first at "
+        f"{d['place_model_first']} of {d['places']} observed places. The POMDP uses "
+        "every reading and its motion model; the route model one match per observed place "
+        "(its readings averaged) and nothing of the readings between places.",
         "",
     ]
 

@@ -27,13 +27,16 @@ __all__ = ["RouteFit", "RouteFitConfig", "ael_by_order", "fit_route", "validatio
 class RouteFitConfig:
     """The grid the mission searches (each a tuple of candidate values).
 
-    gamma: γ₁ per metre (the paper's range 0–0.36); gamma_objects: γ₂ per nat; k1, k2: the
-    category penalties in (0, 1] (the paper's range up to 0.95, and 1: no penalty);
-    enabled: False keeps ``slam.route`` as given.
+    gamma: γ₁ per metre (the paper's range 0–0.36); gamma_objects: γ₂ per nat, from 1 (the
+    place model's calibrated likelihood) up: below 1 the weights flatten towards equal, and
+    AEL, which counts only the shortfalls of the real weight, falls with them while the
+    errors stay (a degenerate minimum at γ₂ → 0); k1, k2: the category penalties in (0, 1]
+    (the paper's range up to 0.95, and 1: no penalty); enabled: False keeps ``slam.route``
+    as given.
     """
 
     gamma: tuple[float, ...] = (0.0, 0.05, 0.1, 0.2, 0.35)
-    gamma_objects: tuple[float, ...] = (0.5, 1.0, 2.0, 4.0)
+    gamma_objects: tuple[float, ...] = (1.0, 2.0, 4.0, 8.0, 16.0)
     k1: tuple[float, ...] = (0.4, 0.6, 0.7, 0.8, 0.9, 1.0)
     k2: tuple[float, ...] = (0.4, 0.6, 0.7, 0.8, 0.9, 1.0)
     enabled: bool = True
