@@ -91,6 +91,13 @@ def test_quick_mission_writes_the_report_the_pictures_and_the_map(quick_mission)
     assert "| POMDP localization | 100% |" in text and "Kidnapping | 7/7" in text
     assert set(report["comparison"]) == {"original", "noise", "noise + 25% occlusion",
                                          "noise + 50% occlusion"}
+    original = report["comparison"]["original"]
+    assert report["route_success"] == original["route"]["success"]
+    assert report["route_pomdp_success"] == original["pomdp"]["success"]
+    assert set(report["route_ael_by_order"]) == {"first", "second", "third"}
+    assert all(v >= 0 for v in report["route_ael_by_order"].values())
+    assert report["route_fit"]["validation_edges"] > 0  # fitted on the validation path
+    assert "### Route consistency (paper 003)" in text
 
 
 def test_a_real_log_is_mapped_and_localized(tmp_path):
