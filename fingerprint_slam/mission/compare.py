@@ -67,7 +67,8 @@ def fit_route_on(topomap: TopologicalMap, validation: Sequence[Drive], model: Pl
                  route: RouteConfig, grid: RouteFitConfig) -> dict:
     """Route consistency's hyperparameters fitted on the validation drives (strict truth
     at the observed places); returns ``{"config", "ael", "edges"}`` (``config`` ``route``
-    itself when the grid is disabled or no drive has two observed places)."""
+    itself when the grid is disabled or no drive has two observed places) and
+    ``"misses"`` (validation edges where the real node is not the unique heaviest)."""
     evidence, truths = [], []
     for part in validation:
         try:
@@ -78,9 +79,9 @@ def fit_route_on(topomap: TopologicalMap, validation: Sequence[Drive], model: Pl
         evidence.append(ev)
         truths.append(truth_nodes(topomap, member_xy, member_node, part.true_poses[at, :2]))
     if not grid.enabled or not evidence:
-        return {"config": route, "ael": None, "edges": 0}
+        return {"config": route, "ael": None, "edges": 0, "misses": None}
     fit = fit_route(evidence, truths, route, grid)
-    return {"config": fit.config, "ael": fit.ael, "edges": fit.edges}
+    return {"config": fit.config, "ael": fit.ael, "edges": fit.edges, "misses": fit.misses}
 
 
 def _diagnose(counts: dict, evidence, truth: np.ndarray, route: RouteConfig) -> None:
@@ -125,7 +126,8 @@ def compare_localizers(topomap: TopologicalMap, parts: Sequence[Drive], model: P
     route = fitted["config"]
     fit_summary = {"gamma": route.gamma, "gamma_objects": route.gamma_objects,
                    "k1": route.k1, "k2": route.k2, "order": route.order, "alpha": route.alpha,
-                   "validation_ael": fitted["ael"], "validation_edges": fitted["edges"]}
+                   "validation_ael": fitted["ael"], "validation_edges": fitted["edges"],
+                   "validation_misses": fitted["misses"]}
     out: dict = {}
     with tqdm(total=len(conditions) * len(parts), desc="comparing", leave=False,
               disable=not progress) as bar:

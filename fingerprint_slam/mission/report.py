@@ -121,8 +121,10 @@ def _route_markdown(r: dict) -> list[str]:
     fit = r["route_fit"]
     ael = r["route_ael_by_order"]
     d = r["route_diagnosis"]
-    fitted = ("fitted on the validation path by minimising AEL over "
-              f"{fit['validation_edges']} edges (validation AEL {fit['validation_ael']:.2f})"
+    fitted = ("fitted on the validation path over its "
+              f"{fit['validation_edges']} edges, fewest misses (errors and ties: "
+              f"{fit.get('validation_misses')}) then least AEL "
+              f"({fit['validation_ael']:.2f})"
               if fit["validation_ael"] is not None else "as configured (no validation fit)")
     return [
         "### Route consistency (paper 003)",

@@ -6,6 +6,13 @@ of edges", by minimising the AEL (eq. 6).  Here the knobs are γ₁ (edge length
 place model's discrepancy), K₁ and K₂ (categories; see
 :mod:`~fingerprint_slam.slam.route`), searched over a full grid rather than one knob at a
 time, ties broken towards the first grid point (grid order).
+
+AEL alone has degenerate minima: it counts only the shortfalls of the real weight, so any
+setting that makes the weights equal (γ₂ → 0, or γ₂ so large that every place-model term
+vanishes beside the node term) scores AEL → 0 while the localizer picks among ties.  The
+fit therefore minimises first the edges where the real node is not the unique heaviest
+by more than the continuity margin 1 − α (an error or a tie that α would override:
+:func:`validation_misses`), then AEL.
 """
 
 from __future__ import annotations
@@ -20,7 +27,8 @@ import numpy as np
 from bayesprog.errors import DomainError
 from fingerprint_slam.slam.route import RouteConfig, RouteEvidence, ael, route_from_evidence
 
-__all__ = ["RouteFit", "RouteFitConfig", "ael_by_order", "fit_route", "validation_ael"]
+__all__ = ["RouteFit", "RouteFitConfig", "ael_by_order", "fit_route", "validation_ael",
+           "validation_misses"]
 
 
 @dataclass(frozen=True)
@@ -57,11 +65,13 @@ class RouteFitConfig:
 
 
 class RouteFit(NamedTuple):
-    """The fitted configuration, its validation AEL, and the number of validation edges."""
+    """The fitted configuration, its validation AEL and misses, and the number of
+    validation edges."""
 
     config: RouteConfig
     ael: float
     edges: int
+    misses: int = 0
 
 
 def validation_ael(evidence: Sequence[RouteEvidence], truths: Sequence[np.ndarray],
@@ -73,29 +83,49 @@ def validation_ael(evidence: Sequence[RouteEvidence], truths: Sequence[np.ndarra
         evidence: the validation drives (:func:`~fingerprint_slam.slam.route.route_evidence`).
         truths: per drive, the true state index of each observed node (P,).
     """
-    total = 0.0
+    return sum(ael(ends, truth) for ends, truth in _edge_ends(evidence, truths, config))
+
+
+def validation_misses(evidence: Sequence[RouteEvidence], truths: Sequence[np.ndarray],
+                      config: RouteConfig, rtol: float | None = None) -> int:
+    """The edges, evaluated independently as in :func:`validation_ael`, where the true node's
+    weight is not above every other node's by more than ``rtol`` (relative; None: 1 − α,
+    the margin the continuity factor overrides, at least 1e-9): errors and ties."""
+    if rtol is None:
+        rtol = max(1.0 - config.alpha, 1e-9)
+    misses = 0
+    for ends, truth in _edge_ends(evidence, truths, config):
+        real = ends[np.arange(len(truth)), truth]
+        others = ends.copy()
+        others[np.arange(len(truth)), truth] = -np.inf
+        misses += int(np.sum(real <= others.max(axis=1) * (1 + rtol)))
+    return misses
+
+
+def _edge_ends(evidence, truths, config):
     for ev, truth in zip(evidence, truths, strict=True):
         truth = np.asarray(truth)
         if len(truth) != len(ev.nodes):
-            raise DomainError("validation_ael: truths must give one state per observed node")
+            raise DomainError("validation: truths must give one state per observed node")
         ends = np.stack([ev.weights(i, config).max(axis=0) for i in range(len(ev.lengths))])
-        total += ael(ends, truth[1:])
-    return total
+        yield ends, truth[1:]
 
 
 def fit_route(evidence: Sequence[RouteEvidence], truths: Sequence[np.ndarray],
               base: RouteConfig | None = None, grid: RouteFitConfig | None = None
               ) -> RouteFit:
-    """The grid point of least :func:`validation_ael` (the first of equals), over ``base``
-    (its order, α and turn tolerance kept)."""
+    """The grid point of fewest :func:`validation_misses`, then least
+    :func:`validation_ael` (the first of equals), over ``base`` (its order, α and turn
+    tolerance kept)."""
     if not evidence:
         raise DomainError("fit_route: no validation drive")
     base, grid = base or RouteConfig(), grid or RouteFitConfig()
     best: RouteFit | None = None
     for config in grid.points(base):
-        value = validation_ael(evidence, truths, config)
-        if best is None or value < best.ael:
-            best = RouteFit(config, value, 0)
+        key = (validation_misses(evidence, truths, config),
+               validation_ael(evidence, truths, config))
+        if best is None or key < (best.misses, best.ael):
+            best = RouteFit(config, key[1], 0, key[0])
     assert best is not None
     return best._replace(edges=sum(len(ev.lengths) for ev in evidence))
 

@@ -28,6 +28,7 @@ from fingerprint_slam.slam.route_fit import (
     ael_by_order,
     fit_route,
     validation_ael,
+    validation_misses,
 )
 from fingerprint_slam.slam.topomap import MapEdge, MapNode, TopologicalMap
 from tests.fingerprint_slam.slam.factories import chain_map, noisy_copy
@@ -182,11 +183,25 @@ def test_fit_returns_the_ael_minimiser_of_the_grid():
     grid = RouteFitConfig(gamma=(0.0, 0.3), gamma_objects=(0.5, 2.0, 6.0), k1=(0.5, 1.0),
                           k2=(0.8,))
     fit = fit_route(evidence, truths, RouteConfig(), grid)
-    values = [validation_ael(evidence, truths, c) for c in grid.points(RouteConfig())]
-    assert fit.ael == pytest.approx(min(values))
-    assert fit.config == grid.points(RouteConfig())[int(np.argmin(values))]
+    points = grid.points(RouteConfig())
+    keys = [(validation_misses(evidence, truths, c), validation_ael(evidence, truths, c))
+            for c in points]
+    best = min(range(len(points)), key=lambda i: keys[i])  # the first of equals
+    assert fit.config == points[best]
+    assert (fit.misses, fit.ael) == pytest.approx(keys[best])
     assert fit.edges == 10
-    assert max(values) > min(values)  # the grid matters: the test can fail
+    assert len(set(keys)) > 1  # the grid matters: the test can fail
+
+
+def test_misses_count_ties_that_ael_forgives():
+    rng = np.random.default_rng(4)
+    truth = np.array([(2 + i) % 8 for i in range(6)])
+    evidence = [_synthetic_evidence(rng, truth, 8, LOOKALIKE)]
+    # γ₂ so large that every place-model term vanishes: all weights tie at the node term
+    flat = RouteConfig(gamma=0.0, k1=1.0, k2=1.0, gamma_objects=1e4)
+    assert validation_ael(evidence, [truth], flat) == pytest.approx(0.0, abs=1e-9)
+    assert validation_misses(evidence, [truth], flat) == 5
+    assert validation_misses(evidence, [truth], RouteConfig(gamma_objects=2.0)) < 5
 
 
 #: 8 places in a row or a ring, X B C D Y B C D: every place but X and Y has a look-alike
