@@ -50,8 +50,8 @@ def _candidates(value):
         return [value * 0.9, value * 1.1, value + 0.05, value - 0.05, 0.5]
     if value is None:
         return [1, 0.5, 2.0, True, -1.0]
-    if isinstance(value, tuple):
-        return [value[:1]] if len(value) > 1 else []
+    if isinstance(value, tuple | list):  # a grid of candidates (slam.route_fit), door states
+        return [list(value[:1])] if len(value) > 1 else []
     return {"node": ["previous"], "brute": ["kdtree"], "open": ["as-built"]}.get(value, []) \
         if isinstance(value, str) else []
 

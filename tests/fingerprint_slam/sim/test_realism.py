@@ -13,6 +13,7 @@ from matplotlib.colors import rgb_to_hsv
 from bayesprog.errors import DomainError
 from fingerprint_slam.mission.config import (
     ConfigError,
+    ExplorationConfig,
     MissionConfig,
     config_from_dict,
     config_to_toml,
@@ -52,7 +53,9 @@ def _todays_sense(geometry):
 
 
 def test_the_clean_preset_senses_and_drives_exactly_as_the_bare_simulator():
-    setup = mission_setup(MissionConfig(realism=REALISM_PRESETS["clean"]))
+    # the doors as built: what the bare simulator senses (the mission maps with them open)
+    setup = mission_setup(MissionConfig(realism=REALISM_PRESETS["clean"],
+                                        exploration=ExplorationConfig(doors="as-built")))
     world = load_world("office")
     assert setup.world == world and type(setup.odometry) is Odometry
     old = compile_world(world)

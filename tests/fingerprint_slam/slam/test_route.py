@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -12,12 +13,24 @@ from fingerprint_slam.place import FingerprintModel
 from fingerprint_slam.place.fingerprint_model import place_category
 from fingerprint_slam.slam.mapping import MappingConfig
 from fingerprint_slam.slam.route import (
+    ObservedNode,
     RouteConfig,
+    RouteEvidence,
     ael,
     edge_weights,
     map_moves,
+    route_end_weights,
     route_localize,
+    turn_compatible,
 )
+from fingerprint_slam.slam.route_fit import (
+    RouteFitConfig,
+    ael_by_order,
+    fit_route,
+    validation_ael,
+    validation_misses,
+)
+from fingerprint_slam.slam.topomap import MapEdge, MapNode, TopologicalMap
 from tests.fingerprint_slam.slam.factories import chain_map, noisy_copy
 
 MODEL = FingerprintModel()
@@ -45,15 +58,34 @@ def test_edge_weight_follows_eq_1_to_4():
     config = RouteConfig(gamma=0.5, k1=0.7, k2=0.8)
     match = (np.array([0.5, 0.2, 0.1]), np.array([0.1, 0.4, 0.3]))
     cats = ["corridor", "end", "corridor"]
-    w = edge_weights(moves, match, ("corridor", "corridor"), cats, 1.6, 0.0, config)
+    w = edge_weights(moves, match, ("corridor", "corridor"), cats, 1.6, config)
     # 0 -> 1 (a 2 m edge): both categories? from agrees, to differs: K1
     expected = 0.5 * (0.7 * math.exp(-0.5 * abs(1.6 - 2.0)) + math.sqrt(0.5 * 0.4))
     assert w[0, 1] == pytest.approx(expected)
     # staying on node 2: a move of length 0, both categories agree
     assert w[2, 2] == pytest.approx(0.5 * (math.exp(-0.5 * 1.6) + math.sqrt(0.1 * 0.3)))
     assert w[0, 2] == 0.0  # not adjacent
-    turned = edge_weights(moves, match, ("corridor", "corridor"), cats, 1.6, math.pi / 2, config)
-    assert turned[0, 1] == 0.0  # the encoders say the robot turned, the map edge is straight
+    sharper = edge_weights(moves, match, ("corridor", "corridor"), cats, 1.6,
+                           RouteConfig(gamma=0.5, k1=0.7, k2=0.8, gamma_objects=3.0))
+    assert sharper[0, 1] == pytest.approx(
+        0.5 * (0.7 * math.exp(-0.5 * 0.4) + (0.5 * 0.4) ** 1.5))  # γ₂ = 3
+
+
+def test_turns_constrain_consecutive_moves_by_their_directions_of_travel():
+    # an L: 0 -> 1 eastwards, 1 -> 2 northwards (node 1's heading points west: mapped
+    # while driving back, which must not matter)
+    nodes = [MapNode(k, _place(0), (), None, 1, pose, pose, None) for k, pose in
+             enumerate([(0.0, 0.0, 0.0), (2.0, 0.0, math.pi), (2.0, 2.0, math.pi / 2)])]
+    edges = (MapEdge(0, 1, 2.0, 0.0, math.pi, 2.0), MapEdge(1, 2, 0.0, -2.0, -math.pi / 2, 2.0))
+    _, _, direction = map_moves(TopologicalMap(tuple(nodes), edges, "L"))
+    assert direction[0, 1] == pytest.approx(0.0)
+    assert direction[1, 2] == pytest.approx(math.pi / 2)
+    assert abs(direction[1, 0]) == pytest.approx(math.pi)
+    left = turn_compatible(direction, math.pi / 2, math.radians(45))
+    straight = turn_compatible(direction, 0.0, math.radians(45))
+    assert left[0, 1, 2] and not straight[0, 1, 2]
+    assert straight[1, 1, 2] and left[1, 1, 2]  # a stay has no direction
+    assert not straight[2, 1, 0] and not left[2, 1, 0]  # 2 -> 1 -> 0 turns right
 
 
 def test_routes_localize_a_drive_along_a_chain():
@@ -75,3 +107,122 @@ def test_ael_sums_the_shortfalls_of_the_normalised_real_weight():
     # w_norm = 2 (discriminating), 0.5 (an error: contributes 0.5), 1 (ambiguous: 0)
     assert ael(scores, np.array([0, 0, 1])) == pytest.approx(0.5)
     assert ael(scores, np.array([0, 1, 0])) == pytest.approx(0.0)
+
+
+def _brute_force_end_weights(history, previous, alpha, compatible):
+    n = history[0].shape[0]
+    best = np.zeros(n)
+    for route in itertools.product(range(n), repeat=len(history) + 1):
+        w = math.prod(m[a, b] for m, a, b in zip(history, route, route[1:], strict=False))
+        if not all(c[route[j], route[j + 1], route[j + 2]] for j, c in enumerate(compatible)):
+            w = 0.0
+        if previous is not None and route[-2] != previous:
+            w *= alpha
+        best[route[-1]] = max(best[route[-1]], w)
+    return best
+
+
+@pytest.mark.parametrize("order", [1, 2, 3])
+@pytest.mark.parametrize("previous", [None, 2])
+def test_order_k_max_product_equals_brute_force_over_all_routes(order, previous):
+    rng = np.random.default_rng(order)
+    n = 5
+    adjacent = rng.random((n, n)) < 0.6  # a sparse map: absent moves weigh 0
+    history = [np.where(adjacent, rng.random((n, n)), 0.0) for _ in range(order)]
+    compatible = [rng.random((n, n, n)) < 0.7 for _ in range(order - 1)]
+    got = route_end_weights(history, previous, 0.9, compatible)
+    np.testing.assert_allclose(got, _brute_force_end_weights(history, previous, 0.9,
+                                                             compatible))
+    unconstrained = route_end_weights(history, previous, 0.9)
+    np.testing.assert_allclose(unconstrained, _brute_force_end_weights(
+        history, previous, 0.9, [np.ones((n, n, n), dtype=bool)] * (order - 1)))
+
+
+def test_continuity_penalty_scales_routes_that_leave_the_previous_estimate():
+    w = np.array([[0.0, 0.5, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.5]])
+    # two equal routes: 0 -> 1 and 2 -> 2; the previous estimate was node 2
+    ends = route_end_weights([w], previous=2, alpha=0.9)
+    assert ends[2] == pytest.approx(0.5)
+    assert ends[1] == pytest.approx(0.9 * 0.5)  # does not continue from node 2
+    assert int(np.argmax(ends)) == 2
+    # no previous estimate, or α = 1: no penalty
+    np.testing.assert_allclose(route_end_weights([w]), [0.0, 0.5, 0.5])
+    np.testing.assert_allclose(route_end_weights([w], previous=2, alpha=1.0), [0.0, 0.5, 0.5])
+
+
+def test_ael_per_eq_6_by_hand():
+    scores = np.array([[0.2, 0.8, 0.4], [0.9, 0.3, 0.3], [0.6, 0.6, 0.1], [0.1, 0.4, 0.5]])
+    truth = np.array([0, 0, 0, 1])
+    # w_norm: 0.2/0.8 = 0.25 (error 0.75), 3 (no error), 1 (ambiguous: 0), 0.4/0.5 (0.2)
+    assert ael(scores, truth) == pytest.approx(0.75 + 0.2)
+
+
+def _synthetic_evidence(rng, truth, n, lookalike):
+    """Evidence on a ring of n nodes where node k looks like node lookalike[k]."""
+    adjacent, _, _ = map_moves(chain_map(rng, n=n, loop=True))
+    # 2 m edges; no directions: the turns do not constrain (the look-alikes are the test)
+    moves = (adjacent, np.where(np.eye(n, dtype=bool), 0.0, 2.0), np.full((n, n), np.nan))
+    match = np.full((len(truth), n), 0.2)
+    for i, t in enumerate(truth):
+        match[i, lookalike[t]] = rng.uniform(0.75, 0.85)
+        match[i, t] = rng.uniform(0.75, 0.85)
+    nodes = tuple(ObservedNode(i, i + 1, i, 2.0 * i, 0.0) for i in range(len(truth)))
+    return RouteEvidence(nodes, match, ("corridor",) * len(truth), ("corridor",) * n,
+                         moves, np.full(len(truth) - 1, 2.0), np.zeros(len(truth) - 2))
+
+
+def test_fit_returns_the_ael_minimiser_of_the_grid():
+    rng = np.random.default_rng(3)
+    n = 6
+    lookalike = [3, 4, 5, 0, 1, 2]
+    evidence, truths = [], []
+    for start in (0, 2):
+        truth = np.array([(start + i) % n for i in range(6)])
+        evidence.append(_synthetic_evidence(rng, truth, n, lookalike))
+        truths.append(truth)
+    grid = RouteFitConfig(gamma=(0.0, 0.3), gamma_objects=(0.5, 2.0, 6.0), k1=(0.5, 1.0),
+                          k2=(0.8,))
+    fit = fit_route(evidence, truths, RouteConfig(), grid)
+    points = grid.points(RouteConfig())
+    keys = [(validation_misses(evidence, truths, c), validation_ael(evidence, truths, c))
+            for c in points]
+    best = min(range(len(points)), key=lambda i: keys[i])  # the first of equals
+    assert fit.config == points[best]
+    assert (fit.misses, fit.ael) == pytest.approx(keys[best])
+    assert fit.edges == 10
+    assert len(set(keys)) > 1  # the grid matters: the test can fail
+
+
+def test_misses_count_ties_that_ael_forgives():
+    rng = np.random.default_rng(4)
+    truth = np.array([(2 + i) % 8 for i in range(6)])
+    evidence = [_synthetic_evidence(rng, truth, 8, LOOKALIKE)]
+    # γ₂ so large that every place-model term vanishes: all weights tie at the node term
+    flat = RouteConfig(gamma=0.0, k1=1.0, k2=1.0, gamma_objects=1e4)
+    assert validation_ael(evidence, [truth], flat) == pytest.approx(0.0, abs=1e-9)
+    assert validation_misses(evidence, [truth], flat) == 5
+    assert validation_misses(evidence, [truth], RouteConfig(gamma_objects=2.0)) < 5
+
+
+#: 8 places in a row or a ring, X B C D Y B C D: every place but X and Y has a look-alike
+#: four places away, so that one edge (B C, C D) is ambiguous, while every route of three
+#: edges holds X or Y (the paper's corridors with discriminative objects)
+LOOKS = (0, 1, 2, 3, 4, 1, 2, 3)
+LOOKALIKE = (0, 5, 6, 7, 4, 1, 2, 3)
+
+
+def test_higher_order_routes_lower_the_ael_on_a_ring_of_look_alikes():
+    """One edge cannot tell a place from its look-alike, three consecutive edges can (paper
+    003, Fig. 11), measured on W (α = 1).  With α = 0.9 this ring shows no decrease: the
+    look-alikes match within ±5 %, so the 10 % continuity penalty keeps a wrong estimate
+    made before a distinctive place entered the window (the mission reports both)."""
+    n = 8
+    totals = {1: 0.0, 3: 0.0}
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        truth = np.array([(seed + i) % n for i in range(10)])
+        evidence = _synthetic_evidence(rng, truth, n, LOOKALIKE)
+        for k, v in ael_by_order(evidence, truth, RouteConfig(alpha=1.0), (1, 3)).items():
+            totals[k] += v
+    assert totals[1] > 0.3
+    assert totals[3] < 0.5 * totals[1]
