@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import pickle
 from dataclasses import replace
 
 import numpy as np
@@ -72,7 +71,7 @@ def test_the_clean_preset_senses_and_drives_exactly_as_the_bare_simulator():
     new, today = runs[1], runs[0]
     assert np.array_equal(new.odometry, today.odometry)
     assert new.labels == today.labels and new.kidnapped == today.kidnapped
-    assert all(pickle.dumps(x) == pickle.dumps(y)
+    assert all(x == y
                for x, y in zip(new.descriptors, today.descriptors, strict=True))
 
 
