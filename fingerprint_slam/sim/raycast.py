@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["hit_distances", "nearest_hits", "nearest_layers"]
+from fingerprint_slam.sim._raycast_numba import nearest_layers_kernel
+
+__all__ = ["hit_distances", "nearest_hits", "nearest_layers", "nearest_layers_brute"]
 
 
 def hit_distances(
@@ -36,31 +38,37 @@ def nearest_hits(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Distance (M,) in metres to the first segment each ray hits (inf: none) and that
     segment's index (M,) (-1: none)."""
-    if start.shape[0] == 0:
-        return np.full(bearings.shape, np.inf), np.full(bearings.shape, -1)
-    t = hit_distances(origin, bearings, start, end)
-    index = np.argmin(t, axis=1)
-    dist = t[np.arange(t.shape[0]), index]
-    return dist, np.where(np.isfinite(dist), index, -1)
+    dist, index = nearest_layers(origin, bearings, start, end, 1)
+    return dist[:, 0], index[:, 0]
 
 
 def nearest_layers(
     origin: np.ndarray, bearings: np.ndarray, start: np.ndarray, end: np.ndarray, layers: int
 ) -> tuple[np.ndarray, np.ndarray]:
     """The ``layers`` nearest hits of each ray, nearest first: distances (M, L) in metres
-    (inf: none) and segment indices (M, L) (-1: none)."""
+    (inf: none) and segment indices (M, L) (-1: none); among equal distances the lower
+    segment index first.  The distances are those of :func:`hit_distances`, bit for bit
+    (:func:`nearest_layers_brute` is the same answer from the full matrix)."""
+    bearings = np.asarray(bearings, dtype=float)
+    origin = np.asarray(origin, dtype=float)
+    return nearest_layers_kernel(
+        float(origin[0]), float(origin[1]), np.cos(bearings), np.sin(bearings),
+        np.ascontiguousarray(start, dtype=float), np.ascontiguousarray(end, dtype=float),
+        int(layers))
+
+
+def nearest_layers_brute(
+    origin: np.ndarray, bearings: np.ndarray, start: np.ndarray, end: np.ndarray, layers: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`nearest_layers` by sorting the full (M, N) matrix of :func:`hit_distances`
+    (a stable sort, so ties also go to the lower index): the reference of the kernel."""
     m, n = bearings.shape[0], start.shape[0]
     if n == 0:
         return np.full((m, layers), np.inf), np.full((m, layers), -1)
     t = hit_distances(origin, bearings, start, end)
     k = min(layers, n)
-    part = (
-        np.argpartition(t, k - 1, axis=1)[:, :k] if k < n else np.broadcast_to(np.arange(n), (m, n))
-    )
-    dist = np.take_along_axis(t, part, axis=1)
-    order = np.argsort(dist, axis=1)
-    dist = np.take_along_axis(dist, order, axis=1)
-    index = np.take_along_axis(part, order, axis=1)
+    index = np.argsort(t, axis=1, kind="stable")[:, :k]
+    dist = np.take_along_axis(t, index, axis=1)
     if k < layers:
         dist = np.concatenate([dist, np.full((m, layers - k), np.inf)], axis=1)
         index = np.concatenate([index, np.full((m, layers - k), -1)], axis=1)

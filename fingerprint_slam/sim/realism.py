@@ -24,10 +24,10 @@ import math
 from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
-from matplotlib.colors import hsv_to_rgb, rgb_to_hsv
 
 from bayesprog.errors import DomainError
 from fingerprint_slam.sensors import LaserScan, Odometry, PanoramicImage
+from fingerprint_slam.sim._lighting_numba import shift_hsv_kernel
 from fingerprint_slam.sim.camera import CameraConfig, render_panorama
 from fingerprint_slam.sim.crowd import Crowd, with_people
 from fingerprint_slam.sim.geometry import Geometry
@@ -213,11 +213,11 @@ def shift_lighting(pixels: np.ndarray, lighting: Lighting) -> np.ndarray:
     ``lighting.hue``, S and V scaled by 1 + the relative changes, clipped to [0, 1]."""
     if lighting.is_identity:
         return pixels
-    hsv = rgb_to_hsv(np.clip(pixels, 0.0, 1.0))
-    hsv[..., 0] = (hsv[..., 0] + lighting.hue / (2.0 * math.pi)) % 1.0
-    hsv[..., 1] = np.clip(hsv[..., 1] * (1.0 + lighting.saturation), 0.0, 1.0)
-    hsv[..., 2] = np.clip(hsv[..., 2] * (1.0 + lighting.brightness), 0.0, 1.0)
-    return hsv_to_rgb(hsv)
+    pixels = np.asarray(pixels, dtype=float)
+    flat = np.ascontiguousarray(pixels.reshape(-1, 3))
+    out = shift_hsv_kernel(flat, (lighting.hue / (2.0 * math.pi)) % 1.0,
+                           1.0 + lighting.saturation, 1.0 + lighting.brightness)
+    return out.reshape(pixels.shape)
 
 
 def relit(image: PanoramicImage, lighting: Lighting) -> PanoramicImage:

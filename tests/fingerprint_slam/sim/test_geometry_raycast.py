@@ -10,9 +10,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from matplotlib.path import Path as MplPath
 
+from fingerprint_slam.sim.clutter import add_clutter
 from fingerprint_slam.sim.geometry import DOOR_LEAF, LINTEL, WALL, compile_world, region_at
 from fingerprint_slam.sim.lidar import LaserConfig, laser_bearings, simulate_scan
-from fingerprint_slam.sim.raycast import hit_distances, nearest_hits, nearest_layers
+from fingerprint_slam.sim.raycast import (
+    hit_distances,
+    nearest_hits,
+    nearest_layers,
+    nearest_layers_brute,
+)
 from fingerprint_slam.sim.sampling import random_poses
 from fingerprint_slam.sim.world_file import load_world, parse_world
 
@@ -119,6 +125,39 @@ def test_nearest_layers_are_sorted_nearest_hits():
     near, first = nearest_hits(np.zeros(2), bearings, a, b)
     np.testing.assert_allclose(near, dist[:, 0])
     assert np.array_equal(np.where(np.isfinite(near), first, -1), index[:, 0])
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    st.lists(st.tuples(coords, coords, coords, coords), min_size=0, max_size=12),
+    st.lists(st.floats(-math.pi, math.pi), min_size=1, max_size=10),
+    coords,
+    coords,
+    st.integers(1, 5),
+)
+def test_kernel_equals_the_full_matrix_sort_bit_for_bit(segments, bearings, ox, oy, layers):
+    seg = np.array(segments, dtype=float).reshape(-1, 4)
+    # a polyline's shared corners make exact ties: both must send them to the lower index
+    if len(seg) > 1:
+        seg[1:, :2] = seg[:-1, 2:]
+    a, b = seg[:, :2], seg[:, 2:]
+    origin, phi = np.array([ox, oy]), np.array(bearings)
+    dist, index = nearest_layers(origin, phi, a, b, layers)
+    ref_dist, ref_index = nearest_layers_brute(origin, phi, a, b, layers)
+    assert dist.shape == ref_dist.shape == (len(bearings), layers)
+    assert np.array_equal(dist, ref_dist)
+    assert np.array_equal(index, ref_index)
+
+
+def test_kernel_on_a_cluttered_world_equals_the_reference():
+    world = add_clutter(load_world("office"), 0.12, 0.08, np.random.default_rng(2))
+    g = compile_world(world)
+    rng = np.random.default_rng(5)
+    bearings = rng.uniform(-math.pi, math.pi, 400)
+    for origin in rng.uniform([0, 0], [20, 10], (5, 2)):
+        dist, index = nearest_layers(origin, bearings, g.start, g.end, 3)
+        ref_dist, ref_index = nearest_layers_brute(origin, bearings, g.start, g.end, 3)
+        assert np.array_equal(dist, ref_dist) and np.array_equal(index, ref_index)
 
 
 def test_scan_of_a_square_room_from_its_centre():

@@ -7,7 +7,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from matplotlib.colors import rgb_to_hsv
+from matplotlib.colors import hsv_to_rgb, rgb_to_hsv
 
 from bayesprog.errors import DomainError
 from fingerprint_slam.mission.config import (
@@ -255,6 +255,23 @@ def test_a_lighting_shift_moves_the_panoramas_hue_saturation_and_brightness():
     assert math.degrees(turn) == pytest.approx(20.0, abs=0.5)
     assert after[..., 1].mean() / before[..., 1].mean() == pytest.approx(0.8, abs=0.01)
     assert after[..., 2].mean() / before[..., 2].mean() == pytest.approx(0.75, abs=0.01)
+
+
+def test_the_lighting_kernel_equals_matplotlibs_conversions():
+    rng = np.random.default_rng(4)
+    pixels = rng.uniform(-0.1, 1.1, (3000, 3))
+    # greys, ties between channels and the hue's wrap-around, where the sextants meet
+    pixels[:300] = pixels[:300, :1]
+    pixels[300:600, 2] = pixels[300:600, 1]
+    pixels[600:900, 0] = pixels[600:900, 2]
+    for lighting in (Lighting(hue=math.radians(-170.0), saturation=0.4, brightness=-0.3),
+                     Lighting(hue=math.radians(35.0), saturation=-0.9, brightness=0.5)):
+        hsv = rgb_to_hsv(np.clip(pixels, 0.0, 1.0))
+        hsv[:, 0] = (hsv[:, 0] + lighting.hue / (2.0 * math.pi)) % 1.0
+        hsv[:, 1] = np.clip(hsv[:, 1] * (1.0 + lighting.saturation), 0.0, 1.0)
+        hsv[:, 2] = np.clip(hsv[:, 2] * (1.0 + lighting.brightness), 0.0, 1.0)
+        np.testing.assert_allclose(shift_lighting(pixels, lighting), hsv_to_rgb(hsv),
+                                   atol=1e-12)
 
 
 def test_lighting_draws_have_the_stated_spread_and_none_in_the_clean_preset():
