@@ -14,12 +14,16 @@ Route consistency runs with its hyperparameters fitted on a validation drive (pa
 from __future__ import annotations
 
 import math
+import multiprocessing
 from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import replace
 
+import jax
 import numpy as np
 from tqdm.auto import tqdm
 
+import bayesprog as bp
 from bayesprog.errors import DomainError
 from fingerprint_slam.fingerprint import Feature, Fingerprint, wrap_angle
 from fingerprint_slam.mission.evaluation import truth_nodes, truth_sets
@@ -101,26 +105,84 @@ def _diagnose(counts: dict, evidence, truth: np.ndarray, route: RouteConfig) -> 
             counts["true_turn_rejected"] += int(not evidence.compatible(i, route)[u, v, w])
 
 
+def _condition_scores(topomap: TopologicalMap, parts: Sequence[Drive],
+                      descriptors: Sequence[Sequence], model: PlaceModel,
+                      localizer: LocalizerConfig, mapping: MappingConfig,
+                      member_xy: np.ndarray, member_node: np.ndarray,
+                      route: RouteConfig) -> dict:
+    """The scores of every method over the drives ``parts`` seen as ``descriptors`` (one
+    sequence per part: one test condition); a module-level function so that a worker
+    process can run it."""
+    methods = {"pomdp": Localizer(topomap, model, localizer)}
+    long_term = getattr(model, "long_term", None)
+    if long_term is not None:
+        methods["stability"] = Localizer(long_term(topomap), model, localizer)
+    scores = {m: {"correct": 0, "correct_lenient": 0, "total": 0, "ael": 0.0}
+              for m in (*methods, "route")}
+    by_order = {1: 0.0, 2: 0.0, 3: 0.0}
+    by_order_w = {1: 0.0, 2: 0.0, 3: 0.0}  # W: without the continuity (α = 1)
+    diagnosis = {"edges": 0, "true_move_not_in_map": 0, "true_turn_rejected": 0,
+                 "turns": 0, "places": 0, "place_model_first": 0}
+    for part, seen in zip(parts, descriptors, strict=True):
+        try:
+            evidence = route_evidence(topomap, seen, part.odometry, model, mapping)
+        except DomainError:
+            continue
+        at_all = np.array([p.middle for p in evidence.nodes])
+        truth_all = truth_nodes(topomap, member_xy, member_node, part.true_poses[at_all, :2])
+        at, truth = at_all[1:], truth_all[1:]
+        right = truth_sets(topomap, member_xy, member_node, part.true_poses[at, :2])
+        result = route_from_evidence(evidence, route)
+        _diagnose(diagnosis, evidence, truth_all, route)
+        for k, v in ael_by_order(evidence, truth_all, route, tuple(by_order)).items():
+            by_order[k] += v
+        for k, v in ael_by_order(evidence, truth_all, replace(route, alpha=1.0),
+                                 tuple(by_order)).items():
+            by_order_w[k] += v
+        results = {"route": (result.estimate, result.end_weights)}
+        for method, loc in methods.items():
+            run = loc.run(part.steps, seen)
+            results[method] = (run.best[at], run.beliefs[at])
+        for method, (estimate, weights) in results.items():
+            estimate = np.asarray(estimate)
+            scores[method]["correct"] += int((estimate == truth).sum())
+            scores[method]["correct_lenient"] += int(right[np.arange(len(at)), estimate].sum())
+            scores[method]["total"] += len(truth)
+            scores[method]["ael"] += ael(weights, truth)
+    for method in scores.values():
+        method["success"] = method["correct"] / max(1, method["total"])
+        method["success_lenient"] = method["correct_lenient"] / max(1, method["total"])
+    scores["route"]["ael_by_order"] = {"first": by_order[1], "second": by_order[2],
+                                       "third": by_order[3]}
+    scores["route"]["ael_by_order_no_continuity"] = {
+        "first": by_order_w[1], "second": by_order_w[2], "third": by_order_w[3]}
+    scores["route"]["diagnosis"] = diagnosis
+    return scores
+
+
 def compare_localizers(topomap: TopologicalMap, parts: Sequence[Drive], model: PlaceModel,
                        localizer: LocalizerConfig, mapping: MappingConfig,
                        member_xy: np.ndarray, member_node: np.ndarray,
                        rng: np.random.Generator, progress: bool = False,
                        route: RouteConfig | None = None,
                        validation: Sequence[Drive] = (),
-                       fit: RouteFitConfig | None = None) -> dict:
+                       fit: RouteFitConfig | None = None, workers: int = 1) -> dict:
     """POMDP, the stability mode and the route-consistency localizer on the same drives
     under the conditions of paper 004 (fingerprint descriptors; other descriptors are
     compared in the original condition only): success (strict, and ``success_lenient``)
     and AEL at the observed places of each drive (where the route localizer gives its
     estimates), for each condition; the route's entry also holds ``ael_by_order`` (orders
     1, 2, 3) and, under ``"fit"``, the hyperparameters fitted on ``validation`` (drives
-    apart from ``parts``) and their validation AEL."""
+    apart from ``parts``) and their validation AEL.
+
+    The conditions' views are drawn from ``rng`` first, in a fixed order, and the
+    conditions are then localized in up to ``workers`` processes: the result does not
+    depend on ``workers``.
+    """
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise DomainError(f"compare_localizers: workers = {workers!r} must be an integer >= 1")
     fingerprints = all(isinstance(d, Fingerprint) for p in parts for d in p.descriptors)
     conditions = CONDITIONS if fingerprints else CONDITIONS[:1]
-    methods = {"pomdp": Localizer(topomap, model, localizer)}
-    long_term = getattr(model, "long_term", None)
-    if long_term is not None:
-        methods["stability"] = Localizer(long_term(topomap), model, localizer)
     fitted = fit_route_on(topomap, validation, model, mapping, member_xy, member_node,
                           route or RouteConfig(), fit or RouteFitConfig())
     route = fitted["config"]
@@ -128,56 +190,31 @@ def compare_localizers(topomap: TopologicalMap, parts: Sequence[Drive], model: P
                    "k1": route.k1, "k2": route.k2, "order": route.order, "alpha": route.alpha,
                    "validation_ael": fitted["ael"], "validation_edges": fitted["edges"],
                    "validation_misses": fitted["misses"]}
-    out: dict = {}
-    with tqdm(total=len(conditions) * len(parts), desc="comparing", leave=False,
+    seen = [[[perturb(d, rng, noise, occlusion) for d in part.descriptors]
+             if (noise or occlusion) else list(part.descriptors) for part in parts]
+            for _, noise, occlusion in conditions]
+    common = (model, localizer, mapping, member_xy, member_node, route)
+    with tqdm(total=len(conditions), desc="comparing", leave=False,
               disable=not progress) as bar:
-        for name, noise, occlusion in conditions:
-            scores = {m: {"correct": 0, "correct_lenient": 0, "total": 0, "ael": 0.0}
-                      for m in (*methods, "route")}
-            by_order = {1: 0.0, 2: 0.0, 3: 0.0}
-            by_order_w = {1: 0.0, 2: 0.0, 3: 0.0}  # W: without the continuity (α = 1)
-            diagnosis = {"edges": 0, "true_move_not_in_map": 0, "true_turn_rejected": 0,
-                         "turns": 0, "places": 0, "place_model_first": 0}
-            for part in parts:
+        if workers == 1 or len(conditions) == 1:
+            results = []
+            for views in seen:
+                results.append(_condition_scores(topomap, parts, views, *common))
                 bar.update(1)
-                descriptors = [perturb(d, rng, noise, occlusion) if (noise or occlusion)
-                               else d for d in part.descriptors]
-                try:
-                    evidence = route_evidence(topomap, descriptors, part.odometry, model,
-                                              mapping)
-                except DomainError:
-                    continue
-                at_all = np.array([p.middle for p in evidence.nodes])
-                truth_all = truth_nodes(topomap, member_xy, member_node,
-                                        part.true_poses[at_all, :2])
-                at, truth = at_all[1:], truth_all[1:]
-                right = truth_sets(topomap, member_xy, member_node, part.true_poses[at, :2])
-                result = route_from_evidence(evidence, route)
-                _diagnose(diagnosis, evidence, truth_all, route)
-                for k, v in ael_by_order(evidence, truth_all, route, tuple(by_order)).items():
-                    by_order[k] += v
-                for k, v in ael_by_order(evidence, truth_all, replace(route, alpha=1.0),
-                                         tuple(by_order)).items():
-                    by_order_w[k] += v
-                results = {"route": (result.estimate, result.end_weights)}
-                for method, loc in methods.items():
-                    run = loc.run(part.steps, descriptors)
-                    results[method] = (run.best[at], run.beliefs[at])
-                for method, (estimate, weights) in results.items():
-                    estimate = np.asarray(estimate)
-                    scores[method]["correct"] += int((estimate == truth).sum())
-                    scores[method]["correct_lenient"] += int(
-                        right[np.arange(len(at)), estimate].sum())
-                    scores[method]["total"] += len(truth)
-                    scores[method]["ael"] += ael(weights, truth)
-            for method in scores.values():
-                method["success"] = method["correct"] / max(1, method["total"])
-                method["success_lenient"] = method["correct_lenient"] / max(1, method["total"])
-            scores["route"]["ael_by_order"] = {"first": by_order[1], "second": by_order[2],
-                                               "third": by_order[3]}
-            scores["route"]["ael_by_order_no_continuity"] = {
-                "first": by_order_w[1], "second": by_order_w[2], "third": by_order_w[3]}
-            scores["route"]["fit"] = fit_summary
-            scores["route"]["diagnosis"] = diagnosis
-            out[name] = scores
+        else:
+            # spawn, not fork: the parent holds JAX's threads; the workers compute in the
+            # parent's precision
+            context = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(min(workers, len(conditions)), mp_context=context,
+                                     initializer=bp.enable_x64,
+                                     initargs=(bool(jax.config.jax_enable_x64),)) as pool:
+                futures = [pool.submit(_condition_scores, topomap, parts, views, *common)
+                           for views in seen]
+                for _ in as_completed(futures):
+                    bar.update(1)
+                results = [f.result() for f in futures]
+    out: dict = {}
+    for (name, _, _), scores in zip(conditions, results, strict=True):
+        scores["route"]["fit"] = fit_summary
+        out[name] = scores
     return out

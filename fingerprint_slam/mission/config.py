@@ -33,6 +33,7 @@ from its report.
 from __future__ import annotations
 
 import math
+import os
 import tomllib
 import types
 import typing
@@ -135,7 +136,10 @@ class EvaluationConfig:
     its largest clearance);
     route_validation_m: the length (metres) of the validation path driven after the test
     paths, on which route consistency's hyperparameters are fitted (paper 003, §4.2; None:
-    twice the shortest test path; 0: no validation path, ``slam.route`` as given).
+    twice the shortest test path; 0: no validation path, ``slam.route`` as given);
+    workers: processes the localizer comparison runs its test conditions in (None: one
+    for a quick mission, else up to four, one per condition, within the machine's CPUs);
+    the figures do not depend on it.
     """
 
     paths: int | None = None
@@ -146,8 +150,13 @@ class EvaluationConfig:
     truth_tolerance_m: float = 0.75
     endpoint_clearance_m: float = 1.0
     route_validation_m: float | None = None
+    workers: int | None = None
 
     def __post_init__(self) -> None:
+        if self.workers is not None and (isinstance(self.workers, bool)
+                                         or not isinstance(self.workers, int)
+                                         or self.workers < 1):
+            raise ConfigError(f"evaluation.workers = {self.workers!r}: must be an integer >= 1")
         for name in ("paths", "kidnappings", "explore_regions"):
             value = getattr(self, name)
             if value is not None and (isinstance(value, bool) or not isinstance(value, int)
@@ -259,6 +268,12 @@ class MissionConfig:
         kidnap = e.kidnappings if e.kidnappings is not None else (1 if self.quick else 7)
         regions = e.explore_regions or (4 if self.quick else None)
         return paths, float(length), min(kidnap, paths), regions
+
+    def workers(self) -> int:
+        """The processes of the localizer comparison after defaults."""
+        if self.evaluation.workers is not None:
+            return self.evaluation.workers
+        return 1 if self.quick else max(1, min(4, os.cpu_count() or 1))
 
 
 # --------------------------------------------------------------------------- dict / TOML

@@ -413,7 +413,7 @@ def run_mission(config: MissionConfig, out: str | Path, *, progress: bool = True
                                     member_xy, member_node,
                                     np.random.default_rng(config.seed + 1), progress,
                                     route=config.slam.route, validation=validation,
-                                    fit=config.slam.route_fit)
+                                    fit=config.slam.route_fit, workers=config.workers())
     timings["comparison_s"] = time.perf_counter() - clock
 
     return write_mission(Path(out), config, setup, explored, slam, topomap, loops, records,

@@ -111,6 +111,7 @@ def test_presets_and_none():
     ({"doors": {"change_share": 1.5}}, "doors.change_share = 1.5"),
     ({"doors": {"states": ["none"]}}, "doors.states: 'none'"),
     ({"evaluation": {"endpoint_clearance_m": -1.0}}, "evaluation.endpoint_clearance_m"),
+    ({"evaluation": {"workers": 0}}, "evaluation.workers = 0"),
 ])
 def test_bad_values_name_their_key(raw, message):
     with pytest.raises(ConfigError, match=message):
@@ -136,3 +137,10 @@ def test_the_tree_is_frozen():
         assert node.__dataclass_params__.frozen
         stack += [getattr(node, f.name) for f in fields(node)
                   if is_dataclass(getattr(node, f.name))]
+
+
+def test_the_comparison_workers_default_to_one_for_a_quick_mission():
+    assert MissionConfig(quick=True).workers() == 1
+    assert 1 <= MissionConfig().workers() <= 4
+    assert config_from_dict({"evaluation": {"workers": 3}}).workers() == 3
+

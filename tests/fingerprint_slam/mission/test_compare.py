@@ -1,0 +1,55 @@
+"""The localizer comparison (papers 003, 004): its figures do not depend on the workers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from bayesprog.errors import DomainError
+from fingerprint_slam.mission.compare import compare_localizers
+from fingerprint_slam.mission.config import PlaceConfig
+from fingerprint_slam.sim.drive import Drive
+from fingerprint_slam.slam.localizer import LocalizerConfig
+from fingerprint_slam.slam.mapping import MappingConfig
+from fingerprint_slam.slam.route_fit import RouteFitConfig
+
+from ..slam.factories import chain_map, noisy_copy
+
+
+def _setup():
+    rng = np.random.default_rng(11)
+    topomap = chain_map(rng, n=5, members=3, spacing=1.0)
+    # members 0.25 m apart along each node, the drives along the chain and back
+    member_xy = np.array([[k * 1.0 + (j - 1) * 0.25, 0.0] for k in range(5) for j in range(3)])
+    member_node = np.repeat(np.arange(5), 3)
+    parts = []
+    for order in (range(5), range(4, -1, -1)):
+        nodes = [k for k in order for _ in range(4)]
+        x = np.array([k * 1.0 + (j - 1.5) * 0.2 for k in order for j in range(4)])
+        poses = np.column_stack([x, np.zeros_like(x), np.zeros_like(x)])
+        descriptors = tuple(noisy_copy(topomap.nodes[k].mean, rng) for k in nodes)
+        parts.append(Drive(poses, poses.copy(), (None,) * len(nodes), descriptors))
+    return topomap, parts, member_xy, member_node
+
+
+def _compare(workers: int) -> dict:
+    topomap, parts, member_xy, member_node = _setup()
+    model = PlaceConfig("fingerprint").build()
+    return compare_localizers(topomap, parts, model, LocalizerConfig(), MappingConfig(theta=0.5),
+                              member_xy, member_node, np.random.default_rng(3),
+                              fit=RouteFitConfig(enabled=False), workers=workers)
+
+
+def test_the_comparison_is_the_same_in_worker_processes():
+    alone = _compare(1)
+    assert set(alone) == {"original", "noise", "noise + 25% occlusion",
+                          "noise + 50% occlusion"}
+    assert alone["original"]["pomdp"]["total"] == alone["original"]["route"]["total"] > 0
+    # the conditions see different views, drawn in a fixed order before any worker starts
+    assert len({repr(alone[c]) for c in alone}) > 1
+    assert _compare(2) == alone
+
+
+def test_workers_must_be_a_positive_integer():
+    with pytest.raises(DomainError, match="workers"):
+        _compare(0)
