@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from bayesprog.errors import DomainError
 from fingerprint_slam.sim._raycast_numba import nearest_layers_kernel
 
 __all__ = ["hit_distances", "nearest_hits", "nearest_layers", "nearest_layers_brute"]
@@ -49,6 +50,8 @@ def nearest_layers(
     (inf: none) and segment indices (M, L) (-1: none); among equal distances the lower
     segment index first.  The distances are those of :func:`hit_distances`, bit for bit
     (:func:`nearest_layers_brute` is the same answer from the full matrix)."""
+    if isinstance(layers, bool) or not isinstance(layers, int | np.integer) or layers < 1:
+        raise DomainError(f"nearest_layers: layers = {layers!r} must be an integer >= 1")
     bearings = np.asarray(bearings, dtype=float)
     origin = np.asarray(origin, dtype=float)
     return nearest_layers_kernel(

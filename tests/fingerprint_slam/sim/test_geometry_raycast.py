@@ -10,6 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from matplotlib.path import Path as MplPath
 
+from bayesprog.errors import DomainError
 from fingerprint_slam.sim.clutter import add_clutter
 from fingerprint_slam.sim.geometry import DOOR_LEAF, LINTEL, WALL, compile_world, region_at
 from fingerprint_slam.sim.lidar import LaserConfig, laser_bearings, simulate_scan
@@ -147,6 +148,11 @@ def test_kernel_equals_the_full_matrix_sort_bit_for_bit(segments, bearings, ox, 
     assert dist.shape == ref_dist.shape == (len(bearings), layers)
     assert np.array_equal(dist, ref_dist)
     assert np.array_equal(index, ref_index)
+
+
+def test_layers_must_be_a_positive_integer():
+    with pytest.raises(DomainError, match="layers = 0"):
+        nearest_layers(np.zeros(2), np.zeros(3), np.zeros((1, 2)), np.ones((1, 2)), 0)
 
 
 def test_kernel_on_a_cluttered_world_equals_the_reference():
