@@ -6,7 +6,10 @@ the distance the robot travelled in s while mapping it (its members × Δd), to 
 neighbours, weighted by how often the edge was travelled; with probability κ (the *kidnap
 mass*) it is anywhere.  κ keeps every node possible, which is what lets the belief recover
 from a kidnapping within a few steps instead of after the true node's mass has climbed
-back from 10⁻³⁰⁰.
+back from 10⁻³⁰⁰.  Within a step the robot may leave more than one place (a continuous
+chain in the distance travelled, :class:`NodeMotion`), so a robot whose readings are far
+apart (a real log's sparse scans) or that crosses a short node within one step is not
+held back a step per place.
 
 With :class:`MotionConfig`'s ``phases`` and ``directed`` a state is a node, the neighbour
 it was entered from and the phase of the stay: the robot crosses a node before it leaves,
@@ -72,9 +75,15 @@ class NodeMotion:
     the robot goes when it leaves x (rows sum to one; a state without a way out stays);
     ``extent`` ℓ_x in metres; ``arrival`` a(x), where a kidnapped robot lands (1/N per node,
     shared by its states); ``kidnap`` κ.  States are ordered by node, then by the index of
-    the neighbour entered from, then by phase.  With p_x(d) = 1 − exp(−d / ℓ_x):
+    the neighbour entered from, then by phase.  The robot moves on as a Markov chain in
+    the distance travelled: it stays in x for an exponential distance of mean ℓ_x, then
+    goes to x' with W(x, x'), and on.  So it leaves x within d metres with probability
+    p_x(d) = 1 − exp(−d / ℓ_x) (the thesis's term) and a step longer than the states it
+    crosses (sparse readings, short nodes, a stay cut in phases) may cross several:
 
-        T(x, d, x') = (1 − κ) [(1 − p_x(d)) 1[x' = x] + p_x(d) W(x, x')] + κ a(x')
+        T(x, d, ·) = (1 − κ) exp(d Q)[x, ·] + κ a(·),   Q = diag(1/ℓ) (W − I),
+
+    computed by uniformisation (a Poisson sum of one-jump steps; :meth:`predict`).
     """
 
     moves: SparseTransition
@@ -91,19 +100,47 @@ class NodeMotion:
     def num_nodes(self) -> int:
         return int(np.asarray(self.node).max()) + 1
 
-    def _leave(self, distance: jax.Array) -> jax.Array:
-        return 1.0 - jnp.exp(-jnp.abs(distance) / self.extent)
+    def _travel(self, x: jax.Array, distance: jax.Array, event) -> jax.Array:
+        """Σ_a Poisson(a; λ) Pᵃ x, λ = |d| max_x 1/ℓ_x: ``event`` applies P, one event of
+        the uniformised chain (a state x jumps with probability (1/ℓ_x) / max 1/ℓ), until
+        the Poisson tail is below the float precision; the tail goes to the last term."""
+        rate = 1.0 / self.extent
+        top = jnp.max(rate)
+        lam = jnp.abs(distance) * top
+        jump = rate / top
+        tol = 10.0 * jnp.finfo(x.dtype).eps
+        limit = lam + 12.0 * jnp.sqrt(lam) + 12.0
+
+        def more(c):
+            a, _, _, _, total = c
+            return (1.0 - total > tol) & (a < limit)
+
+        def one(c):
+            a, term, acc, w, total = c
+            term = event(term, jump)
+            w = w * lam / (a + 1)
+            return a + 1, term, acc + w * term, w, total + w
+
+        w0 = jnp.exp(-lam)
+        _, term, acc, _, total = jax.lax.while_loop(
+            more, one, (jnp.asarray(0.0, x.dtype), x, w0 * x, w0, w0))
+        return acc + (1.0 - total) * term
 
     def predict(self, belief: jax.Array, distance: jax.Array) -> jax.Array:
         """Σ_x belief[x] T(x, distance, x') for every x' (distance in metres)."""
-        leave = self._leave(distance) * belief
-        moved = belief - leave + self.moves.predict(leave, 0)
+        def event(b, jump):
+            leave = jump * b
+            return b - leave + self.moves.predict(leave, 0)
+
+        moved = self._travel(belief, distance, event)
         return (1.0 - self.kidnap) * moved + self.kidnap * jnp.sum(belief) * self.arrival
 
     def pullback(self, values: jax.Array, distance: jax.Array) -> jax.Array:
         """Σ_{x'} T(x, distance, x') values[x'] for every x."""
-        p = self._leave(distance)
-        moved = (1.0 - p) * values + p * self.moves.pullback(values, 0)
+        def event(v, jump):
+            return (1.0 - jump) * v + jump * self.moves.pullback(v, 0)
+
+        moved = self._travel(values, distance, event)
         return (1.0 - self.kidnap) * moved + self.kidnap * jnp.sum(self.arrival * values)
 
     def matrix(self, distance: float) -> np.ndarray:

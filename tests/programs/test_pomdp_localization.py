@@ -14,7 +14,6 @@ simulated drive with a kidnapping.
 
 from __future__ import annotations
 
-import math
 from collections import Counter
 
 import numpy as np
@@ -24,6 +23,7 @@ from Bio import Align
 from Bio.Align import substitution_matrices
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy.linalg import expm
 
 import bayesprog as bp
 from fingerprint_slam.cost import CostModel
@@ -57,34 +57,36 @@ def biopython_best_rotation(observed: str, reference: str) -> float:
 
 def oracle_transition(topomap, distance: float, kidnap: float, delta_d: float,
                       min_extent: float) -> np.ndarray:
-    """T[s, s'] from the definition: leave with 1 − exp(−d / ℓ_s) to a neighbour in
-    proportion to traversals, else stay; mix with κ / N."""
+    """T[s, s'] from the definition, by scipy's matrix exponential: the robot stays in s
+    for an exponential distance of mean ℓ_s, then goes to a neighbour in proportion to
+    traversals (a node without one stays), and on, over d metres; mix with κ / N."""
     n = len(topomap)
-    T = np.zeros((n, n))
+    W = np.zeros((n, n))
+    extent = np.zeros(n)
     for s, node in enumerate(topomap.nodes):
-        extent = max(min_extent, len(node.members) * delta_d)
-        leave = 1.0 - math.exp(-distance / extent)
+        extent[s] = max(min_extent, len(node.members) * delta_d)
         weights = {}
         for e in topomap.edges:
             if node.id in (e.source, e.target):
                 other = e.target if e.source == node.id else e.source
                 weights[topomap.index(other)] = weights.get(topomap.index(other), 0) + e.traversals
-        if weights:
-            total = sum(weights.values())
-            T[s, s] += 1.0 - leave
-            for t, w in weights.items():
-                T[s, t] += leave * w / total
-        else:
-            T[s, s] = 1.0
+        total = sum(weights.values())
+        for t, w in weights.items():
+            W[s, t] += w / total
+        if not weights:
+            W[s, s] = 1.0
+    T = expm(distance * (W - np.eye(n)) / extent[:, None])
     return (1.0 - kidnap) * T + kidnap / n
 
 
 def oracle_directed_transition(topomap, distance: float, kidnap: float, delta_d: float,
                                min_extent: float, phases: int, u_turn: float):
     """T[x, x'] over the states (node, node entered from, phase) from node_motion's
-    definition: each phase left with 1 − exp(−d k / ℓ_s) to the next; the last one to a
-    neighbour other than the one entered from in proportion to traversals, back with
-    ``u_turn`` (a dead end: back); mixed with κ a(x'), a = 1 / N shared by a node's states."""
+    definition, by scipy's matrix exponential: each phase is left after an exponential
+    distance of mean ℓ_s / k for the next; the last one for a neighbour other than the one
+    entered from in proportion to traversals, back with ``u_turn`` (a dead end: back; no
+    neighbour: stay); over d metres; mixed with κ a(x'), a = 1 / N shared by a node's
+    states."""
     n = len(topomap)
     nbrs, weight = {}, Counter()
     for e in topomap.edges:
@@ -95,16 +97,15 @@ def oracle_directed_transition(topomap, distance: float, kidnap: float, delta_d:
         nbrs[s] = sorted(t for (a, t) in weight if a == s)
     states = [(s, p, j) for s in range(n) for p in (nbrs[s] or [-1]) for j in range(phases)]
     index = {x: k for k, x in enumerate(states)}
-    T = np.zeros((len(states), len(states)))
+    W = np.zeros((len(states), len(states)))
+    extent = np.zeros(len(states))
     for k, (s, came, j) in enumerate(states):
-        extent = max(min_extent, len(topomap.nodes[s].members) * delta_d) / phases
-        leave = 1.0 - math.exp(-distance / extent)
-        T[k, k] += 1.0 - leave
+        extent[k] = max(min_extent, len(topomap.nodes[s].members) * delta_d) / phases
         if j < phases - 1:
-            T[k, index[s, came, j + 1]] += leave
+            W[k, index[s, came, j + 1]] = 1.0
             continue
         if not nbrs[s]:
-            T[k, k] += leave
+            W[k, k] = 1.0
             continue
         if len(nbrs[s]) > 1:
             rest = sum(weight[s, t] for t in nbrs[s] if t != came)
@@ -113,7 +114,8 @@ def oracle_directed_transition(topomap, distance: float, kidnap: float, delta_d:
         else:
             go = {nbrs[s][0]: 1.0}
         for t, w in go.items():
-            T[k, index[t, s, 0]] += leave * w
+            W[k, index[t, s, 0]] += w
+    T = expm(distance * (W - np.eye(len(states))) / extent[:, None])
     per_node = Counter(s for s, _, _ in states)
     arrival = np.array([1.0 / (n * per_node[s]) for s, _, _ in states])
     return (1.0 - kidnap) * T + kidnap * arrival, states, arrival

@@ -148,6 +148,27 @@ def test_phases_and_direction_follow_a_robot_down_a_corridor_of_look_alikes():
     assert followed(phases=4, directed=True) > 0.9  # measured 92 %
 
 
+def test_a_long_step_crosses_several_short_places():
+    # the same corridor of look-alikes, 1 m places, readings 1.6 m apart (a real log's
+    # sparse scans): a stay in 4 phases used to need 4 readings per place
+    fp = random_fingerprint(np.random.default_rng(2))
+    nodes = [MapNode(k, fp, (fp,) * 7, None, 1, (1.0 * k, 0.0, 0.0)) for k in range(12)]
+    edges = [MapEdge(k, k + 1, 1.0, 0.0, 0.0, 1.0) for k in range(11)]
+    corridor = TopologicalMap(tuple(nodes), tuple(edges), "corridor")
+    localizer = Localizer(corridor, MODEL.with_sharpness(4.0), LocalizerConfig(
+        MotionConfig(kidnap=1e-4, phases=4, directed=True)), )
+    state = np.zeros(localizer.num_states)
+    state[0] = 1.0
+    x = 0.5 + 1.6 * np.arange(6)
+    best = []
+    for t in range(len(x)):
+        step = localizer.step(state, 1.6 if t else None, fp)
+        state, best = step.state, [*best, step.best]
+    # the belief keeps up with the robot, one place either way at most
+    assert np.all(np.abs(np.array(best) - (x // 1.05).astype(int)) <= 1)
+    assert best[-1] >= 6
+
+
 def test_a_bad_step_names_itself():
     topomap = chain_map(np.random.default_rng(6), n=3)
     localizer = Localizer(topomap, MODEL)
