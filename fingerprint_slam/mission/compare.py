@@ -176,8 +176,8 @@ def compare_localizers(topomap: TopologicalMap, parts: Sequence[Drive], model: P
     apart from ``parts``) and their validation AEL.
 
     The conditions' views are drawn from ``rng`` first, in a fixed order, and the
-    conditions are then localized in up to ``workers`` processes: the result does not
-    depend on ``workers``.
+    conditions are then localized in up to ``workers`` processes (in this one when it is
+    itself a daemonic worker, as in a sweep): the result does not depend on ``workers``.
     """
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise DomainError(f"compare_localizers: workers = {workers!r} must be an integer >= 1")
@@ -196,7 +196,9 @@ def compare_localizers(topomap: TopologicalMap, parts: Sequence[Drive], model: P
     common = (model, localizer, mapping, member_xy, member_node, route)
     with tqdm(total=len(conditions), desc="comparing", leave=False,
               disable=not progress) as bar:
-        if workers == 1 or len(conditions) == 1:
+        # a daemonic process (a dask worker, a pool's worker) may not start processes: the
+        # conditions then run in it, with the same figures
+        if workers == 1 or len(conditions) == 1 or multiprocessing.current_process().daemon:
             results = []
             for views in seen:
                 results.append(_condition_scores(topomap, parts, views, *common))

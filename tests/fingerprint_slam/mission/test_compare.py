@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import jax
 import numpy as np
 import pytest
 
+import bayesprog as bp
 from bayesprog.errors import DomainError
 from fingerprint_slam.mission.compare import compare_localizers
 from fingerprint_slam.mission.config import PlaceConfig
@@ -48,6 +50,26 @@ def test_the_comparison_is_the_same_in_worker_processes():
     # the conditions see different views, drawn in a fixed order before any worker starts
     assert len({repr(alone[c]) for c in alone}) > 1
     assert _compare(2) == alone
+
+
+def _in_a_daemon(queue, x64: bool):
+    bp.enable_x64(x64)  # the parent's precision, as the comparison's own workers take it
+    queue.put(_compare(2))
+
+
+def test_a_daemonic_worker_compares_in_itself():
+    # a sweep's dask worker is daemonic and may not start processes of its own
+    import multiprocessing
+
+    context = multiprocessing.get_context("spawn")
+    queue = context.Queue()
+    process = context.Process(target=_in_a_daemon,
+                              args=(queue, bool(jax.config.jax_enable_x64)), daemon=True)
+    process.start()
+    result = queue.get(timeout=120)
+    process.join(timeout=60)
+    assert process.exitcode == 0
+    assert result == _compare(1)
 
 
 def test_workers_must_be_a_positive_integer():
