@@ -145,9 +145,9 @@ class NodeMotion:
 
     def matrix(self, distance: float) -> np.ndarray:
         """T(x, distance, x') as a dense (S, S) array (for checks on small maps)."""
-        n = self.num_states
-        return np.stack([np.asarray(self.predict(jnp.eye(n)[s], jnp.asarray(distance)))
-                         for s in range(n)])
+        rows = jax.jit(jax.vmap(self.predict, in_axes=(0, None)))
+        return np.asarray(rows(jnp.eye(self.num_states, dtype=self.extent.dtype),
+                               jnp.asarray(distance, self.extent.dtype)))
 
     def node_belief(self, belief: np.ndarray) -> np.ndarray:
         """P(node) from a belief over the motion states: (..., S) to (..., N)."""

@@ -42,8 +42,12 @@ def _compare(workers: int) -> dict:
                               fit=RouteFitConfig(enabled=False), workers=workers)
 
 
-def test_the_comparison_is_the_same_in_worker_processes():
-    alone = _compare(1)
+@pytest.fixture(scope="module")
+def alone() -> dict:
+    return _compare(1)
+
+
+def test_the_comparison_is_the_same_in_worker_processes(alone):
     assert set(alone) == {"original", "noise", "noise + 25% occlusion",
                           "noise + 50% occlusion"}
     assert alone["original"]["pomdp"]["total"] == alone["original"]["route"]["total"] > 0
@@ -57,7 +61,7 @@ def _in_a_daemon(queue, x64: bool):
     queue.put(_compare(2))
 
 
-def test_a_daemonic_worker_compares_in_itself():
+def test_a_daemonic_worker_compares_in_itself(alone):
     # a sweep's dask worker is daemonic and may not start processes of its own
     import multiprocessing
 
@@ -69,7 +73,7 @@ def test_a_daemonic_worker_compares_in_itself():
     result = queue.get(timeout=120)
     process.join(timeout=60)
     assert process.exitcode == 0
-    assert result == _compare(1)
+    assert result == alone
 
 
 def test_workers_must_be_a_positive_integer():

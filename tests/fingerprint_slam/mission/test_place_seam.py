@@ -85,6 +85,7 @@ def test_a_short_mission_runs_with_a_place_model_chosen_in_toml(tmp_path):
     config = tmp_path / "mission.toml"
     config.write_text(
         'camera = false\n'
+        'realism_preset = "clean"\n'  # the seam is under test, not the building
         '[slam.place]\n'
         'model = "tests.fingerprint_slam.mission.test_place_seam:RangeHistogramModel"\n'
         '[slam.mapping]\ntheta = 0.5\n'
