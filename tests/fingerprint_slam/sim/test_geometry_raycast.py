@@ -90,12 +90,14 @@ def _brute_force(origin, bearing, a, b):
 
 
 coords = st.floats(-10, 10, allow_nan=False)
+segment = st.tuples(coords, coords, coords, coords)
+bearing = st.floats(-math.pi, math.pi)
 
 
 @settings(max_examples=60, deadline=None)
 @given(
-    st.lists(st.tuples(coords, coords, coords, coords), min_size=1, max_size=6),
-    st.lists(st.floats(-math.pi, math.pi), min_size=1, max_size=8),
+    st.lists(segment, min_size=1, max_size=6),
+    st.lists(bearing, min_size=1, max_size=8),
     coords,
     coords,
 )
@@ -130,8 +132,8 @@ def test_nearest_layers_are_sorted_nearest_hits():
 
 @settings(max_examples=80, deadline=None)
 @given(
-    st.lists(st.tuples(coords, coords, coords, coords), min_size=0, max_size=12),
-    st.lists(st.floats(-math.pi, math.pi), min_size=1, max_size=10),
+    st.lists(segment, min_size=0, max_size=12),
+    st.lists(bearing, min_size=1, max_size=10),
     coords,
     coords,
     st.integers(1, 5),
