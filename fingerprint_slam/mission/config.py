@@ -109,16 +109,24 @@ class SlamConfig:
 class CalibrationConfig:
     """What the mission calibrates: ``theta`` on the first ``length_m`` metres of the
     exploration (its real places from the region labels; False: ``slam.mapping.theta`` as
-    given) and ``sharpness`` β on the exploration's own off-line map (False: the place
-    model's as given)."""
+    given), ``sharpness`` β on the exploration's own off-line map (False: the place
+    model's as given) and ``reference``, loop closing's score of a place not mapped yet,
+    on the same map (:func:`~fingerprint_slam.slam.loop_calibration.calibrate_reference`:
+    a node elsewhere has a reading within ``reference_window_m`` metres of travel and none
+    within ``reference_apart_m`` metres; False: ``slam.loops.reference_score`` as given)."""
 
     theta: bool = True
     sharpness: bool = True
+    reference: bool = True
     length_m: float = 5.0
+    reference_window_m: float = 30.0
+    reference_apart_m: float = 3.0
 
     def __post_init__(self) -> None:
-        if not self.length_m > 0:
-            raise ConfigError(f"calibration.length_m = {self.length_m!r}: must be > 0 metres")
+        for name in ("length_m", "reference_window_m", "reference_apart_m"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"calibration.{name} = {getattr(self, name)!r}: must be > 0 "
+                                  "metres")
 
 
 @dataclass(frozen=True)

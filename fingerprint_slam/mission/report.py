@@ -89,8 +89,17 @@ def _error_summary(scores) -> dict:
     return out
 
 
+def _calibrated_text(beta: float, reference: float | None) -> str:
+    if reference is None:
+        return f"β = {beta:.2f}, calibrated on the exploration's own map"
+    return (f"β = {beta:.2f} and loop closing's reference score r = {reference:.2f}, both "
+            "calibrated on the exploration's own map; a revisit scores under r as often as "
+            "the best node elsewhere scores over it")
+
+
 def summary(config, setup, explore, slam, topomap, loops, records, scores, comparison,
-            theta, beta, timings, member_xy=None, member_node=None) -> dict:
+            theta, beta, timings, member_xy=None, member_node=None, *,
+            reference: float | None = None) -> dict:
     """The report's JSON object (see :func:`report_markdown` for what each figure means).
 
     The success figures without a suffix are strict (the most probable node is the node
@@ -154,6 +163,7 @@ def summary(config, setup, explore, slam, topomap, loops, records, scores, compa
         "map_updates": int(sum(s["updates"] for s in scores)),
         "theta": theta,
         "sharpness": beta,
+        "reference_score": reference,
         "per_path": scores_out,
         "loops": loops,
         "comparison": comparison,
@@ -296,7 +306,7 @@ def report_markdown(report: dict) -> str:
         "",
         f"{r['nodes']} nodes and {r['edges']} edges from {r['exploration_samples']} fingerprints "
         f"over {r['exploration_m']:.0f} m of exploration (θ = {r['theta']:.2f}, calibrated on "
-        f"the first 5 m; β = {r['sharpness']:.2f}, calibrated on the exploration's own map), "
+        f"the first 5 m; {_calibrated_text(r['sharpness'], r.get('reference_score'))}), "
         f"explored with the doors {_doors_text(r['exploration_doors'])}. Ground truth: "
         f"{r['rooms']} rooms, {r['rooms_visited']} with a node of their own (a node most of "
         f"whose mapping readings lie in the room); {r['corridor_nodes']} nodes lie in "
@@ -461,7 +471,8 @@ def json_value(value):
 
 
 def write_mission(out: Path, config, setup, explore, slam, topomap, loops, records, scores,
-                  comparison, theta, beta, timings, member_xy=None, member_node=None) -> dict:
+                  comparison, theta, beta, timings, member_xy=None, member_node=None, *,
+                  reference: float | None = None) -> dict:
     """Write the mission's report, configuration, map and pictures under ``out`` (created
     now); returns the report's JSON object.  ``member_xy`` (M, 2) and ``member_node``
     (M,) are the mapping readings' true positions and node ids (default: the
@@ -469,7 +480,8 @@ def write_mission(out: Path, config, setup, explore, slam, topomap, loops, recor
     member_xy = explore.true_poses[:, :2] if member_xy is None else member_xy
     member_node = slam.assignment if member_node is None else member_node
     report = summary(config, setup, explore, slam, topomap, loops, records, scores,
-                     comparison, theta, beta, timings, member_xy, member_node)
+                     comparison, theta, beta, timings, member_xy, member_node,
+                     reference=reference)
     out.mkdir(parents=True, exist_ok=True)
     save_map(topomap, out / "map.json")
     _figures(out, setup, explore, slam, topomap, records,

@@ -51,7 +51,8 @@ from fingerprint_slam.sim.realism import DriveSensors, RealismConfig, realism_od
 from fingerprint_slam.sim.world import World
 from fingerprint_slam.sim.world_file import load_world
 from fingerprint_slam.slam.localizer import Localizer
-from fingerprint_slam.slam.loops import SlamResult, map_with_loops
+from fingerprint_slam.slam.loop_calibration import calibrate_reference
+from fingerprint_slam.slam.loops import LoopConfig, SlamResult, map_with_loops
 from fingerprint_slam.slam.mapping import MappingConfig, build_map, calibrate_theta
 from fingerprint_slam.slam.topomap import TopologicalMap
 from fingerprint_slam.slam.update import update_map
@@ -173,30 +174,39 @@ def explore(setup: MissionSetup, config: MissionConfig, rng: np.random.Generator
 
 
 def calibrate(explored: Drive, model: PlaceModel, config: MissionConfig
-              ) -> tuple[float, float]:
+              ) -> tuple[float, float, float | None]:
     """θ on the first ``calibration.length_m`` metres (its real places from the region
-    labels) and β on the exploration's own off-line map (in-sample: no test path is used),
-    each unless the configuration fixes it.
+    labels), β and loop closing's reference score on the exploration's own off-line map
+    (in-sample: no test path is used), each unless the configuration fixes it (the
+    reference then ``slam.loops.reference_score``, None: the place model's).
 
     β is fitted on the scores against the nodes' summaries alone: against the exemplars
     too, every reading would find itself among its node's views and β would run to its
-    bound, while the test paths pass beside the mapping readings."""
-    mapping = config.slam.mapping
+    bound, while the test paths pass beside the mapping readings.  The reference is
+    :func:`~fingerprint_slam.slam.loop_calibration.calibrate_reference` on the same
+    scores."""
+    mapping, calibration = config.slam.mapping, config.calibration
     theta = mapping.theta
-    if config.calibration.theta:
-        k = max(3, int(np.searchsorted(explored.travelled, config.calibration.length_m)))
+    if calibration.theta:
+        k = max(3, int(np.searchsorted(explored.travelled, calibration.length_m)))
         labels = [lab for lab in explored.labels[:k] if lab is not None]
         changes = sum(1 for a, b in itertools.pairwise(labels) if a != b)
         theta = calibrate_theta(explored.descriptors[:k], changes, model, mapping)
-    beta = model.sharpness
-    if config.calibration.sharpness:
+    beta, reference = model.sharpness, config.slam.loops.reference_score
+    if calibration.sharpness or calibration.reference:
         offline, assignment = build_map(explored.descriptors, explored.odometry, model,
                                         replace(mapping, theta=theta))
         views = model.views(offline, 0)
         scores = np.stack([model.scores(views, d) for d in explored.descriptors])
-        truth = np.array([offline.index(int(i)) for i in assignment])
-        beta = calibrate_sharpness(scores, truth)
-    return float(theta), float(beta)
+        if calibration.sharpness:
+            truth = np.array([offline.index(int(i)) for i in assignment])
+            beta = calibrate_sharpness(scores, truth)
+        if calibration.reference:
+            reference = calibrate_reference(
+                explored.descriptors, explored.odometry, explored.travelled, model, scores,
+                assignment, offline.ids, calibration.reference_window_m,
+                calibration.reference_apart_m)
+    return float(theta), float(beta), None if reference is None else float(reference)
 
 
 def localize_drive(topomap: TopologicalMap, driven: Drive, model: PlaceModel,
@@ -336,11 +346,12 @@ def _validation_drive(setup: MissionSetup, config: MissionConfig, model: PlaceMo
 
 
 def _map_exploration(setup: MissionSetup, config: MissionConfig, explored: Drive,
-                     model: PlaceModel, mapping: MappingConfig, progress: bool) -> SlamResult:
+                     model: PlaceModel, mapping: MappingConfig, loop: LoopConfig,
+                     progress: bool) -> SlamResult:
     slam = config.slam
     with _progress(progress, len(explored), "mapping") as bar:
         return map_with_loops(explored.descriptors, explored.odometry, model, mapping,
-                              slam.localizer, slam.loops, slam.update,
+                              slam.localizer, loop, slam.update,
                               true_poses=explored.true_poses, labels=explored.labels,
                               name=setup.world.name, progress=bar)
 
@@ -368,11 +379,12 @@ def run_mission(config: MissionConfig, out: str | Path, *, progress: bool = True
     clock = time.perf_counter()
     explored = explore(setup, config, rng, progress)
     timings["explore_s"] = time.perf_counter() - clock
-    theta, beta = calibrate(explored, setup.model, config)
+    theta, beta, reference = calibrate(explored, setup.model, config)
     model = setup.model.with_sharpness(beta)
     mapping = replace(config.slam.mapping, theta=theta)
+    loop = replace(config.slam.loops, reference_score=reference)
     clock = time.perf_counter()
-    slam = _map_exploration(setup, config, explored, model, mapping, progress)
+    slam = _map_exploration(setup, config, explored, model, mapping, loop, progress)
     timings["mapping_s"] = time.perf_counter() - clock
     topomap = slam.topomap.with_meta(world=setup.world.name, seed=config.seed, theta=theta,
                                      sharpness=beta, place_model=config.slam.place.model,
@@ -417,4 +429,5 @@ def run_mission(config: MissionConfig, out: str | Path, *, progress: bool = True
     timings["comparison_s"] = time.perf_counter() - clock
 
     return write_mission(Path(out), config, setup, explored, slam, topomap, loops, records,
-                         scores, comparison, theta, beta, timings, member_xy, member_node)
+                         scores, comparison, theta, beta, timings, member_xy, member_node,
+                         reference=reference)

@@ -21,7 +21,8 @@ REPORT_KEYS = ("world", "seed", "nodes", "rooms_visited", "paths", "localization
                "localization_success_lenient", "ga_only_success", "ga_only_success_lenient",
                "per_room", "rooms_recognised", "strict_errors", "kidnappings",
                "kidnappings_recovered", "loop_closures",
-               "loop_closures_detected", "false_merges", "mean_step_ms", "config")
+               "loop_closures_detected", "false_merges", "mean_step_ms", "reference_score",
+               "config")
 
 
 def test_revisits_are_returns_to_places_passed_long_before():
@@ -83,6 +84,7 @@ def test_quick_mission_writes_the_report_the_pictures_and_the_map(quick_mission)
     report = json.loads((out / "report.json").read_text())
     assert all(key in report for key in REPORT_KEYS)
     assert report["world"] == "office" and report["paths"] == 2
+    assert report["reference_score"] <= 0.0  # calibrated on the exploration
     # the headline figures are strict: never above the lenient ones
     assert 0.0 <= report["localization_success"] <= report["localization_success_lenient"] <= 1
     assert 0.0 <= report["ga_only_success"] <= report["ga_only_success_lenient"] <= 1.0
