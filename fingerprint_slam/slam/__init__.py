@@ -1,6 +1,6 @@
 """Topological SLAM with any place model: the map, mapping, motion, the localizer (the
 engine's compilation of the POMDP program) and its belief-gated matching, map update, loop
-closing, route consistency."""
+closing (its reference score calibrated on the exploration), route consistency."""
 
 from fingerprint_slam.slam.gating import GatedMatch, GatingConfig, NodeIndex
 from fingerprint_slam.slam.localizer import (
@@ -11,6 +11,7 @@ from fingerprint_slam.slam.localizer import (
     StepResult,
     localization_program,
 )
+from fingerprint_slam.slam.loop_calibration import calibrate_reference
 from fingerprint_slam.slam.loops import LoopConfig, LoopEvent, SlamResult, map_with_loops
 from fingerprint_slam.slam.mapping import (
     DEFAULT_THETA,
@@ -51,6 +52,7 @@ __all__ = [
     "UpdateConfig",
     "ael",
     "build_map",
+    "calibrate_reference",
     "calibrate_theta",
     "join_places",
     "localization_program",
