@@ -44,8 +44,9 @@ class LoopConfig:
     robot is in the place being mapped now".  NEW's observation function is the constant
     exp(β · reference_score), the match a place has with its own view (a revisited old node
     must match better than that to win; None: the place model's own ``reference_score``,
-    for fingerprints −log(1 + 1.5), a GA* of 1.5); the last committed nodes within
-    ``recent`` metres of travel share NEW's
+    for fingerprints −log(1 + 1.5), a GA* of 1.5; the mission calibrates it on its
+    exploration, :mod:`fingerprint_slam.slam.loop_calibration`); the last committed nodes
+    within ``recent`` metres of travel share NEW's
     likelihood (they are the new chain, not loop candidates).  A mapped node is left into
     unmapped space with weight ``frontier`` against one traversal of each of its edges; a
     robot in unmapped space arrives in a mapped place at ``arrive`` per metre, in one whose

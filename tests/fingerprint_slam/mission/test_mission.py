@@ -84,7 +84,11 @@ def test_quick_mission_writes_the_report_the_pictures_and_the_map(quick_mission)
     report = json.loads((out / "report.json").read_text())
     assert all(key in report for key in REPORT_KEYS)
     assert report["world"] == "office" and report["paths"] == 2
-    assert report["reference_score"] <= 0.0  # calibrated on the exploration
+    # loop closing's reference score, calibrated on the exploration, lets every revisit of
+    # the realistic building close its loop (with the fixed score 2 of the 3 closed)
+    assert report["reference_score"] < 0.0
+    assert report["loop_closures_detected"] == report["loop_closures"] == 3
+    assert report["false_merges"] == 0
     # the headline figures are strict: never above the lenient ones
     assert 0.0 <= report["localization_success"] <= report["localization_success_lenient"] <= 1
     assert 0.0 <= report["ga_only_success"] <= report["ga_only_success_lenient"] <= 1.0
