@@ -116,9 +116,23 @@ def calibrate_reference(descriptors: Sequence[Any], odometry: np.ndarray,
                         travelled: np.ndarray, model: PlaceModel, scores: np.ndarray,
                         assignment: np.ndarray, node_ids: Sequence[int],
                         window_m: float = 30.0, apart_m: float = 3.0) -> float:
-    """The calibrated reference score r of loop closing (module docstring): the equal-error
-    threshold between :func:`consecutive_scores` and :func:`elsewhere_scores`; the place
-    model's own ``reference_score`` when the drive has no node elsewhere."""
+    """The calibrated reference score r of loop closing (module docstring).
+
+    Args:
+        descriptors: the T readings of the exploration, in order.
+        odometry: (T, 3) their odometric poses (x, y metres, θ radians).
+        travelled: (T,) metres of odometric travel at each (non-decreasing).
+        model: the place model that scored them.
+        scores: (T, N) s(o_t, n) against the N nodes of the exploration's off-line map.
+        assignment: (T,) the node id of each reading on that map.
+        node_ids: (N,) the node id of each column of ``scores``.
+        window_m, apart_m: what a node elsewhere is (:func:`elsewhere_scores`).
+
+    Returns:
+        r ≤ 0: the equal-error threshold between :func:`consecutive_scores` and
+        :func:`elsewhere_scores`; the place model's own ``reference_score`` when the drive
+        has no node elsewhere.
+    """
     if len(descriptors) < 2:
         return float(model.reference_score)
     other = elsewhere_scores(scores, assignment, node_ids, odometry, travelled, window_m,
