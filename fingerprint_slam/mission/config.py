@@ -112,8 +112,9 @@ class CalibrationConfig:
     given), ``sharpness`` β on the exploration's own off-line map (False: the place
     model's as given) and ``reference``, loop closing's score of a place not mapped yet,
     on the same map (:func:`~fingerprint_slam.slam.loop_calibration.calibrate_reference`:
-    a node elsewhere has a reading within ``reference_window_m`` metres of travel and none
-    within ``reference_apart_m`` metres; False: ``slam.loops.reference_score`` as given)."""
+    a node elsewhere has readings within ``reference_window_m`` metres of travel, none of
+    them within ``reference_apart_m`` metres; False: ``slam.loops.reference_score`` as
+    given)."""
 
     theta: bool = True
     sharpness: bool = True

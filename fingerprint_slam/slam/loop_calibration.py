@@ -14,9 +14,9 @@ samples of scores:
 * *same place*: each reading against the reading before it (one step of travel apart, the
   offset a revisit has from the nearest old reading);
 * *elsewhere*: each reading against the best node of the exploration's off-line map that
-  lies elsewhere, a node with a reading within ``window_m`` metres of travel of it (where
-  dead reckoning has not drifted yet) but none within ``apart_m`` metres in the odometric
-  frame.
+  lies elsewhere: a node with readings within ``window_m`` metres of travel of it (where
+  dead reckoning has not drifted yet), none of which lies within ``apart_m`` metres of it
+  in the odometric frame.
 
 r is the score at which the two samples are misclassified equally often (the equal-error
 threshold): a revisit beats NEW as often as an alias elsewhere loses to it.
@@ -83,8 +83,8 @@ def elsewhere_scores(scores: np.ndarray, assignment: np.ndarray, node_ids: Seque
         node_ids: (N,) the node id of each column of ``scores``.
         odometry: (T, 3) odometric poses (x, y metres, θ radians).
         travelled: (T,) metres of odometric travel at each reading (non-decreasing).
-        window_m: a node elsewhere has a reading within this much travel of o_t.
-        apart_m: ... and none within this distance of o_t in the odometric frame.
+        window_m: a node elsewhere has readings within this much travel of o_t ...
+        apart_m: ... none of which lies within this distance of o_t (odometric frame).
 
     Returns:
         (K,) the best score of each of the K readings that have a node elsewhere.
