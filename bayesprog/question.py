@@ -112,6 +112,8 @@ class Question:
             self.contraction = self._inference.answer.info()
             self._eager_ok = self._inference.numpy_ready
             self._modes = self._step_modes(self._inference.answer)
+            self._evidence_modes = (self._step_modes(self._inference.evidence)
+                                    if self._inference.evidence is not None else None)
             self._full_modes = None
         else:
             self._inference = None
@@ -124,8 +126,10 @@ class Question:
     def _exact_answer(self, thetas: tuple, known: dict):
         self.traces += 1  # counts traces (Python side effect runs only while tracing)
         lj = self._inference.log_joint(thetas, known, modes=self._modes)
-        total = logsumexp(lj, tuple(range(lj.ndim)))
-        log_p = jnp.where(jnp.isfinite(total), lj - total, -jnp.inf)
+        norm = logsumexp(lj, tuple(range(lj.ndim)))
+        total = norm + self._inference.log_evidence_rest(thetas, known,
+                                                          modes=self._evidence_modes)
+        log_p = jnp.where(jnp.isfinite(total), lj - norm, -jnp.inf)
         # Per-term diagnostics are computed only on the (rare) error path, see _diagnose.
         return jnp.exp(log_p), total
 
@@ -134,8 +138,10 @@ class Question:
         with np.errstate(divide="ignore", invalid="ignore", over="ignore", under="ignore"):
             lj = self._inference.log_joint(self._thetas_numpy(), known, xp=np,
                                            modes=self._modes)
-            total = logsumexp(lj, tuple(range(lj.ndim)), np)
-            log_p = np.where(np.isfinite(total), lj - total, -np.inf)
+            norm = logsumexp(lj, tuple(range(lj.ndim)), np)
+            total = norm + self._inference.log_evidence_rest(self._thetas_numpy(), known, np,
+                                                             self._evidence_modes)
+            log_p = np.where(np.isfinite(total), lj - norm, -np.inf)
             return np.exp(log_p), np.asarray(total)
 
     def _sampled_answer(self, thetas: tuple, known: dict, key):
@@ -472,7 +478,7 @@ class Question:
         out = np.zeros((rows, len(self.plan.terms)), dtype=np.int32)
         bad = 0 if total is None else int(np.flatnonzero(~np.isfinite(total))[0])
         row = encoded if total is None else _rows(encoded, bad)
-        positions = self._inference.answer.positions
+        positions = self._contracted()
         if self._eager_ok:
             with np.errstate(all="ignore"):
                 factors = self._inference.factors(self._thetas_numpy(), row, positions, np)
@@ -481,6 +487,12 @@ class Question:
             flags = np.asarray(diagnose(self._inference.factors(self.thetas, row, positions)))
         out[bad, list(positions)] = flags
         return out
+
+    def _contracted(self) -> tuple[int, ...]:
+        """The positions of the terms an exact answer contracts (its own and the evidence
+        check's)."""
+        evidence = self._inference.evidence
+        return self._inference.answer.positions + (evidence.positions if evidence else ())
 
     def _raise_if_bad(self, total: np.ndarray, diag: np.ndarray, known: Any) -> None:
         """FormError for a NaN answer, ZeroEvidenceError for evidence of probability zero,
@@ -499,8 +511,7 @@ class Question:
         culprits = [labels[i] for i in np.flatnonzero(diag[row] == ZERO)]
         how = "gives probability zero"
         if not culprits:
-            answer = self._inference.answer.positions if self._inference else range(
-                len(self.plan.terms))
+            answer = self._contracted() if self._inference else range(len(self.plan.terms))
             culprits = [self.program.terms[self.plan.terms[i]].label for i in answer
                         if self._touches_known(self.plan.terms[i])]
             how = "together give probability zero (no single term does)"

@@ -3,11 +3,12 @@ Known values, and the factors are contracted in log space along a path fixed at 
 time.
 
 :class:`ExactInference` holds what is planned once per (program structure, Searched,
-Known): per term, the axes its form is called with; two contractions — the *answer*
-contraction over the terms an answer needs (``plan.relevant``) and the *full* one over
-every active term (for the unnormalised ``log_joint``), built on first use — each with its
-einsum-style labels, pairwise path and largest intermediate.  It holds no parameters, so a
-program and its identified copies share it.
+Known): per term, the axes its form is called with; three contractions — the *answer*
+contraction over the terms an answer needs (``plan.relevant``), the *evidence* one of the
+other active terms into a scalar (zero when the Known values are impossible there), and
+the *full* one over every active term (for the unnormalised ``log_joint``), built on first
+use — each with its einsum-style labels, pairwise path and largest intermediate.  It holds
+no parameters, so a program and its identified copies share it.
 
 The same steps run two ways: traced with ``jax.numpy`` (what a question jits and vmaps), or
 eagerly with ``numpy`` (a question's first answers, which thus never wait for XLA), the
@@ -95,8 +96,8 @@ class Contraction:
         return result
 
 
-def _contraction(program: Program, plan: Plan, positions: Sequence[int], what: str
-                 ) -> Contraction:
+def _contraction(program: Program, plan: Plan, positions: Sequence[int], what: str,
+                 searched: Sequence[str] | None = None) -> Contraction:
     symbols = {name: opt_einsum.get_symbol(i) for i, name in enumerate(plan.free)}
     sizes = {symbols[n]: program.variable(n).size for n in plan.free}
     labels, tensors, scalars = [], [], []
@@ -110,7 +111,7 @@ def _contraction(program: Program, plan: Plan, positions: Sequence[int], what: s
             tensors.append(k)
         else:
             scalars.append(k)
-    out = "".join(symbols[n] for n in plan.searched)
+    out = "".join(symbols[n] for n in (plan.searched if searched is None else searched))
     planned = plan_elimination(labels, sizes, out)
     path, largest = planned.path, planned.largest
     if largest > MAX_STEP_ENTRIES:
@@ -133,6 +134,12 @@ class ExactInference:
         self._program = program
         self.pieces = _Pieces(program, plan)
         self.answer = _contraction(program, plan, plan.relevant, "the answer of")
+        # The terms d-separated from the Searched variables multiply P(S, K) by a constant:
+        # the normalisation removes it unless it is zero (impossible evidence), so answers
+        # contract them into that one scalar as well, to catch it.
+        rest = tuple(i for i in range(len(plan.terms)) if i not in set(plan.relevant))
+        self.evidence = (_contraction(program, plan, rest, "the evidence check of", ())
+                         if rest else None)
         self._full: Contraction | None = None
         self.numpy_ready = all(
             program.terms[plan.terms[i]].form.supports_numpy(program.term_info(plan.terms[i]))
@@ -187,6 +194,15 @@ class ExactInference:
         factor in S).  ``modes``: the steps' kinds, from :meth:`spreads` of these very
         ``thetas`` (default: every step in log space, right for any parameters)."""
         c = self.full if full else self.answer
+        return c.run(self.factors(thetas, known, c.positions, xp), xp, modes)
+
+    def log_evidence_rest(self, thetas: Sequence[Any], known: dict, xp: Any = jnp,
+                          modes: Sequence[str] | None = None) -> Any:
+        """log Σ Π of the active terms left out of the answer (a scalar: −inf when the
+        Known values have probability zero there), 0 when there are none."""
+        if self.evidence is None:
+            return xp.asarray(0.0)
+        c = self.evidence
         return c.run(self.factors(thetas, known, c.positions, xp), xp, modes)
 
     def spreads_of(self, term: int, theta: Any) -> float:

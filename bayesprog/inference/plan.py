@@ -29,10 +29,11 @@ class Plan:
 
     ``relevant`` holds the positions (in ``terms``) of the terms an answer P(S | K) needs:
     those whose free variables are connected to a Searched one through shared free
-    variables, and those with no free variable (scalars, cheap, kept so that a Known value
-    of probability zero is still caught).  The other terms only multiply the joint by a
-    constant that the normalisation removes (Known values d-separated from the Searched
-    ones), so answers skip them; ``log_joint`` contracts every active term.
+    variables, and those with no free variable (scalars, cheap).  The other terms only
+    multiply the joint by a constant that the normalisation removes (Known values
+    d-separated from the Searched ones), so answers contract them apart, into that scalar,
+    only to catch Known values of probability zero there; ``log_joint`` contracts every
+    active term.
     """
 
     searched: tuple[str, ...]

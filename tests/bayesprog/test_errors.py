@@ -490,3 +490,21 @@ def test_short_repr_never_fails() -> None:
 
     assert short_repr(Broken()) == "<Broken>"
     assert short_repr([10**5000]) == "<list>"
+
+
+def test_zero_evidence_d_separated_from_the_searched_variable() -> None:
+    # P(X) P(W) P(Y | W): Y = 1 needs W = 1, which has probability zero.  X does not depend
+    # on Y, so the answer needs neither term of W, yet P(X | Y = 1) is undefined.
+    x = bp.Discrete("X", [0, 1])
+    w = bp.Discrete("W", [0, 1])
+    y = bp.Discrete("Y", [0, 1])
+    program = bp.Program([x, w, y], [bp.P(x, form=bp.Table([0.3, 0.7])),
+                                     bp.P(w, form=bp.Table([1.0, 0.0])),
+                                     bp.P(y, given=w, form=bp.Table(np.eye(2)))])
+    q = program.ask(x, y)
+    assert q({"Y": 0}).probs == pytest.approx([0.3, 0.7])
+    with pytest.raises(bp.ZeroEvidenceError, match="together give probability zero") as e:
+        q({"Y": 1})
+    assert e.value.terms == ("P(Y | W)",)
+    with pytest.raises(bp.ZeroEvidenceError, match=r"in rows 1 has probability zero"):
+        q.compile().batch({"Y": [0, 1]})
