@@ -136,10 +136,16 @@ class ExactInference:
         self.answer = _contraction(program, plan, plan.relevant, "the answer of")
         # The terms d-separated from the Searched variables multiply P(S, K) by a constant:
         # the normalisation removes it unless it is zero (impossible evidence), so answers
-        # contract them into that one scalar as well, to catch it.
+        # contract them into that one scalar as well, to catch it.  Where that contraction
+        # is too large to build, answers go without the check (they are right whenever
+        # the evidence is possible) rather than refuse a question they can answer.
         rest = tuple(i for i in range(len(plan.terms)) if i not in set(plan.relevant))
-        self.evidence = (_contraction(program, plan, rest, "the evidence check of", ())
-                         if rest else None)
+        self.evidence: Contraction | None = None
+        if rest:
+            try:
+                self.evidence = _contraction(program, plan, rest, "the evidence check of", ())
+            except QuestionError:
+                self.evidence = None
         self._full: Contraction | None = None
         self.numpy_ready = all(
             program.terms[plan.terms[i]].form.supports_numpy(program.term_info(plan.terms[i]))

@@ -508,3 +508,21 @@ def test_zero_evidence_d_separated_from_the_searched_variable() -> None:
     assert e.value.terms == ("P(Y | W)",)
     with pytest.raises(bp.ZeroEvidenceError, match=r"in rows 1 has probability zero"):
         q.compile().batch({"Y": [0, 1]})
+
+
+def test_an_evidence_check_too_large_to_build_leaves_the_answer_unchecked(monkeypatch) -> None:
+    # The check of the d-separated terms would build 4 entries, over a limit of 3 that the
+    # answer (2 entries) stays under: the question is answered, the check skipped.
+    import bayesprog.inference.exact as exact
+
+    monkeypatch.setattr(exact, "MAX_STEP_ENTRIES", 3)
+    x = bp.Discrete("X", [0, 1])
+    w = bp.Discrete("W", [0, 1, 2, 3])
+    y = bp.Discrete("Y", [0, 1])
+    program = bp.Program([x, w, y], [bp.P(x, form=bp.Table([0.3, 0.7])),
+                                     bp.P(w, form=bp.Table([0.25] * 4)),
+                                     bp.P(y, given=w, form=bp.Table([[1, 1, 0, 0],
+                                                                     [0, 0, 1, 1]]))])
+    q = program.ask(x, y)
+    assert q._inference.evidence is None
+    assert q({"Y": 1}).probs == pytest.approx([0.3, 0.7])
