@@ -112,8 +112,6 @@ class Question:
             self.contraction = self._inference.answer.info()
             self._eager_ok = self._inference.numpy_ready
             self._modes = self._step_modes(self._inference.answer)
-            self._evidence_modes = (self._step_modes(self._inference.evidence)
-                                    if self._inference.evidence is not None else None)
             self._full_modes = None
         else:
             self._inference = None
@@ -127,8 +125,7 @@ class Question:
         self.traces += 1  # counts traces (Python side effect runs only while tracing)
         lj = self._inference.log_joint(thetas, known, modes=self._modes)
         norm = logsumexp(lj, tuple(range(lj.ndim)))
-        total = norm + self._inference.log_evidence_rest(thetas, known,
-                                                          modes=self._evidence_modes)
+        total = norm + self._inference.evidence_check(thetas, known)
         log_p = jnp.where(jnp.isfinite(total), lj - norm, -jnp.inf)
         # Per-term diagnostics are computed only on the (rare) error path, see _diagnose.
         return jnp.exp(log_p), total
@@ -139,8 +136,7 @@ class Question:
             lj = self._inference.log_joint(self._thetas_numpy(), known, xp=np,
                                            modes=self._modes)
             norm = logsumexp(lj, tuple(range(lj.ndim)), np)
-            total = norm + self._inference.log_evidence_rest(self._thetas_numpy(), known, np,
-                                                             self._evidence_modes)
+            total = norm + self._inference.evidence_check(self._thetas_numpy(), known, np)
             log_p = np.where(np.isfinite(total), lj - norm, -np.inf)
             return np.exp(log_p), np.asarray(total)
 

@@ -202,14 +202,19 @@ class ExactInference:
         c = self.full if full else self.answer
         return c.run(self.factors(thetas, known, c.positions, xp), xp, modes)
 
-    def log_evidence_rest(self, thetas: Sequence[Any], known: dict, xp: Any = jnp,
-                          modes: Sequence[str] | None = None) -> Any:
-        """log Σ Π of the active terms left out of the answer (a scalar: −inf when the
-        Known values have probability zero there), 0 when there are none."""
+    def evidence_check(self, thetas: Sequence[Any], known: dict, xp: Any = jnp) -> Any:
+        """0 when the active terms left out of the answer give the Known values a positive
+        probability (or there are none), −inf when they give it zero, NaN when one of them
+        is NaN.  Only whether Σ Π is zero matters, so the factors' supports (0 or −inf) are
+        contracted in probability space: a count of supported assignments, which is exact
+        and cheap."""
         if self.evidence is None:
             return xp.asarray(0.0)
         c = self.evidence
-        return c.run(self.factors(thetas, known, c.positions, xp), xp, modes)
+        support = [xp.where(f == -xp.inf, -xp.inf, xp.where(xp.isnan(f), xp.nan, 0.0))
+                   for f in self.factors(thetas, known, c.positions, xp)]
+        count = c.run(support, xp, "prob")
+        return xp.where(xp.isnan(count), xp.nan, xp.where(count > -xp.inf, 0.0, -xp.inf))
 
     def spreads_of(self, term: int, theta: Any) -> float:
         """A bound on max − min of the finite entries of term ``term``'s log-factor whatever
