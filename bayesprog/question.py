@@ -487,8 +487,7 @@ class Question:
     def _contracted(self) -> tuple[int, ...]:
         """The positions of the terms an exact answer contracts (its own and the evidence
         check's)."""
-        evidence = self._inference.evidence
-        return self._inference.answer.positions + (evidence.positions if evidence else ())
+        return self._inference.answer.positions + self._inference.evidence_positions
 
     def _raise_if_bad(self, total: np.ndarray, diag: np.ndarray, known: Any) -> None:
         """FormError for a NaN answer, ZeroEvidenceError for evidence of probability zero,

@@ -20,6 +20,7 @@ floating-point rounding.
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -47,6 +48,10 @@ __all__ = ["Contraction", "ExactInference", "diagnose", "exact_log_joint"]
 # Largest array (entries) an exact question may build in one contraction step: 2^26 float64
 # entries are 512 MiB.  Beyond it the question is refused with a pointer to sampling.
 MAX_STEP_ENTRIES = 2**26
+
+# The evidence check of at most this many joint assignments is one plain einsum (eager
+# answers): cheaper than planning an elimination order for it.
+DIRECT_CHECK_ENTRIES = 4096
 
 # diagnostics per active term: 0 fine, 1 every entry is −inf (probability zero), 2 NaN.
 ZERO, NAN = 1, 2
@@ -96,8 +101,11 @@ class Contraction:
         return result
 
 
-def _contraction(program: Program, plan: Plan, positions: Sequence[int], what: str,
-                 searched: Sequence[str] | None = None) -> Contraction:
+def _labels(program: Program, plan: Plan, positions: Sequence[int]
+            ) -> tuple[list[str], list[int], list[int], dict[str, int]]:
+    """The einsum labels of the terms at ``positions`` (those with free variables), which
+    of them have free variables (``tensors``) or none (``scalars``), and every free
+    variable's label → size."""
     symbols = {name: opt_einsum.get_symbol(i) for i, name in enumerate(plan.free)}
     sizes = {symbols[n]: program.variable(n).size for n in plan.free}
     labels, tensors, scalars = [], [], []
@@ -111,6 +119,13 @@ def _contraction(program: Program, plan: Plan, positions: Sequence[int], what: s
             tensors.append(k)
         else:
             scalars.append(k)
+    return labels, tensors, scalars, sizes
+
+
+def _contraction(program: Program, plan: Plan, positions: Sequence[int], what: str,
+                 searched: Sequence[str] | None = None) -> Contraction:
+    labels, tensors, scalars, sizes = _labels(program, plan, positions)
+    symbols = {name: opt_einsum.get_symbol(i) for i, name in enumerate(plan.free)}
     out = "".join(symbols[n] for n in (plan.searched if searched is None else searched))
     planned = plan_elimination(labels, sizes, out)
     path, largest = planned.path, planned.largest
@@ -136,16 +151,11 @@ class ExactInference:
         self.answer = _contraction(program, plan, plan.relevant, "the answer of")
         # The terms d-separated from the Searched variables multiply P(S, K) by a constant:
         # the normalisation removes it unless it is zero (impossible evidence), so answers
-        # contract them into that one scalar as well, to catch it.  Where that contraction
-        # is too large to build, answers go without the check (they are right whenever
-        # the evidence is possible) rather than refuse a question they can answer.
-        rest = tuple(i for i in range(len(plan.terms)) if i not in set(plan.relevant))
-        self.evidence: Contraction | None = None
-        if rest:
-            try:
-                self.evidence = _contraction(program, plan, rest, "the evidence check of", ())
-            except QuestionError:
-                self.evidence = None
+        # check that scalar as well (:meth:`evidence_check`).
+        relevant = set(plan.relevant)
+        self.evidence_positions = tuple(i for i in range(len(plan.terms)) if i not in relevant)
+        self._evidence: Contraction | bool | None = False  # False: not planned yet
+        self._direct: tuple | bool | None = False
         self._full: Contraction | None = None
         self.numpy_ready = all(
             program.terms[plan.terms[i]].form.supports_numpy(program.term_info(plan.terms[i]))
@@ -202,19 +212,67 @@ class ExactInference:
         c = self.full if full else self.answer
         return c.run(self.factors(thetas, known, c.positions, xp), xp, modes)
 
+    @property
+    def evidence(self) -> Contraction | None:
+        """The contraction of the terms left out of the answer into a scalar, planned on
+        first use; None when there are none, or when it is too large to build (answers then
+        go without the check, right whenever the evidence is possible, rather than refuse
+        a question they can answer)."""
+        if self._evidence is False:
+            self._evidence = None
+            if self.evidence_positions:
+                try:
+                    self._evidence = _contraction(self._program, self.plan,
+                                                  self.evidence_positions,
+                                                  "the evidence check of", ())
+                except QuestionError:
+                    self._evidence = None
+        return self._evidence
+
     def evidence_check(self, thetas: Sequence[Any], known: dict, xp: Any = jnp) -> Any:
         """0 when the active terms left out of the answer give the Known values a positive
         probability (or there are none), −inf when they give it zero, NaN when one of them
         is NaN.  Only whether Σ Π is zero matters, so the factors' supports (0 or −inf) are
-        contracted in probability space: a count of supported assignments, which is exact
-        and cheap."""
-        if self.evidence is None:
+        contracted in probability space: a count of supported assignments, exact.  Eagerly
+        (numpy), factors without a zero entry settle it at once: their product is positive
+        everywhere, and the contraction is then neither planned nor run."""
+        if not self.evidence_positions:
             return xp.asarray(0.0)
+        factors = self.factors(thetas, known, self.evidence_positions, xp)
+        if xp is np:
+            if all(np.all(f > -np.inf) for f in factors):
+                return np.asarray(0.0)
+            direct = self._direct_support(factors)
+            if direct is not None:
+                return direct
         c = self.evidence
+        if c is None:
+            return xp.asarray(0.0)
         support = [xp.where(f == -xp.inf, -xp.inf, xp.where(xp.isnan(f), xp.nan, 0.0))
-                   for f in self.factors(thetas, known, c.positions, xp)]
+                   for f in factors]
         count = c.run(support, xp, "prob")
         return xp.where(xp.isnan(count), xp.nan, xp.where(count > -xp.inf, 0.0, -xp.inf))
+
+    def _direct_support(self, factors: Sequence[np.ndarray]) -> np.ndarray | None:
+        """:meth:`evidence_check` by one plain einsum over every free variable of the
+        check at once, for a check of at most ``DIRECT_CHECK_ENTRIES`` joint assignments
+        (None beyond: planning an elimination order is then worth its cost)."""
+        if self._direct is False:
+            labels, tensors, scalars, sizes = _labels(self._program, self.plan,
+                                                      self.evidence_positions)
+            joint = math.prod(sizes[c] for c in set("".join(labels)))
+            self._direct = ((labels, tensors, scalars) if joint <= DIRECT_CHECK_ENTRIES
+                            else None)
+        if self._direct is None:
+            return None
+        labels, tensors, scalars = self._direct
+        if any(np.isnan(f).any() for f in factors):
+            return np.asarray(np.nan)
+        if any(not np.all(factors[i] > -np.inf) for i in scalars):
+            return np.asarray(-np.inf)
+        support = [(factors[i] > -np.inf).astype(float) for i in tensors]
+        count = np.einsum(",".join(labels) + "->", *support) if support else 1.0
+        return np.asarray(0.0 if count > 0 else -np.inf)
 
     def spreads_of(self, term: int, theta: Any) -> float:
         """A bound on max − min of the finite entries of term ``term``'s log-factor whatever

@@ -526,3 +526,42 @@ def test_an_evidence_check_too_large_to_build_leaves_the_answer_unchecked(monkey
     q = program.ask(x, y)
     assert q._inference.evidence is None
     assert q({"Y": 1}).probs == pytest.approx([0.3, 0.7])
+
+
+def test_nan_in_a_term_d_separated_from_the_searched_variable_is_reported() -> None:
+    # P(X) P(W) P(O | W) with log(O − W): O = −1 gives NaN in a term the answer of X does
+    # not need; the evidence check carries it to a FormError naming that term.
+    x = bp.Discrete("X", [0, 1])
+    w = bp.Discrete("W", [0, 1])
+    o = bp.Observation("O")
+    log_gap = bp.Functional(lambda o, w: jnp.log(o - w))
+    program = bp.Program([x, w, o], [bp.P(x, form=bp.Table([0.3, 0.7])),
+                                     bp.P(w, form=bp.Uniform()),
+                                     bp.P(o, given=w, form=log_gap)])
+    q = program.ask(x, o)
+    assert q({"O": 5.0}).probs == pytest.approx([0.3, 0.7])
+    with pytest.raises(bp.FormError, match=r"NaN comes from P\(O \| W\)"):
+        q({"O": -1.0})
+    with pytest.raises(bp.FormError, match=r"NaN comes from P\(O \| W\)"):
+        q.compile().batch({"O": [5.0, -1.0]})
+
+
+def test_the_direct_and_the_planned_evidence_checks_agree(monkeypatch) -> None:
+    # the same impossible and possible evidence, checked by the one-einsum path and, with
+    # its size limit at zero, by the planned contraction
+    import bayesprog.inference.exact as exact
+
+    x = bp.Discrete("X", [0, 1])
+    w = bp.Discrete("W", [0, 1, 2])
+    y = bp.Discrete("Y", [0, 1])
+    for limit in (exact.DIRECT_CHECK_ENTRIES, 0):
+        monkeypatch.setattr(exact, "DIRECT_CHECK_ENTRIES", limit)
+        program = bp.Program([x, w, y], [bp.P(x, form=bp.Table([0.3, 0.7])),
+                                         bp.P(w, form=bp.Table([0.5, 0.5, 0.0])),
+                                         bp.P(y, given=w, form=bp.Table([[1, 1, 0],
+                                                                         [0, 0, 1]]))])
+        q = program.ask(x, y)
+        assert q({"Y": 0}).probs == pytest.approx([0.3, 0.7])
+        with pytest.raises(bp.ZeroEvidenceError):
+            q({"Y": 1})
+        assert (q._inference._direct is None) == (limit == 0)
