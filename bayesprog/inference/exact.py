@@ -102,10 +102,10 @@ class Contraction:
 
 
 def _labels(program: Program, plan: Plan, positions: Sequence[int]
-            ) -> tuple[list[str], list[int], list[int], dict[str, int]]:
+            ) -> tuple[list[str], list[int], list[int], dict[str, str], dict[str, int]]:
     """The einsum labels of the terms at ``positions`` (those with free variables), which
-    of them have free variables (``tensors``) or none (``scalars``), and every free
-    variable's label → size."""
+    of them have free variables (``tensors``) or none (``scalars``), every free variable's
+    label and every label's size."""
     symbols = {name: opt_einsum.get_symbol(i) for i, name in enumerate(plan.free)}
     sizes = {symbols[n]: program.variable(n).size for n in plan.free}
     labels, tensors, scalars = [], [], []
@@ -119,13 +119,12 @@ def _labels(program: Program, plan: Plan, positions: Sequence[int]
             tensors.append(k)
         else:
             scalars.append(k)
-    return labels, tensors, scalars, sizes
+    return labels, tensors, scalars, symbols, sizes
 
 
 def _contraction(program: Program, plan: Plan, positions: Sequence[int], what: str,
                  searched: Sequence[str] | None = None) -> Contraction:
-    labels, tensors, scalars, sizes = _labels(program, plan, positions)
-    symbols = {name: opt_einsum.get_symbol(i) for i, name in enumerate(plan.free)}
+    labels, tensors, scalars, symbols, sizes = _labels(program, plan, positions)
     out = "".join(symbols[n] for n in (plan.searched if searched is None else searched))
     planned = plan_elimination(labels, sizes, out)
     path, largest = planned.path, planned.largest
@@ -154,8 +153,6 @@ class ExactInference:
         # check that scalar as well (:meth:`evidence_check`).
         relevant = set(plan.relevant)
         self.evidence_positions = tuple(i for i in range(len(plan.terms)) if i not in relevant)
-        self._evidence: Contraction | bool | None = False  # False: not planned yet
-        self._direct: tuple | bool | None = False
         self._full: Contraction | None = None
         self.numpy_ready = all(
             program.terms[plan.terms[i]].form.supports_numpy(program.term_info(plan.terms[i]))
@@ -212,22 +209,28 @@ class ExactInference:
         c = self.full if full else self.answer
         return c.run(self.factors(thetas, known, c.positions, xp), xp, modes)
 
-    @property
+    @functools.cached_property
     def evidence(self) -> Contraction | None:
         """The contraction of the terms left out of the answer into a scalar, planned on
         first use; None when there are none, or when it is too large to build (answers then
         go without the check, right whenever the evidence is possible, rather than refuse
         a question they can answer)."""
-        if self._evidence is False:
-            self._evidence = None
-            if self.evidence_positions:
-                try:
-                    self._evidence = _contraction(self._program, self.plan,
-                                                  self.evidence_positions,
-                                                  "the evidence check of", ())
-                except QuestionError:
-                    self._evidence = None
-        return self._evidence
+        if not self.evidence_positions:
+            return None
+        try:
+            return _contraction(self._program, self.plan, self.evidence_positions,
+                                "the evidence check of", ())
+        except QuestionError:
+            return None
+
+    @functools.cached_property
+    def _direct(self) -> tuple[list[str], list[int], list[int]] | None:
+        """(labels, tensors, scalars) of the evidence check when it has at most
+        ``DIRECT_CHECK_ENTRIES`` joint assignments (one plain einsum), else None."""
+        labels, tensors, scalars, _, sizes = _labels(self._program, self.plan,
+                                                     self.evidence_positions)
+        joint = math.prod(sizes[c] for c in set("".join(labels)))
+        return (labels, tensors, scalars) if joint <= DIRECT_CHECK_ENTRIES else None
 
     def evidence_check(self, thetas: Sequence[Any], known: dict, xp: Any = jnp) -> Any:
         """0 when the active terms left out of the answer give the Known values a positive
@@ -257,12 +260,6 @@ class ExactInference:
         """:meth:`evidence_check` by one plain einsum over every free variable of the
         check at once, for a check of at most ``DIRECT_CHECK_ENTRIES`` joint assignments
         (None beyond: planning an elimination order is then worth its cost)."""
-        if self._direct is False:
-            labels, tensors, scalars, sizes = _labels(self._program, self.plan,
-                                                      self.evidence_positions)
-            joint = math.prod(sizes[c] for c in set("".join(labels)))
-            self._direct = ((labels, tensors, scalars) if joint <= DIRECT_CHECK_ENTRIES
-                            else None)
         if self._direct is None:
             return None
         labels, tensors, scalars = self._direct
