@@ -2,7 +2,7 @@
 plain numpy/scipy reference of the same step.
 
 A step is what the robot does with each new scan: the submap update and the descriptor
-(:meth:`LaserSubmapModel.describe`), the candidates (ring keys, descriptors), their
+(:meth:`LaserSubmapModel.describe`), the candidates (the best views by descriptor), their
 verification by scan matching, and the POMDP belief update with the mission's localizer
 (4 phases of the stay in each node and the neighbour it was entered from, sensor
 resetting), run by the engine's filter of the localization program

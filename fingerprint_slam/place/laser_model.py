@@ -6,8 +6,9 @@ node stores (``stored``, a :class:`~fingerprint_slam.place.laser_submap.SubmapDe
 polar occupancy image, ring key, voxel centroids) and what matching the reading against a
 map needs (its query images and the submap's endpoints with their scan origins, from
 which the likelihood-and-free-space field is built).  The match of a reading o with the
-views of a map: the ring-key and descriptor candidates are verified by correlative scan
-matching (:func:`~fingerprint_slam.place.submap_match.verify`), and
+views of a map: the best views by descriptor (:func:`~fingerprint_slam.place.
+laser_submap.retrieve`) are verified by correlative scan matching
+(:func:`~fingerprint_slam.place.submap_match.verify`), and
 
     s(o, view) = −(1 − max(support, 0)) / match_scale       (verified candidates)
     s(o, view) = −1 / match_scale                            (every other view)

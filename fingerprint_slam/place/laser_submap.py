@@ -9,14 +9,15 @@ to be stored in a map node, is a :class:`SubmapDescriptor` (:func:`submap_descri
 * a polar occupancy image, rings × sectors around the robot (scan context, Kim & Kim
   2018), rotation-invariant up to a circular shift of its columns (:func:`polar_descriptor`);
 * a ring key, the occupied fraction of each ring, invariant to such shifts (:func:`ring_key`),
-  for candidate retrieval with a KD-tree;
+  for candidate retrieval with a KD-tree in a bank too large to score in full;
 * the submap's endpoints on a voxel grid, for verification.
 
 A query compares images seen from a few origins around the robot (:func:`query_images`,
 which tolerates the metre of offset between two visits of a place) with the stored ones by
 the best normalised circular cross-correlation, all column shifts at once by FFT
 (:func:`descriptor_distances`, :func:`descriptor_scores`); the best shift and origin give
-an initial relative pose.  The best candidates (:func:`retrieve`) are verified by
+an initial relative pose.  The best references by descriptor (:func:`retrieve`: every
+stored one, or in a large bank those of the nearest ring keys) are verified by
 correlative scan matching in the query's likelihood-and-free-space field
 (:func:`verify`, :mod:`~fingerprint_slam.place.submap_match`), which gives their relative
 poses and a quality.  :func:`recognise` is the whole query step.
@@ -94,8 +95,9 @@ class SubmapConfig:
     robot frame) of the query's images; ``distance_scale`` turns a descriptor distance
     d ∈ [0, 1] into the score −d / distance_scale.
 
-    Retrieval: the ``candidates`` nearest ring keys of each query image are compared by
-    descriptor; the best ``top_k`` are verified.
+    Retrieval: the ``top_k`` best references by descriptor are verified.  A bank of at
+    most ``exhaustive_views`` references (allowed ones) is compared by descriptor in full;
+    a larger one only at the ``candidates`` nearest ring keys of each query image.
 
     Scan matching (:mod:`~fingerprint_slam.place.submap_match`): fine cells of
     ``match_resolution_m`` metres, coarse cells ``coarse_factor`` times that, with spreads
@@ -121,6 +123,7 @@ class SubmapConfig:
         (0.0, 0.0), (0.7, 0.0), (-0.7, 0.0), (0.0, 0.5), (0.0, -0.5))
     distance_scale: float = 0.1
     candidates: int = 50
+    exhaustive_views: int = 5000
     top_k: int = 10
     match_resolution_m: float = 0.05
     coarse_factor: int = 4
@@ -151,7 +154,7 @@ class SubmapConfig:
             if not getattr(self, name) >= 1:
                 raise DomainError(f"SubmapConfig.{name} must be >= 1, got {getattr(self, name)}")
         for name in ("window_rad", "free_margin_m", "free_penalty", "flip_weight",
-                     "flip_floor"):
+                     "flip_floor", "exhaustive_views"):
             if not getattr(self, name) >= 0:
                 raise DomainError(f"SubmapConfig.{name} must be >= 0, got {getattr(self, name)}")
         if not 0 <= self.levels <= 8:
@@ -188,8 +191,9 @@ class SubmapDescriptor(NamedTuple):
 
 
 class DescriptorBank(NamedTuple):
-    """N stored descriptors stacked for scoring: spectra (S//2 + 1, R, N) complex64 the FFT
-    along sectors of the images normalised to unit Frobenius norm (zero images stay zero);
+    """N stored descriptors stacked for scoring: spectra (S//2 + 1, R, N) complex64 the
+    complex conjugate of the FFT along sectors of the images normalised to unit Frobenius
+    norm (zero images stay zero);
     keys (N, R) float32 and tree, a KD-tree over them; points the N verification point sets
     (P_n, 2) float64 within match_radius_m; search_points their voxel centroids on the
     search_voxel_m grid."""
@@ -308,14 +312,18 @@ def _normalise(images: np.ndarray) -> np.ndarray:
     return images / np.where(norm > 0, norm, 1.0)[..., None, None]
 
 
-def _correlate(images: np.ndarray, spectra: np.ndarray, sectors: int):
-    """Best normalised correlation and shift of A query images (A, R, S) against spectra
-    (K, R, N): ((A, N), (A, N))."""
+def _correlate(images: np.ndarray, conj_spectra: np.ndarray, sectors: int):
+    """The best normalised correlation of A query images (A, R, S) with each of N references
+    given by their conjugate spectra (K, R, N), over the images and the circular shifts:
+    (best (N,), its image (N,), its shift (N,)); ties go to the first image and shift."""
     q = np.fft.rfft(_normalise(images.astype(np.float32)), axis=2)  # (A, R, K)
-    cross = np.matmul(q.transpose(2, 0, 1), np.conj(spectra))       # (K, A, N)
-    corr = np.fft.irfft(cross.transpose(1, 2, 0), n=sectors, axis=2)  # (A, N, S)
-    shift = np.argmax(corr, axis=2)
-    return np.take_along_axis(corr, shift[..., None], axis=2)[..., 0], shift
+    cross = np.matmul(q.transpose(2, 0, 1), conj_spectra)           # (K, A, N)
+    corr = np.fft.irfft(cross, n=sectors, axis=0)                    # (S, A, N)
+    image = np.argmax(corr.max(axis=0), axis=0)
+    columns = np.arange(corr.shape[2])
+    best = corr[:, image, columns]                                   # (S, N)
+    shift = np.argmax(best, axis=0)
+    return best[shift, columns], image, shift
 
 
 def descriptor_distances(query, references) -> tuple[np.ndarray, np.ndarray]:
@@ -339,8 +347,8 @@ def descriptor_distances(query, references) -> tuple[np.ndarray, np.ndarray]:
         raise DomainError(f"query (R, S) and references (N, R, S) disagree: shapes "
                           f"{query.shape} and {references.shape}")
     spectra = np.fft.rfft(_normalise(references), axis=2).transpose(2, 1, 0)
-    best, shift = _correlate(query[None], spectra, query.shape[1])
-    return np.clip(1.0 - best[0], 0.0, 1.0), shift[0]
+    best, _, shift = _correlate(query[None], np.conj(spectra), query.shape[1])
+    return np.clip(1.0 - best, 0.0, 1.0), shift
 
 
 def descriptor_bank(descriptors: Sequence[SubmapDescriptor],
@@ -352,7 +360,7 @@ def descriptor_bank(descriptors: Sequence[SubmapDescriptor],
         raise DataError("descriptors is empty: a bank needs at least one descriptor")
     config = config or SubmapConfig()
     images = _normalise(np.stack([d.image for d in descriptors]).astype(np.float32))
-    spectra = np.ascontiguousarray(np.fft.rfft(images, axis=2).transpose(2, 1, 0))
+    spectra = np.ascontiguousarray(np.conj(np.fft.rfft(images, axis=2).transpose(2, 1, 0)))
     keys = np.stack([d.key for d in descriptors]).astype(np.float32)
     points = []
     for n, d in enumerate(descriptors):
@@ -393,28 +401,30 @@ def descriptor_scores(query, bank: DescriptorBank, config: SubmapConfig,
     """
     images = _as_images(query, config)
     spectra = bank.spectra if index is None else bank.spectra[:, :, index]
-    best, shift = _correlate(images, spectra, config.sectors)
-    a = np.argmax(best, axis=0)
-    columns = np.arange(best.shape[1])
-    heading = shift[a, columns] * (2.0 * math.pi / config.sectors)
+    best, a, shift = _correlate(images, spectra, config.sectors)
+    heading = shift * (2.0 * math.pi / config.sectors)
     heading = np.where(heading > math.pi, heading - 2.0 * math.pi, heading)
     offsets = np.asarray(config.query_offsets_m, dtype=float)[:images.shape[0]]
     guesses = np.column_stack([offsets[a], heading])
-    d = np.clip(1.0 - best[a, columns], 0.0, 1.0)
+    d = np.clip(1.0 - best, 0.0, 1.0)
     return -d / config.distance_scale, guesses
 
 
 def retrieve(query, bank: DescriptorBank, config: SubmapConfig, allowed=None
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The best ``config.top_k`` references for a query.
+    """The best ``config.top_k`` references for a query by :func:`descriptor_scores`.
 
-    Candidates are the union over the query's images of the ``config.candidates`` nearest
-    ring keys (Euclidean, KD-tree), ranked by :func:`descriptor_scores`.
+    When at most ``config.exhaustive_views`` references may be returned, every one of them
+    is scored (the exact top k by descriptor).  Otherwise the candidates scored are the
+    union over the query's images of the ``config.candidates`` nearest ring keys
+    (Euclidean, KD-tree): the ring key is a coarse summary, and a reference whose
+    descriptor matches well but whose rings are filled differently (a submap seen over a
+    shorter path, as at a log's start) can fall outside them.
 
     Args:
         query: as for :func:`descriptor_scores`.
         bank: N stored descriptors.
-        config: candidates, top_k and the descriptor constants.
+        config: exhaustive_views, candidates, top_k and the descriptor constants.
         allowed: optional (N,) bool, the references that may be returned (e.g. those far
             enough back in time); the key search then runs over them only.
 
@@ -422,21 +432,31 @@ def retrieve(query, bank: DescriptorBank, config: SubmapConfig, allowed=None
         index (k,) into the bank, best first; scores (k,) descriptor scores; guesses (k, 3).
     """
     images = _as_images(query, config)
-    keys = images.mean(axis=2)
     n = bank.keys.shape[0]
-    if allowed is None:
-        m = min(config.candidates, n)
-        _, near = bank.tree.query(keys, k=m)
-        near = np.unique(np.asarray(near).reshape(-1))
-    else:
+    if allowed is not None:
         allowed = np.flatnonzero(np.asarray(allowed, dtype=bool))
         if allowed.size == 0:
             return np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3))
-        m = min(config.candidates, allowed.size)
-        d = np.sum(np.square(bank.keys[allowed][None] - keys[:, None]), axis=2)
-        near = np.unique(allowed[np.argpartition(d, m - 1, axis=1)[:, :m]].reshape(-1))
+    total = n if allowed is None else allowed.size
+    if total > config.exhaustive_views:
+        keys = images.mean(axis=2)
+        m = min(config.candidates, total)
+        if allowed is None:
+            _, near = bank.tree.query(keys, k=m)
+            near = np.unique(np.asarray(near).reshape(-1))
+        else:
+            d = np.sum(np.square(bank.keys[allowed][None] - keys[:, None]), axis=2)
+            near = np.unique(allowed[np.argpartition(d, m - 1, axis=1)[:, :m]].reshape(-1))
+    elif allowed is None or 2 * total > n:
+        near = None  # most of the bank: score all of it (no copy of its spectra)
+    else:
+        near = allowed
     scores, guesses = descriptor_scores(images, bank, config, near)
-    order = np.argsort(-scores, kind="stable")[: config.top_k]
+    if near is None:
+        near = np.arange(n)
+        if allowed is not None:
+            scores = np.where(np.isin(near, allowed), scores, -np.inf)
+    order = np.argsort(-scores, kind="stable")[: min(config.top_k, total)]
     return near[order], scores[order], guesses[order]
 
 

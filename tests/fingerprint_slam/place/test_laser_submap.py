@@ -249,6 +249,50 @@ def test_recognise_finds_the_place_seen_a_few_scans_earlier(fr079):
     assert grid.points.shape[1] == 2
 
 
+def _random_bank(n: int, seed: int):
+    rng = np.random.default_rng(seed)
+    images = (rng.random((n, CONFIG.rings, CONFIG.sectors)) < 0.15).astype(np.float32)
+    points = np.zeros((1, 2), np.float32)
+    bank = descriptor_bank([submap_descriptor(np.zeros((0, 2)), CONFIG)._replace(
+        image=im, key=ring_key(im), points=points) for im in images])
+    query = (rng.random((len(CONFIG.query_offsets_m), CONFIG.rings, CONFIG.sectors)) < 0.15)
+    return bank, query.astype(np.float32), rng
+
+
+@pytest.mark.parametrize("share", [None, 0.3, 0.8])
+def test_exhaustive_retrieval_is_the_top_k_of_every_allowed_descriptor_score(share):
+    bank, query, rng = _random_bank(300, 5)
+    allowed = None if share is None else rng.random(300) < share
+    index, scores, guesses = retrieve(query, bank, CONFIG, allowed)
+    every, every_guess = descriptor_scores(query, bank, CONFIG)
+    if allowed is not None:
+        every = np.where(allowed, every, -np.inf)
+    expected = np.argsort(-every, kind="stable")[:CONFIG.top_k]
+    np.testing.assert_array_equal(index, expected)
+    np.testing.assert_allclose(scores, every[expected], rtol=1e-6)
+    np.testing.assert_allclose(guesses, every_guess[expected])
+    assert allowed is None or allowed[index].all()
+
+
+def test_a_bank_above_the_exhaustive_size_is_searched_by_ring_keys_only():
+    bank, query, _ = _random_bank(300, 6)
+    keyed = SubmapConfig(exhaustive_views=299, candidates=5)
+    index, scores, _ = retrieve(query, bank, keyed)
+    keys = query.mean(axis=2)
+    near = set()
+    for key in keys:
+        near |= set(np.argsort(np.sum((bank.keys - key) ** 2, axis=1))[:5].tolist())
+    assert set(index.tolist()) <= near and index.size == min(keyed.top_k, len(near))
+    # the exhaustive search finds references at least as good, rank by rank
+    _, best, _ = retrieve(query, bank, CONFIG)
+    assert np.all(best[:index.size] >= scores - 1e-9)
+    allowed = np.zeros(300, bool)
+    allowed[:100] = True
+    index, _, _ = retrieve(query, bank, SubmapConfig(exhaustive_views=99, candidates=5),
+                           allowed)
+    assert np.all(index < 100) and index.size <= 5 * len(keys)
+
+
 def _corridor_scan(length: float, half_width: float = 1.0) -> LaserScan:
     """A 360° scan of two parallel walls y = ±half_width, x ∈ [−length, length]."""
     bearings = np.linspace(-math.pi, math.pi, 720, endpoint=False)
