@@ -279,7 +279,8 @@ def ref_grid(state: LS.SubmapState, config: LS.SubmapConfig):
     fields[0] = np.where(fields[0] > 0, fields[0], -config.free_penalty * free)
     free = np.repeat(np.repeat(free, factor, axis=0), factor, axis=1)
     fields[1] = np.where(fields[1] > 0, fields[1], -config.free_penalty * free)
-    return fields[0], fields[1], float(low[0]), float(low[1]), centroids
+    newest = SM.voxel_centroids(points[owner == len(state.chunks) - 1], config.voxel_m)
+    return fields[0], fields[1], float(low[0]), float(low[1]), centroids, newest
 
 
 def ref_search(field, points, thetas, dx, dy, x0, y0, res, window):
@@ -314,7 +315,7 @@ def ref_step(state, scan, pose, bank, config):
     images = np.stack([ref_polar(points - np.asarray(o), config)
                        for o in config.query_offsets_m])
     index, _, guesses = LS.retrieve(images, bank, config)
-    coarse_f, fine_f, x0, y0, centroids = ref_grid(state, config)
+    coarse_f, fine_f, x0, y0, centroids, newest = ref_grid(state, config)
     tree = cKDTree(centroids)
     fine, factor = config.match_resolution_m, config.coarse_factor
     coarse = fine * factor
@@ -331,22 +332,28 @@ def ref_step(state, scan, pose, bank, config):
         dx, dy = dx + ox * fine, dy + oy * fine
         q = ref_search(fine_f, pts, thetas[r:r + 1], dx, dy, x0, y0, fine, 0)[0]
         if q <= 0:
-            return 0.0
+            return 0.0, 1.0
         c, s = math.cos(thetas[r]), math.sin(thetas[r])
-        placed = np.stack([c * pts[:, 0] - s * pts[:, 1] + dx,
-                           s * pts[:, 0] + c * pts[:, 1] + dy], axis=1)
-        d, _ = cKDTree(placed).query(tree.data, distance_upper_bound=3 * config.match_sigma_m)
-        rev = np.mean(np.where(np.isfinite(d), np.exp(-np.square(np.minimum(d, 1e3)) /
-                                                      (2 * config.match_sigma_m ** 2)), 0.0))
-        return math.sqrt(q * rev)
+        placed = cKDTree(np.stack([c * pts[:, 0] - s * pts[:, 1] + dx,
+                                   s * pts[:, 0] + c * pts[:, 1] + dy], axis=1))
+
+        def explained(points):  # mean exp(−d² / 2σ²) to the nearest placed point
+            d, _ = placed.query(points, distance_upper_bound=3 * config.match_sigma_m)
+            return np.mean(np.where(np.isfinite(d), np.exp(-np.square(np.minimum(d, 1e3)) /
+                                                           (2 * config.match_sigma_m ** 2)),
+                                    0.0))
+
+        present = explained(newest) if newest.shape[0] and config.newest_power > 0 else 1.0
+        return math.sqrt(q * explained(tree.data)), present
 
     best = (-np.inf, -1)
     for j, guess in zip(index, guesses, strict=True):
         pts, search = bank.points[j], bank.search_points[j]
-        q = quality(pts, search, guess)
-        flipped = (quality(pts, search, guess + np.array([0.0, 0.0, math.pi]))
+        q, present = quality(pts, search, guess)
+        flipped = (quality(pts, search, guess + np.array([0.0, 0.0, math.pi]))[0]
                    if q > config.flip_floor else 0.0)
-        best = max(best, (q - config.flip_weight * flipped, int(j)))
+        best = max(best, ((q - config.flip_weight * flipped) * present ** config.newest_power,
+                          int(j)))
     return best
 
 

@@ -106,10 +106,12 @@ class SubmapConfig:
     around the guess, rotations every ``angular_step_rad``; ``levels`` pyramid levels;
     free space ends ``free_margin_m`` metres short of an endpoint and scores
     −``free_penalty``; the fine stage searches ±``refine_cells`` fine cells with every
-    ``refine_stride``-th point.  Verification ranks candidates by quality −
-    ``flip_weight`` · ambiguity (the quality of the candidate turned by π, searched when the
-    quality exceeds ``flip_floor``); ``match_scale``
-    turns that support v into the score −(1 − max(v, 0)) / match_scale.
+    ``refine_stride``-th point.  Verification ranks candidates by their support, (quality −
+    ``flip_weight`` · ambiguity) · presence^``newest_power`` (ambiguity: the quality of the
+    candidate turned by π, searched when the quality exceeds ``flip_floor``; presence: the
+    share of the query's newest scan the candidate explains; 0, the default, leaves it
+    out);
+    ``match_scale`` turns that support v into the score −(1 − max(v, 0)) / match_scale.
     """
 
     length_m: float = 4.0
@@ -140,6 +142,7 @@ class SubmapConfig:
     free_penalty: float = 1.0
     flip_weight: float = 0.4
     flip_floor: float = 0.3
+    newest_power: float = 0.0
     match_scale: float = 0.1
 
     def __post_init__(self) -> None:
@@ -154,7 +157,7 @@ class SubmapConfig:
             if not getattr(self, name) >= 1:
                 raise DomainError(f"SubmapConfig.{name} must be >= 1, got {getattr(self, name)}")
         for name in ("window_rad", "free_margin_m", "free_penalty", "flip_weight",
-                     "flip_floor", "exhaustive_views"):
+                     "flip_floor", "exhaustive_views", "newest_power"):
             if not getattr(self, name) >= 0:
                 raise DomainError(f"SubmapConfig.{name} must be >= 0, got {getattr(self, name)}")
         if not 0 <= self.levels <= 8:

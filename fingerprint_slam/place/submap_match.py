@@ -47,15 +47,18 @@ class Verification(NamedTuple):
 
     index (k,) into the bank; poses (k, 3) each candidate's pose in the query's frame;
     quality (k,) ∈ [0, 1] the match quality at that pose (see :func:`verify`); ambiguity
-    (k,) ∈ [0, 1] the quality of the best match with the candidate turned by π; support
-    (k,) = quality − flip_weight · ambiguity, the ranking key; scores (k,) =
-    −(1 − max(support, 0)) / match_scale ≤ 0.
+    (k,) ∈ [0, 1] the quality of the best match with the candidate turned by π; present
+    (k,) ∈ [0, 1] how much of the query's newest scan the placed candidate explains (1 when
+    the query has no newest scan to explain, or newest_power is 0: not computed); support
+    (k,) = (quality − flip_weight · ambiguity) · present^newest_power, the ranking key;
+    scores (k,) = −(1 − max(support, 0)) / match_scale ≤ 0.
     """
 
     index: np.ndarray
     poses: np.ndarray
     quality: np.ndarray
     ambiguity: np.ndarray
+    present: np.ndarray
     support: np.ndarray
     scores: np.ndarray
 
@@ -65,13 +68,16 @@ class MatchGrid(NamedTuple):
     coarse field (cells of coarse_resolution_m) and its max pyramid; fine (3, f·rows,
     f·cols) float32: the fine field (cells of match_resolution_m, f = coarse / fine) and
     its max pyramid of 2 levels; x0, y0 their lower-left corner (metres, the reference's
-    frame); points (P, 2) float64 the reference's voxel centroids."""
+    frame); points (P, 2) float64 the reference's voxel centroids; newest (Q, 2) float64
+    the voxel centroids of its newest scan's endpoints ((0, 2) when the scans are not
+    known)."""
 
     pyramid: np.ndarray
     fine: np.ndarray
     x0: float
     y0: float
     points: np.ndarray
+    newest: np.ndarray = np.zeros((0, 2))
 
 
 def check_pose(pose, name: str) -> np.ndarray:
@@ -135,10 +141,11 @@ def match_grid(points, config: SubmapConfig, origins=None, owner=None) -> MatchG
             ``match_radius_m`` are left out.
         config: resolutions, spreads, window, pyramid depth, ``free_margin_m``,
             ``free_penalty``.
-        origins: optional (K, 2) sensor positions (metres, same frame); with ``owner``
-            (P,) int, the origin of each point: the coarse cells each ray crossed, up to
-            ``free_margin_m`` short of its endpoint, hold −free_penalty where L is 0, in
-            both fields.  Without them the fields have no free space.
+        origins: optional (K, 2) sensor positions (metres, same frame), oldest first; with
+            ``owner`` (P,) int, the origin of each point: the coarse cells each ray
+            crossed, up to ``free_margin_m`` short of its endpoint, hold −free_penalty
+            where L is 0, in both fields, and the points of origin K − 1 are the newest
+            scan.  Without them the fields have no free space and there is no newest scan.
 
     Returns:
         The :class:`MatchGrid` over the bounding box of the points and origins, widened so
@@ -160,6 +167,7 @@ def match_grid(points, config: SubmapConfig, origins=None, owner=None) -> MatchG
     shape = np.ceil((extent.max(axis=0) + margin - low) / coarse).astype(int)
     rows, cols = int(shape[1]), int(shape[0])
     x0, y0 = float(low[0]), float(low[1])
+    newest = np.zeros((0, 2))
     fields = []
     for res, sigma, n in ((coarse, config.coarse_sigma_m, 1), (fine, config.match_sigma_m,
                                                                 factor)):
@@ -175,8 +183,10 @@ def match_grid(points, config: SubmapConfig, origins=None, owner=None) -> MatchG
         fields[0] = np.where(fields[0] > 0, fields[0], penalty * free)
         free = np.repeat(np.repeat(free, factor, axis=0), factor, axis=1)
         fields[1] = np.where(fields[1] > 0, fields[1], penalty * free)
+        last = np.asarray(owner)[keep] == len(origins) - 1
+        newest = voxel_centroids(points[keep][last], config.voxel_m)
     return MatchGrid(K.max_pyramid(fields[0], config.levels), K.max_pyramid(fields[1], 2),
-                     x0, y0, centroids)
+                     x0, y0, centroids, newest)
 
 
 def _search(pyramid, points, thetas, dx, dy, grid, res, window, min_score):
@@ -302,7 +312,12 @@ def verify(grid: MatchGrid, bank: DescriptorBank, index, guesses, config: Submap
     of :func:`reverse_quality` (the query's points near the placed candidate's).  Its
     ambiguity is the same quality for the search around the
     guess turned by π (a corridor or a symmetric room also matches the wrong way round),
-    searched only when the quality exceeds ``flip_floor`` (else 0).
+    searched only when the quality exceeds ``flip_floor`` (else 0).  Its presence is the
+    mean over the query's newest scan (``grid.newest``) of exp(−d² / 2σ²), d the distance
+    to the nearest of the placed candidate's points, σ = ``match_sigma_m``: a submap also
+    holds the path that led to the place, and a candidate that shares that path but not
+    what the robot sees now (a neighbouring place, the same crossing reached another way)
+    explains the history and not the present.
 
     Returns:
         :class:`Verification`, re-ranked by support (best first).
@@ -312,14 +327,19 @@ def verify(grid: MatchGrid, bank: DescriptorBank, index, guesses, config: Submap
     poses = np.zeros((index.size, 3))
     quality = np.zeros(index.size)
     ambiguity = np.zeros(index.size)
+    present = np.ones(index.size)
     for k, n in enumerate(index):
         points, search = bank.points[n], bank.search_points[n]
         poses[k], quality[k] = _match_quality(grid, points, search, guesses[k], config)
         if config.flip_weight > 0 and quality[k] > config.flip_floor:
             turned = guesses[k] + np.array([0.0, 0.0, math.pi])
             ambiguity[k] = _match_quality(grid, points, search, turned, config)[1]
-    support = quality - config.flip_weight * ambiguity
+        if config.newest_power > 0 and grid.newest.shape[0] and quality[k] > 0:
+            present[k] = K.mean_nearest_likelihood(grid.newest, points, poses[k, 0],
+                                                   poses[k, 1], poses[k, 2],
+                                                   config.match_sigma_m)
+    support = (quality - config.flip_weight * ambiguity) * present ** config.newest_power
     order = np.argsort(-support, kind="stable")
     return Verification(index[order], poses[order], quality[order], ambiguity[order],
-                        support[order],
+                        present[order], support[order],
                         -(1.0 - np.maximum(support[order], 0.0)) / config.match_scale)

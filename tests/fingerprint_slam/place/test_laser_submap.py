@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -31,7 +32,13 @@ from fingerprint_slam.place.laser_submap import (
     submap_start,
     verify,
 )
-from fingerprint_slam.place.submap_match import match_grid, reverse_quality, scan_match_grid
+from fingerprint_slam.place.submap_match import (
+    match_grid,
+    reverse_quality,
+    scan_match_grid,
+    to_frame,
+    voxel_centroids,
+)
 from fingerprint_slam.sensors import LaserScan
 from tests.conftest import shared_path
 
@@ -308,13 +315,53 @@ def test_a_symmetric_corridor_is_ambiguous_and_loses_support():
     verified = verify(query_grid(state, CONFIG), bank, [0], [(0.0, 0.0, 0.0)], CONFIG)
     assert verified.quality[0] > 0.9
     assert verified.ambiguity[0] > 0.9  # the corridor matches turned by π as well
+    assert verified.present[0] == 1.0  # newest_power 0: presence not computed
     assert verified.support[0] == pytest.approx(
         verified.quality[0] - CONFIG.flip_weight * verified.ambiguity[0])
     assert verified.scores[0] == pytest.approx(
         -(1 - verified.support[0]) / CONFIG.match_scale)
     alone = verify(query_grid(state, CONFIG), bank, [0], [(0.0, 0.0, 0.0)],
-                   SubmapConfig(flip_weight=0.0))
+                   SubmapConfig(flip_weight=0.0, newest_power=0.0))
     assert alone.ambiguity[0] == 0.0 and alone.support[0] == alone.quality[0]
+
+
+def test_presence_is_the_share_of_the_newest_scan_a_candidate_explains(fr079):
+    # a query submap of scans along 3 m of the log; candidates: the same submap, and the
+    # submap of its first scans only, which does not reach what the robot sees now
+    poses = np.array([s.pose for s in fr079])
+    travel = np.concatenate([[0], np.cumsum(np.hypot(*np.diff(poses[:, :2], axis=0).T))])
+    last = int(np.searchsorted(travel, 3.0))
+    config = SubmapConfig(length_m=3.5, newest_power=1.0)
+    state = submap_start(config)
+    for scan in fr079[:last + 1]:
+        state = submap_push(state, scan, scan.pose, config)
+    early = submap_start(config)
+    for scan in fr079[:3]:
+        early = submap_push(early, scan, scan.pose, config)
+    grid = query_grid(state, config)
+    newest = to_frame(state.chunks[-1], state.pose, inverse=True)  # the last scan's points
+    newest = newest[np.hypot(*newest.T) < config.match_radius_m]
+    np.testing.assert_allclose(grid.newest, voxel_centroids(newest, config.voxel_m))
+    assert grid.newest.shape[0] > 50
+    bank = descriptor_bank([submap_descriptor(submap_points(state, config), config),
+                            submap_descriptor(submap_points(early, config), config)], config)
+    truth = _relative(fr079[last].pose, fr079[2].pose)
+    verified = verify(grid, bank, [0, 1], [(0.0, 0.0, 0.0), truth], config)
+    present = dict(zip(verified.index.tolist(), verified.present.tolist(), strict=True))
+    assert present[0] > 0.9
+    assert present[1] < present[0] - 0.2
+    for k in range(2):
+        assert verified.support[k] == pytest.approx(
+            (verified.quality[k] - config.flip_weight * verified.ambiguity[k])
+            * verified.present[k])
+    # a grid without scans has no newest scan: presence 1
+    plain = match_grid(submap_points(state, config), config)
+    assert plain.newest.shape == (0, 2)
+    assert np.all(verify(plain, bank, [0], [(0.0, 0.0, 0.0)], config).present == 1.0)
+    # newest_power 0 (the default) leaves the presence out of the support
+    off = verify(grid, bank, [0, 1], [(0.0, 0.0, 0.0), truth], replace(config, newest_power=0))
+    assert np.all(off.present == 1.0)
+    np.testing.assert_allclose(off.support, off.quality - config.flip_weight * off.ambiguity)
 
 
 # --------------------------------------------------------------------------- bad input
