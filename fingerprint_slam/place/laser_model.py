@@ -15,9 +15,8 @@ laser_submap.retrieve`) are verified by correlative scan matching
 
 support being the match quality less the quality of the view turned by π (weighed by the
 share of the reading's newest scan the view explains when ``newest_power`` > 0); a node's
-score is its best view's.
-OS = exp(β s).  A node keeps its medoid reading (by descriptor distance) and is matched
-by it and a few members.  The model does not update nodes.
+score is its best view's.  OS = exp(β s).  A node keeps its medoid reading (by descriptor
+distance) and is matched by it and a few members.  The model does not update nodes.
 """
 
 from __future__ import annotations

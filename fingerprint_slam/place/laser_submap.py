@@ -110,8 +110,8 @@ class SubmapConfig:
     ``flip_weight`` · ambiguity) · presence^``newest_power`` (ambiguity: the quality of the
     candidate turned by π, searched when the quality exceeds ``flip_floor``; presence: the
     share of the query's newest scan the candidate explains; 0, the default, leaves it
-    out);
-    ``match_scale`` turns that support v into the score −(1 − max(v, 0)) / match_scale.
+    out); ``match_scale`` turns that support v into the score −(1 − max(v, 0)) /
+    match_scale.
     """
 
     length_m: float = 4.0
