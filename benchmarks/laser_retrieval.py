@@ -279,7 +279,8 @@ def ref_grid(state: LS.SubmapState, config: LS.SubmapConfig):
     fields[0] = np.where(fields[0] > 0, fields[0], -config.free_penalty * free)
     free = np.repeat(np.repeat(free, factor, axis=0), factor, axis=1)
     fields[1] = np.where(fields[1] > 0, fields[1], -config.free_penalty * free)
-    newest = SM.voxel_centroids(points[owner == len(state.chunks) - 1], config.voxel_m)
+    newest = (SM.voxel_centroids(points[owner == len(state.chunks) - 1], config.voxel_m)
+              if config.newest_power > 0 else np.zeros((0, 2)))
     return fields[0], fields[1], float(low[0]), float(low[1]), centroids, newest
 
 
@@ -343,7 +344,7 @@ def ref_step(state, scan, pose, bank, config):
                                                            (2 * config.match_sigma_m ** 2)),
                                     0.0))
 
-        present = explained(newest) if newest.shape[0] and config.newest_power > 0 else 1.0
+        present = explained(newest) if newest.shape[0] else 1.0
         return math.sqrt(q * explained(tree.data)), present
 
     best = (-np.inf, -1)

@@ -437,7 +437,8 @@ def retrieve(query, bank: DescriptorBank, config: SubmapConfig, allowed=None
     images = _as_images(query, config)
     n = bank.keys.shape[0]
     if allowed is not None:
-        allowed = np.flatnonzero(np.asarray(allowed, dtype=bool))
+        mask = np.asarray(allowed, dtype=bool)
+        allowed = np.flatnonzero(mask)
         if allowed.size == 0:
             return np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3))
     total = n if allowed is None else allowed.size
@@ -458,7 +459,7 @@ def retrieve(query, bank: DescriptorBank, config: SubmapConfig, allowed=None
     if near is None:
         near = np.arange(n)
         if allowed is not None:
-            scores = np.where(np.isin(near, allowed), scores, -np.inf)
+            scores = np.where(mask, scores, -np.inf)
     order = np.argsort(-scores, kind="stable")[: min(config.top_k, total)]
     return near[order], scores[order], guesses[order]
 

@@ -70,7 +70,7 @@ class MatchGrid(NamedTuple):
     its max pyramid of 2 levels; x0, y0 their lower-left corner (metres, the reference's
     frame); points (P, 2) float64 the reference's voxel centroids; newest (Q, 2) float64
     the voxel centroids of its newest scan's endpoints ((0, 2) when the scans are not
-    known)."""
+    known or ``newest_power`` is 0)."""
 
     pyramid: np.ndarray
     fine: np.ndarray
@@ -145,7 +145,8 @@ def match_grid(points, config: SubmapConfig, origins=None, owner=None) -> MatchG
             ``owner`` (P,) int, the origin of each point: the coarse cells each ray
             crossed, up to ``free_margin_m`` short of its endpoint, hold −free_penalty
             where L is 0, in both fields, and the points of origin K − 1 are the newest
-            scan.  Without them the fields have no free space and there is no newest scan.
+            scan (kept when ``newest_power`` > 0).  Without them the fields have no free
+            space and there is no newest scan.
 
     Returns:
         The :class:`MatchGrid` over the bounding box of the points and origins, widened so
@@ -183,8 +184,9 @@ def match_grid(points, config: SubmapConfig, origins=None, owner=None) -> MatchG
         fields[0] = np.where(fields[0] > 0, fields[0], penalty * free)
         free = np.repeat(np.repeat(free, factor, axis=0), factor, axis=1)
         fields[1] = np.where(fields[1] > 0, fields[1], penalty * free)
-        last = np.asarray(owner)[keep] == len(origins) - 1
-        newest = voxel_centroids(points[keep][last], config.voxel_m)
+        if config.newest_power > 0:  # only verification's presence reads it
+            last = np.asarray(owner)[keep] == len(origins) - 1
+            newest = voxel_centroids(points[keep][last], config.voxel_m)
     return MatchGrid(K.max_pyramid(fields[0], config.levels), K.max_pyramid(fields[1], 2),
                      x0, y0, centroids, newest)
 

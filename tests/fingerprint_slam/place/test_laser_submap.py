@@ -16,6 +16,7 @@ from fingerprint_slam.io.carmen import read_carmen_scans
 from fingerprint_slam.place import _submap_kernels as K
 from fingerprint_slam.place.laser_submap import (
     SubmapConfig,
+    SubmapDescriptor,
     descriptor_bank,
     descriptor_distances,
     descriptor_scores,
@@ -260,8 +261,7 @@ def _random_bank(n: int, seed: int):
     rng = np.random.default_rng(seed)
     images = (rng.random((n, CONFIG.rings, CONFIG.sectors)) < 0.15).astype(np.float32)
     points = np.zeros((1, 2), np.float32)
-    bank = descriptor_bank([submap_descriptor(np.zeros((0, 2)), CONFIG)._replace(
-        image=im, key=ring_key(im), points=points) for im in images])
+    bank = descriptor_bank([SubmapDescriptor(im, ring_key(im), points) for im in images])
     query = (rng.random((len(CONFIG.query_offsets_m), CONFIG.rings, CONFIG.sectors)) < 0.15)
     return bank, query.astype(np.float32), rng
 
