@@ -52,7 +52,14 @@ class Resetting(NamedTuple):
 
 
 def entropy(belief: jax.Array) -> jax.Array:
-    """``H(b) = -Σ_s b(s) log b(s)`` in nats (with ``0 log 0 = 0``); over the last axis."""
+    """``H(b) = -Σ_s b(s) log b(s)`` in nats (with ``0 log 0 = 0``); over the last axis.
+
+    A JAX array (or a tracer) is reduced by JAX; any other array by numpy: a host loop
+    whose belief grows by a state per step (loop closing) would otherwise compile every
+    operation anew for every length."""
+    if not isinstance(belief, jax.Array):
+        b = np.asarray(belief, dtype=float)
+        return -np.sum(np.where(b > 0, b * np.log(np.where(b > 0, b, 1.0)), 0.0), axis=-1)
     safe = jnp.where(belief > 0, belief, 1)
     return -jnp.sum(jnp.where(belief > 0, belief * jnp.log(safe), 0), axis=-1)
 

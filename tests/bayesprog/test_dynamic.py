@@ -30,6 +30,22 @@ from bayesprog.pomdp_format import read_pomdp
 from bayesprog.transitions import DenseTransition, SparseTransition, as_transition
 from tests.conftest import shared_path
 
+# --------------------------------------------------------------------------- entropy
+
+
+def test_entropy_of_a_host_array_is_reduced_by_numpy_and_equals_the_jax_reduction() -> None:
+    beliefs = np.array([[0.5, 0.5, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0], [0.1, 0.2, 0.3, 0.4]])
+    by_hand = [np.log(2.0), 0.0, -sum(p * np.log(p) for p in (0.1, 0.2, 0.3, 0.4))]
+    host = entropy(beliefs)
+    assert isinstance(host, np.ndarray) and not isinstance(host, jax.Array)
+    np.testing.assert_allclose(host, by_hand, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(entropy(jnp.asarray(beliefs)), host, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(jax.jit(entropy)(beliefs), host, rtol=0, atol=1e-12)
+    # a growing belief (loop closing adds a state per step) is one numpy call per length
+    assert [float(entropy(np.full(n, 1.0 / n))) for n in (1, 2, 7)] == pytest.approx(
+        [0.0, np.log(2.0), np.log(7.0)], abs=1e-15)
+
+
 # --------------------------------------------------------------------------- the oracle
 
 
