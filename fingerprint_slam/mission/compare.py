@@ -34,6 +34,7 @@ from fingerprint_slam.slam.mapping import MappingConfig
 from fingerprint_slam.slam.route import RouteConfig, ael, route_evidence, route_from_evidence
 from fingerprint_slam.slam.route_fit import RouteFitConfig, ael_by_order, fit_route
 from fingerprint_slam.slam.topomap import TopologicalMap
+from fingerprint_slam.threads import worker_threads
 
 __all__ = ["CONDITIONS", "compare_localizers", "fit_route_on", "perturb"]
 
@@ -205,11 +206,12 @@ def compare_localizers(topomap: TopologicalMap, parts: Sequence[Drive], model: P
                 bar.update(1)
         else:
             # spawn, not fork: the parent holds JAX's threads; the workers compute in the
-            # parent's precision
+            # parent's precision, with the cores split between them
             context = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(min(workers, len(conditions)), mp_context=context,
-                                     initializer=bp.enable_x64,
-                                     initargs=(bool(jax.config.jax_enable_x64),)) as pool:
+            count = min(workers, len(conditions))
+            with worker_threads(count), ProcessPoolExecutor(
+                    count, mp_context=context, initializer=bp.enable_x64,
+                    initargs=(bool(jax.config.jax_enable_x64),)) as pool:
                 futures = [pool.submit(_condition_scores, topomap, parts, views, *common)
                            for views in seen]
                 for _ in as_completed(futures):

@@ -39,6 +39,7 @@ from fingerprint_slam.sweep.jobs import CellError, execute_cell, started_marker
 from fingerprint_slam.sweep.spec import SweepSpec
 from fingerprint_slam.sweep.store import CellStore
 from fingerprint_slam.sweep.summary import write_summary
+from fingerprint_slam.threads import THREAD_VARIABLES
 
 __all__ = ["ATTEMPTS", "SweepResult", "local_cluster", "run_sweep"]
 
@@ -47,10 +48,6 @@ ATTEMPTS = 2
 
 #: submissions of a cell whose workers keep dying before it starts, before it fails
 _MAX_SUBMISSIONS = 6
-
-#: the thread counts of the numeric libraries in a worker process
-_THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS",
-                     "NUMBA_NUM_THREADS")
 
 
 @dataclass(frozen=True)
@@ -125,7 +122,7 @@ def local_cluster(workers: int) -> Iterator[Any]:
     # set in a worker's environment before it starts, so that its first imports see them
     spawn_env = {**dask.config.get("distributed.nanny.pre-spawn-environ", {}),
                  "DASK_LOGGING__DISTRIBUTED": "critical", "TQDM_DISABLE": "1",
-                 **dict.fromkeys(_THREAD_VARIABLES, cores)}
+                 **dict.fromkeys(THREAD_VARIABLES, cores)}
     settings = {"distributed.scheduler.allowed-failures": 0,
                 # a worker gets a cell only when it has a free thread (no queue to lose)
                 "distributed.scheduler.worker-saturation": 1.0,
