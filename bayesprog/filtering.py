@@ -51,7 +51,7 @@ class Resetting(NamedTuple):
     arrival: jax.Array
 
 
-def entropy(belief: jax.Array) -> jax.Array:
+def entropy(belief: jax.Array | np.ndarray) -> jax.Array | np.ndarray:
     """``H(b) = -Σ_s b(s) log b(s)`` in nats (with ``0 log 0 = 0``); over the last axis.
 
     A JAX array (or a tracer) is reduced by JAX; any other array by numpy: a host loop
