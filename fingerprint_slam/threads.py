@@ -13,10 +13,10 @@ from __future__ import annotations
 
 import contextlib
 import os
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 
-__all__ = ["THREAD_VARIABLES", "XLA_ONE_THREAD", "thread_environment", "threads_per_worker",
-           "worker_threads"]
+__all__ = ["THREAD_VARIABLES", "XLA_ONE_THREAD", "restored_environment", "thread_environment",
+           "threads_per_worker", "usable_cores", "worker_threads"]
 
 #: the variables that set the thread counts of OpenMP, MKL, OpenBLAS and numba
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS",
@@ -26,16 +26,17 @@ THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"
 XLA_ONE_THREAD = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
 
 
-def _cores() -> int:
+def usable_cores() -> list[int]:
+    """The cores this process may run on."""
     if hasattr(os, "sched_getaffinity"):
-        return len(os.sched_getaffinity(0))
-    return os.cpu_count() or 1
+        return sorted(os.sched_getaffinity(0))
+    return list(range(os.cpu_count() or 1))
 
 
 def threads_per_worker(workers: int, cores: int | None = None) -> int:
     """The threads each of ``workers`` processes gets of ``cores`` (default: the cores
     this process may run on), at least one."""
-    cores = _cores() if cores is None else cores
+    cores = len(usable_cores()) if cores is None else cores
     return max(1, cores // max(1, workers))
 
 
@@ -53,19 +54,27 @@ def thread_environment(threads: int, environ: dict[str, str] | None = None
 
 
 @contextlib.contextmanager
-def worker_threads(workers: int) -> Iterator[dict[str, str]]:
-    """Within the block, processes started by this one (spawned: they read the variables
-    when they import the libraries) split the cores between ``workers`` of them; this
-    process's own libraries, already started, keep their threads.  Yields the variables
-    set; the environment is restored afterwards."""
-    added = thread_environment(threads_per_worker(workers))
-    saved = {name: os.environ.get(name) for name in added}
-    os.environ.update(added)
+def restored_environment(names: Iterable[str]) -> Iterator[None]:
+    """Within the block the variables ``names`` of ``os.environ`` may change; afterwards
+    each has its value from before (or is unset again)."""
+    saved = {name: os.environ.get(name) for name in names}
     try:
-        yield added
+        yield
     finally:
         for name, value in saved.items():
             if value is None:
                 os.environ.pop(name, None)
             else:
                 os.environ[name] = value
+
+
+@contextlib.contextmanager
+def worker_threads(workers: int) -> Iterator[dict[str, str]]:
+    """Within the block, processes started by this one (spawned: they read the variables
+    when they import the libraries) split the cores between ``workers`` of them; this
+    process's own libraries, already started, keep their threads.  Yields the variables
+    set; the environment is restored afterwards."""
+    added = thread_environment(threads_per_worker(workers))
+    with restored_environment(added):
+        os.environ.update(added)
+        yield added

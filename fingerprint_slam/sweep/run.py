@@ -39,7 +39,7 @@ from fingerprint_slam.sweep.jobs import CellError, execute_cell, started_marker
 from fingerprint_slam.sweep.spec import SweepSpec
 from fingerprint_slam.sweep.store import CellStore
 from fingerprint_slam.sweep.summary import write_summary
-from fingerprint_slam.threads import THREAD_VARIABLES
+from fingerprint_slam.threads import THREAD_VARIABLES, restored_environment, usable_cores
 
 __all__ = ["ATTEMPTS", "SweepResult", "local_cluster", "run_sweep"]
 
@@ -118,7 +118,7 @@ def local_cluster(workers: int) -> Iterator[Any]:
     import dask
     from distributed import LocalCluster
 
-    cores = str(max(1, len(_usable_cores()) // workers))
+    cores = str(max(1, len(usable_cores()) // workers))
     # set in a worker's environment before it starts, so that its first imports see them
     spawn_env = {**dask.config.get("distributed.nanny.pre-spawn-environ", {}),
                  "DASK_LOGGING__DISTRIBUTED": "critical", "TQDM_DISABLE": "1",
@@ -130,26 +130,11 @@ def local_cluster(workers: int) -> Iterator[Any]:
                 # a dashboard a sweep does not open
                 "distributed.worker.profile.enabled": False,
                 "distributed.nanny.pre-spawn-environ": spawn_env}
-    saved = {key: os.environ.get(key) for key in spawn_env}
-    try:
-        with dask.config.set(settings), LocalCluster(
-                n_workers=workers, threads_per_worker=1, processes=True,
-                dashboard_address=None, silence_logs=logging.CRITICAL) as cluster:
-            yield cluster
-    finally:
-        # the nannies leave those variables in this process's environment
-        for key, value in saved.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
-
-
-def _usable_cores() -> list[int]:
-    """The cores this process may run on."""
-    if hasattr(os, "sched_getaffinity"):
-        return sorted(os.sched_getaffinity(0))
-    return list(range(os.cpu_count() or 1))
+    # the nannies leave those variables in this process's environment
+    with restored_environment(spawn_env), dask.config.set(settings), LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True,
+            dashboard_address=None, silence_logs=logging.CRITICAL) as cluster:
+        yield cluster
 
 
 @contextlib.contextmanager
@@ -163,7 +148,7 @@ def _client(workers: int, scheduler: str | None) -> Iterator[Any]:
             if hasattr(os, "sched_setaffinity"):
                 from fingerprint_slam.sweep.pinning import PinWorkers
 
-                client.register_plugin(PinWorkers(workers, _usable_cores()))
+                client.register_plugin(PinWorkers(workers, usable_cores()))
         else:
             client = stack.enter_context(Client(scheduler))
             if not client.nthreads():
@@ -270,7 +255,7 @@ def run_sweep(spec: SweepSpec, out: str | Path, *, workers: int | None = None,
     store = CellStore(out)
     known = {c.id: r for c in cells if (r := store.finished(c)) is not None}
     pending = [c for c in cells if c.id not in known]
-    workers = max(1, min(workers or len(_usable_cores()), len(pending) or 1))
+    workers = max(1, min(workers or len(usable_cores()), len(pending) or 1))
     where = ("in this process" if serial else f"on {scheduler}" if scheduler
              else f"on a local cluster of {workers} worker{'s' * (workers > 1)}")
     if echo is not None:

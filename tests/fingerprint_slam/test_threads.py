@@ -10,6 +10,7 @@ import sys
 from fingerprint_slam.threads import (
     THREAD_VARIABLES,
     XLA_ONE_THREAD,
+    restored_environment,
     thread_environment,
     threads_per_worker,
     worker_threads,
@@ -51,3 +52,13 @@ def test_a_process_started_within_the_block_inherits_the_counts_and_the_block_re
     assert child == [expected, "7", XLA_ONE_THREAD]
     assert os.environ["OMP_NUM_THREADS"] == "7"
     assert all(name not in os.environ for name in ("NUMBA_NUM_THREADS", "XLA_FLAGS"))
+
+
+def test_restored_environment_puts_back_changed_and_unset_variables(monkeypatch) -> None:
+    monkeypatch.setenv("FPSLAM_TEST_KEPT", "a")
+    monkeypatch.delenv("FPSLAM_TEST_NEW", raising=False)
+    with restored_environment(["FPSLAM_TEST_KEPT", "FPSLAM_TEST_NEW"]):
+        os.environ["FPSLAM_TEST_KEPT"] = "b"
+        os.environ["FPSLAM_TEST_NEW"] = "c"
+    assert os.environ["FPSLAM_TEST_KEPT"] == "a"
+    assert "FPSLAM_TEST_NEW" not in os.environ
