@@ -62,6 +62,9 @@ def perturb(fp: Fingerprint, rng: np.random.Generator, noise: bool, occlusion: f
     return Fingerprint(tuple(sorted(features, key=lambda f: f.angle)))
 
 
+#: the route orders reported (W'_1, W'_12, W'_123), by the names report.json gives them
+ORDERS = {"first": 1, "second": 2, "third": 3}
+
 #: (name, noise, occluded fraction of the circle) of paper 004's test conditions
 CONDITIONS = (("original", False, 0.0), ("noise", True, 0.0),
               ("noise + 25% occlusion", True, 0.25), ("noise + 50% occlusion", True, 0.5))
@@ -77,7 +80,8 @@ def fit_route_on(topomap: TopologicalMap, validation: Sequence[Drive], model: Pl
     evidence, truths = [], []
     for part in validation:
         try:
-            ev = route_evidence(topomap, part.descriptors, part.odometry, model, mapping)
+            ev = route_evidence(topomap, part.descriptors, part.odometry, model, mapping,
+                                route.reach)
         except DomainError:
             continue
         at = np.array([n.middle for n in ev.nodes])
@@ -89,21 +93,34 @@ def fit_route_on(topomap: TopologicalMap, validation: Sequence[Drive], model: Pl
     return {"config": fit.config, "ael": fit.ael, "edges": fit.edges, "misses": fit.misses}
 
 
-def _diagnose(counts: dict, evidence, truth: np.ndarray, route: RouteConfig) -> None:
+def _diagnose(counts: dict, evidence, truth: np.ndarray, route: RouteConfig) -> np.ndarray:
     """Count where the route model cannot follow the truth: observed edges whose true end
-    nodes are neither equal nor adjacent in the map (the drive's segmentation does not
-    match the map's nodes), true routes u → v → w that the encoders' turn rejects, and the
-    observed places whose true node the place model ranks first."""
+    nodes are more than ``route.reach`` map edges apart (the drive's segmentation does not
+    match the map's nodes), true routes u → v → w that the encoders' turn rejects, the
+    edges where the true route of the last k = 1, 2, 3 edges is not a route of the model
+    (one of those two breaks inside it: its weight is 0), and the observed places whose
+    true node the place model ranks first.  Returns (P − 1,) booleans: the edges whose true
+    route of the last 3 edges is a route of the model."""
     adjacent = evidence.moves[0]
     counts["places"] += len(truth)
     counts["place_model_first"] += int((evidence.match.argmax(axis=1) == truth).sum())
     counts["edges"] += len(truth) - 1
-    counts["true_move_not_in_map"] += int((~adjacent[truth[:-1], truth[1:]]).sum())
+    move_ok = adjacent[truth[:-1], truth[1:]]
+    counts["true_move_not_in_map"] += int((~move_ok).sum())
+    turn_ok = np.ones(max(len(truth) - 2, 0), dtype=bool)
     for i in range(len(truth) - 2):
         u, v, w = truth[i:i + 3]
-        if adjacent[u, v] and adjacent[v, w]:
+        if move_ok[i] and move_ok[i + 1]:
             counts["turns"] += 1
-            counts["true_turn_rejected"] += int(not evidence.compatible(i, route)[u, v, w])
+            turn_ok[i] = bool(evidence.compatible(i, route)[u, v, w])
+            counts["true_turn_rejected"] += int(not turn_ok[i])
+    whole = {}
+    for name, k in ORDERS.items():
+        whole[k] = np.array([move_ok[max(0, i - k + 1):i + 1].all()
+                             and turn_ok[max(0, i - k + 1):i].all()
+                             for i in range(len(move_ok))], dtype=bool)
+        counts["true_route_broken"][name] += int((~whole[k]).sum())
+    return whole[3]
 
 
 def _condition_scores(topomap: TopologicalMap, parts: Sequence[Drive],
@@ -120,13 +137,17 @@ def _condition_scores(topomap: TopologicalMap, parts: Sequence[Drive],
         methods["stability"] = Localizer(long_term(topomap), model, localizer)
     scores = {m: {"correct": 0, "correct_lenient": 0, "total": 0, "ael": 0.0}
               for m in (*methods, "route")}
-    by_order = {1: 0.0, 2: 0.0, 3: 0.0}
-    by_order_w = {1: 0.0, 2: 0.0, 3: 0.0}  # W: without the continuity (α = 1)
+    # AEL per order: W', W without the continuity (α = 1), and W' over the edges whose true
+    # route of the last 3 edges is a route of the model ("whole") or is not ("broken")
+    ael_sums = {name: dict.fromkeys(ORDERS, 0.0)
+                for name in ("continuity", "no_continuity", "whole", "broken")}
     diagnosis = {"edges": 0, "true_move_not_in_map": 0, "true_turn_rejected": 0,
-                 "turns": 0, "places": 0, "place_model_first": 0}
+                 "turns": 0, "places": 0, "place_model_first": 0,
+                 "true_route_broken": dict.fromkeys(ORDERS, 0)}
     for part, seen in zip(parts, descriptors, strict=True):
         try:
-            evidence = route_evidence(topomap, seen, part.odometry, model, mapping)
+            evidence = route_evidence(topomap, seen, part.odometry, model, mapping,
+                                      route.reach)
         except DomainError:
             continue
         at_all = np.array([p.middle for p in evidence.nodes])
@@ -134,12 +155,16 @@ def _condition_scores(topomap: TopologicalMap, parts: Sequence[Drive],
         at, truth = at_all[1:], truth_all[1:]
         right = truth_sets(topomap, member_xy, member_node, part.true_poses[at, :2])
         result = route_from_evidence(evidence, route)
-        _diagnose(diagnosis, evidence, truth_all, route)
-        for k, v in ael_by_order(evidence, truth_all, route, tuple(by_order)).items():
-            by_order[k] += v
-        for k, v in ael_by_order(evidence, truth_all, replace(route, alpha=1.0),
-                                 tuple(by_order)).items():
-            by_order_w[k] += v
+        whole = _diagnose(diagnosis, evidence, truth_all, route)
+        no_continuity = ael_by_order(evidence, truth_all, replace(route, alpha=1.0),
+                                     tuple(ORDERS.values()))
+        for name, k in ORDERS.items():
+            ends = route_from_evidence(evidence, replace(route, order=k)).end_weights
+            ael_sums["continuity"][name] += ael(ends, truth)
+            ael_sums["no_continuity"][name] += no_continuity[k]
+            for part_name, where in (("whole", whole), ("broken", ~whole)):
+                if where.any():
+                    ael_sums[part_name][name] += ael(ends[where], truth[where])
         results = {"route": (result.estimate, result.end_weights)}
         for method, loc in methods.items():
             run = loc.run(part.steps, seen)
@@ -153,10 +178,10 @@ def _condition_scores(topomap: TopologicalMap, parts: Sequence[Drive],
     for method in scores.values():
         method["success"] = method["correct"] / max(1, method["total"])
         method["success_lenient"] = method["correct_lenient"] / max(1, method["total"])
-    scores["route"]["ael_by_order"] = {"first": by_order[1], "second": by_order[2],
-                                       "third": by_order[3]}
-    scores["route"]["ael_by_order_no_continuity"] = {
-        "first": by_order_w[1], "second": by_order_w[2], "third": by_order_w[3]}
+    scores["route"]["ael_by_order"] = ael_sums["continuity"]
+    scores["route"]["ael_by_order_no_continuity"] = ael_sums["no_continuity"]
+    diagnosis["ael_by_order_true_route_whole"] = ael_sums["whole"]
+    diagnosis["ael_by_order_true_route_broken"] = ael_sums["broken"]
     scores["route"]["diagnosis"] = diagnosis
     return scores
 
@@ -189,6 +214,7 @@ def compare_localizers(topomap: TopologicalMap, parts: Sequence[Drive], model: P
     route = fitted["config"]
     fit_summary = {"gamma": route.gamma, "gamma_objects": route.gamma_objects,
                    "k1": route.k1, "k2": route.k2, "order": route.order, "alpha": route.alpha,
+                   "reach": route.reach,
                    "validation_ael": fitted["ael"], "validation_edges": fitted["edges"],
                    "validation_misses": fitted["misses"]}
     seen = [[[perturb(d, rng, noise, occlusion) for d in part.descriptors]

@@ -211,7 +211,8 @@ def _route_markdown(r: dict) -> list[str]:
         f"{_pct(r['route_pomdp_success'])} at the same {r['route_places']} observed places "
         f"(lenient: {_pct(r['route_success_lenient'])} and "
         f"{_pct(r['route_pomdp_success_lenient'])}); order {fit['order']}, α = "
-        f"{fit['alpha']:g}, γ₁ = {fit['gamma']:g}, γ₂ = {fit['gamma_objects']:g}, "
+        f"{fit['alpha']:g}, moves of up to {fit.get('reach', 1)} map edges, γ₁ = "
+        f"{fit['gamma']:g}, γ₂ = {fit['gamma_objects']:g}, "
         f"K₁ = {fit['k1']:g}, K₂ = {fit['k2']:g}, {fitted}.",
         "",
         markdown_table(("", "W'_1", "W'_12", "W'_123"),
@@ -223,14 +224,39 @@ def _route_markdown(r: dict) -> list[str]:
                         ("AEL (paper 003, test sequence 1)", 0.90, 0.37, 0.32))),
         "",
         "Where the route model cannot follow the truth: of the "
-        f"{d['edges']} observed edges, {d['true_move_not_in_map']} join true nodes that are "
-        "neither equal nor adjacent in the map (the drive's segmentation into places does "
-        "not match the map's nodes, so no route of the map is the real one); of "
+        f"{d['edges']} observed edges, {d['true_move_not_in_map']} join true nodes more than "
+        f"{fit.get('reach', 1)} map edges apart (the drive's segmentation into places does "
+        "not match the map's nodes, or the map holds a place twice on paths far apart in "
+        "its graph: no route of the map is the real one); of "
         f"{d['turns']} true routes of two moves, the encoders' turn rejects "
         f"{d['true_turn_rejected']}; the place model ranks the true node first at "
         f"{d['place_model_first']} of {d['places']} observed places. The POMDP uses "
         "every reading and its motion model; the route model one match per observed place "
         "(its readings averaged) and nothing of the readings between places.",
+        "",
+        *_route_breaks(d),
+    ]
+
+
+def _route_breaks(d: dict) -> list[str]:
+    """The AEL per order split by whether the true route of the last 3 edges is a route of
+    the model: where it is not (a move beyond reach, a turn rejected), its weight is 0
+    for every window that holds the break, and longer windows hold more breaks."""
+    if "true_route_broken" not in d:
+        return []
+    broken, whole = d["ael_by_order_true_route_broken"], d["ael_by_order_true_route_whole"]
+    orders = ("first", "second", "third")
+    return [
+        "The true route of the last 1, 2, 3 observed edges is no route of the model (weight "
+        "0) at " + ", ".join(str(d["true_route_broken"][k]) for k in orders)
+        + f" of the {d['edges']} edges. AEL per order over the "
+        f"{d['edges'] - d['true_route_broken']['third']} edges whose true route of 3 edges "
+        "is whole and over the others:",
+        "",
+        markdown_table(("", "W'_1", "W'_12", "W'_123"),
+                       (("AEL, true route of 3 edges whole", *(round(whole[k], 2)
+                                                                for k in orders)),
+                        ("AEL, true route broken", *(round(broken[k], 2) for k in orders)))),
         "",
     ]
 

@@ -14,14 +14,22 @@ with fingerprints in the place of detected objects):
   paper, "corridor" being its non-node; a model without categories gives f_i = 1);
 * d_i the odometric length of the observed edge, d'_uv the map edge's length (metres);
   staying on one node (u = v) is a move of length 0;
-* c(u) ≥ 0, the place model's discrepancy −s(fp, u) between the observed node's readings
-  and node u, averaged over the node's readings (for fingerprints log(1 + GA*(fp, fp_u)));
-  the paper likewise uses every detection along the edge; γ₂ weights it as the
-  paper's γ₂, γ₃ weight the objects' position discrepancies (γ₂ = 1 gives
-  sqrt(P(fp_i | u) P(fp_{i+1} | v)) with P = exp(s)).  The paper's K₃ (unmatched objects)
-  has no separate knob: unmatched features are priced inside GA*;
+* c(u) ≥ 0, the place model's discrepancy between the observed node's readings and node
+  u: β (max_u' s̄(u') − s̄(u)), in nats of the calibrated observation term exp(β s), s̄ the
+  scores s(fp, u) averaged over the node's readings (the paper likewise uses every
+  detection along the edge).  It is 0 at the best-matching node, as the paper's object
+  discrepancies are 0 for a perfect detection, so that the object term of the right move
+  weighs as much as its node term; γ₂ weights it as the paper's γ₂, γ₃ weight the
+  objects' position discrepancies (γ₂ = 1 gives sqrt(P(fp_i | u) P(fp_{i+1} | v)) with P
+  the place model's likelihood relative to its best node).  The paper's K₃ (unmatched
+  objects) has no separate knob: unmatched features are priced inside the place model;
 * an entry is 0 unless u and v are adjacent (or equal) in the map (the adjacency
-  constraint).
+  constraint), or, with ``reach`` = h > 1, joined by a path of at most h map edges; d'_uv
+  is then the shortest such path's length and its direction of travel that of its net
+  displacement.  The paper detects the map's nodes and the route's with one detector, at
+  junctions, ends and turns; here both are cut by the mapper's node-opening test, which on
+  a new drive may pass two map nodes in one observed place, so that no move of the map is
+  the real one.
 
 The encoder constraint of the paper is on routes of two edges or more ("with a
 first-order matrix it does not make sense to apply turn compatibility"): a route u → v → w
@@ -113,8 +121,10 @@ class RouteConfig:
     0.7, 0.8); order: k, the edges per route (paper: 3); alpha: the continuity factor α
     (paper: 0.9; 1 switches it off); turn_tolerance: radians between the encoders' turn
     and the map's, between two consecutive edges, for a route to count as consistent
-    (45°: half the spacing of the paper's turn classes 0, ±90°, 180°).  The mission refits gamma,
-    gamma_objects, k1 and k2 on a validation drive (:mod:`~fingerprint_slam.slam.route_fit`).
+    (45°: half the spacing of the paper's turn classes 0, ±90°, 180°); reach: the most map
+    edges one observed edge may span (1: the paper's adjacency constraint; module doc).  The
+    mission refits gamma, gamma_objects, k1 and k2 on a validation drive
+    (:mod:`~fingerprint_slam.slam.route_fit`).
     """
 
     gamma: float = 0.5
@@ -124,10 +134,13 @@ class RouteConfig:
     alpha: float = 0.9
     turn_tolerance: float = math.radians(45.0)
     gamma_objects: float = 1.0
+    reach: int = 2
 
     def __post_init__(self) -> None:
-        if self.order < 1:
-            raise DomainError("RouteConfig.order must be at least 1")
+        for name in ("order", "reach"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise DomainError(f"RouteConfig.{name} = {value!r}: must be an integer >= 1")
         for name in ("k1", "k2", "alpha"):
             if not 0 < getattr(self, name) <= 1:
                 raise DomainError(f"RouteConfig.{name} must lie in (0, 1]")
@@ -137,24 +150,43 @@ class RouteConfig:
                 raise DomainError(f"RouteConfig.{name} = {value!r}: must be finite and >= 0")
 
 
-def map_moves(topomap: TopologicalMap) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(N, N) adjacency (self-loops included), edge lengths (m), and the direction of
-    travel (rad, map frame) of each move u → v between adjacent states (NaN for a stay or
-    no edge), from the edge's displacement in u's frame and u's heading."""
+def map_moves(topomap: TopologicalMap, reach: int = 1
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The moves u → v one observed edge may make: (N, N) booleans (self-loops included),
+    their lengths (m) and directions of travel (rad, map frame; NaN for a stay or no move).
+
+    ``reach`` = 1: the map's edges, each direction from the edge's displacement in u's
+    frame and u's heading.  ``reach`` = h: the pairs joined by a path of at most h edges,
+    the shortest such path's length and the direction of its net displacement (the sum of
+    its edges' displacement vectors).
+    """
     n = len(topomap)
-    adjacent = np.eye(n, dtype=bool)
-    length = np.zeros((n, n))
-    direction = np.full((n, n), np.nan)
+    length1 = np.full((n, n), np.inf)
+    vector1 = np.zeros((n, n, 2))  # the edge's displacement in the map frame
     for e in topomap.edges:
         a, b = topomap.index(e.source), topomap.index(e.target)
         if a == b:
             continue
-        adjacent[a, b] = adjacent[b, a] = True
-        length[a, b] = length[b, a] = e.length
-        back = e.reversed()
-        direction[a, b] = wrap_angle(topomap.nodes[a].pose[2] + math.atan2(e.dy, e.dx))
-        direction[b, a] = wrap_angle(topomap.nodes[b].pose[2] + math.atan2(back.dy, back.dx))
-    return adjacent, length, direction
+        length1[a, b] = length1[b, a] = e.length
+        for u, edge in ((a, e), (b, e.reversed())):
+            heading = topomap.nodes[u].pose[2] + math.atan2(edge.dy, edge.dx)
+            # a node on top of its neighbour keeps the edge's bearing
+            vector1[u, topomap.index(edge.target)] = max(edge.distance, 1e-9) * np.array(
+                [math.cos(heading), math.sin(heading)])
+    length = np.where(np.eye(n, dtype=bool), 0.0, length1)
+    vector = vector1.copy()
+    for _ in range(reach - 1):
+        # one more edge: u -> v (at most h - 1 edges) -> w (one edge), the shortest
+        through = length[:, :, None] + length1[None, :, :]
+        via = through.argmin(axis=1)
+        shorter = np.take_along_axis(through, via[:, None, :], axis=1)[:, 0, :] < length - 1e-12
+        u, w = np.nonzero(shorter)
+        vector[u, w] = vector[u, via[u, w]] + vector1[via[u, w], w]
+        length[u, w] = through[u, via[u, w], w]
+    adjacent = np.isfinite(length)
+    moving = adjacent & ~np.eye(n, dtype=bool)
+    direction = np.where(moving, np.arctan2(vector[..., 1], vector[..., 0]), np.nan)
+    return adjacent, np.where(adjacent, length, 0.0), direction
 
 
 def turn_compatible(direction: np.ndarray, turn: float, tolerance: float) -> np.ndarray:
@@ -243,10 +275,10 @@ class RouteResult(NamedTuple):
 
 
 class RouteEvidence(NamedTuple):
-    """What a drive tells route consistency, independent of the hyperparameters: the
-    observed nodes (P), the match exp(mean s) of each (its readings' mean score) with every
-    state (P, N),
-    the observed categories (P,), the map's (N,), the map's moves (:func:`map_moves`),
+    """What a drive tells route consistency, independent of the fitted hyperparameters:
+    the observed nodes (P), the match exp(−c(u)) of each with every state (P, N; 1 at its
+    best-matching state, module doc), the observed categories (P,), the map's (N,), the
+    map's moves (:func:`map_moves`),
     each observed edge's odometric length (P − 1,) metres and the turn (P − 2,) radians
     between consecutive observed edges' directions of travel."""
 
@@ -271,24 +303,28 @@ class RouteEvidence(NamedTuple):
 
 
 def route_evidence(topomap: TopologicalMap, descriptors: Sequence[Any], odometry: np.ndarray,
-                   model: PlaceModel, mapping: MappingConfig | None = None) -> RouteEvidence:
+                   model: PlaceModel, mapping: MappingConfig | None = None,
+                   reach: int = RouteConfig.reach) -> RouteEvidence:
     """The drive's observed nodes and everything edge weights need of them (see
-    :class:`RouteEvidence`); DomainError when it holds fewer than two observed places."""
+    :class:`RouteEvidence`), the moves spanning up to ``reach`` map edges (give the
+    configuration's, :class:`RouteConfig`); DomainError when the drive holds fewer than two
+    observed places."""
     nodes = observed_nodes(descriptors, odometry, model, mapping)
     if len(nodes) < 2:
         raise DomainError("route_localize: the drive holds fewer than two observed places")
     views = model.views(topomap, 0)
     # every reading of the observed node, as the paper uses every detection along an edge:
     # one reading is a coin toss between look-alikes that the node's other readings decide
-    match = np.stack([np.exp(np.mean([model.scores(views, descriptors[t])
-                                      for t in range(o.start, o.stop)], axis=0))
-                      for o in nodes])
+    mean = np.stack([np.mean([model.scores(views, descriptors[t])
+                              for t in range(o.start, o.stop)], axis=0) for o in nodes])
+    match = np.exp(model.sharpness * (mean - mean.max(axis=1, keepdims=True)))
     lengths = np.array([b.travel - a.travel for a, b in itertools.pairwise(nodes)])
     heading = [math.atan2(b.y - a.y, b.x - a.x) for a, b in itertools.pairwise(nodes)]
     turns = np.array([wrap_angle(b - a) for a, b in itertools.pairwise(heading)])
     return RouteEvidence(tuple(nodes), match,
                          tuple(model.category(descriptors[o.middle]) for o in nodes),
-                         tuple(model.category(m) for m in topomap.means), map_moves(topomap),
+                         tuple(model.category(m) for m in topomap.means),
+                         map_moves(topomap, reach),
                          lengths, turns)
 
 
@@ -321,8 +357,8 @@ def route_localize(
     mapping: MappingConfig | None = None,
 ) -> RouteResult:
     """Route-consistency localization of a drive on ``topomap`` (see the module doc)."""
-    return route_from_evidence(route_evidence(topomap, descriptors, odometry, model, mapping),
-                               config)
+    return route_from_evidence(route_evidence(topomap, descriptors, odometry, model, mapping,
+                                              config.reach), config)
 
 
 def ael(scores: np.ndarray, truth: np.ndarray) -> float:

@@ -8,8 +8,8 @@ place model's discrepancy), K₁ and K₂ (categories; see
 time, ties broken towards the first grid point (grid order).
 
 AEL alone has degenerate minima: it counts only the shortfalls of the real weight, so any
-setting that makes the weights equal (γ₂ → 0, or γ₂ so large that every place-model term
-vanishes beside the node term) scores AEL → 0 while the localizer picks among ties.  The
+setting that makes the weights equal (γ₂ → 0: every place-model term 1) scores AEL → 0
+while the localizer picks among ties.  The
 fit therefore minimises first the edges where the real node is not the unique heaviest
 by more than the continuity margin 1 − α (an error or a tie that α would override:
 :func:`validation_misses`), then AEL.
@@ -35,16 +35,17 @@ __all__ = ["RouteFit", "RouteFitConfig", "ael_by_order", "fit_route", "validatio
 class RouteFitConfig:
     """The grid the mission searches (each a tuple of candidate values).
 
-    gamma: γ₁ per metre (the paper's range 0–0.36); gamma_objects: γ₂ per nat, from 1 (the
-    place model's calibrated likelihood) up: below 1 the weights flatten towards equal, and
-    AEL, which counts only the shortfalls of the real weight, falls with them while the
-    errors stay (a degenerate minimum at γ₂ → 0); k1, k2: the category penalties in (0, 1]
+    gamma: γ₁ per metre (the paper's range 0–0.36); gamma_objects: γ₂ per nat of the place
+    model's calibrated likelihood ratio to its best node (1: that likelihood; towards 0 the
+    weights flatten towards equal, and AEL, which counts only the shortfalls of the real
+    weight, falls with them while the errors stay: the fit's misses guard against that
+    minimum); k1, k2: the category penalties in (0, 1]
     (the paper's range up to 0.95, and 1: no penalty); enabled: False keeps ``slam.route``
     as given.
     """
 
     gamma: tuple[float, ...] = (0.0, 0.05, 0.1, 0.2, 0.35)
-    gamma_objects: tuple[float, ...] = (1.0, 2.0, 4.0, 8.0, 16.0)
+    gamma_objects: tuple[float, ...] = (0.25, 0.5, 1.0, 2.0, 4.0)
     k1: tuple[float, ...] = (0.4, 0.6, 0.7, 0.8, 0.9, 1.0)
     k2: tuple[float, ...] = (0.4, 0.6, 0.7, 0.8, 0.9, 1.0)
     enabled: bool = True

@@ -8,11 +8,12 @@ import pytest
 
 import bayesprog as bp
 from bayesprog.errors import DomainError
-from fingerprint_slam.mission.compare import compare_localizers
+from fingerprint_slam.mission.compare import _diagnose, compare_localizers
 from fingerprint_slam.mission.config import PlaceConfig
 from fingerprint_slam.sim.drive import Drive
 from fingerprint_slam.slam.localizer import LocalizerConfig
 from fingerprint_slam.slam.mapping import MappingConfig
+from fingerprint_slam.slam.route import ObservedNode, RouteConfig, RouteEvidence, map_moves
 from fingerprint_slam.slam.route_fit import RouteFitConfig
 
 from ..slam.factories import chain_map, noisy_copy
@@ -79,3 +80,31 @@ def test_a_daemonic_worker_compares_in_itself(alone):
 def test_workers_must_be_a_positive_integer():
     with pytest.raises(DomainError, match="workers"):
         _compare(0)
+
+
+def test_route_aels_split_by_whether_the_true_route_is_whole(alone):
+    route = alone["original"]["route"]
+    d = route["diagnosis"]
+    for k in ("first", "second", "third"):
+        assert route["ael_by_order"][k] == pytest.approx(
+            d["ael_by_order_true_route_whole"][k] + d["ael_by_order_true_route_broken"][k])
+    assert d["true_route_broken"]["first"] <= d["true_route_broken"]["third"] <= d["edges"]
+
+
+def test_a_move_beyond_reach_breaks_every_window_that_holds_it():
+    topomap = chain_map(np.random.default_rng(0), n=5)
+    moves = map_moves(topomap, 1)
+    truth = np.array([0, 1, 2, 4, 4, 3])  # 2 -> 4 skips node 3
+    nodes = tuple(ObservedNode(i, i + 1, i, 2.0 * i, 0.0) for i in range(len(truth)))
+    evidence = RouteEvidence(nodes, np.eye(5)[truth], ("corridor",) * 6, ("corridor",) * 5,
+                             moves, np.full(5, 2.0), np.zeros(4))
+    counts = {"edges": 0, "true_move_not_in_map": 0, "true_turn_rejected": 0, "turns": 0,
+              "places": 0, "place_model_first": 0,
+              "true_route_broken": {"first": 0, "second": 0, "third": 0}}
+    whole = _diagnose(counts, evidence, truth, RouteConfig(reach=1))
+    assert counts["true_move_not_in_map"] == 1
+    # windows ending at edges 2 (first), 2-3 (second), 2-4 (third) hold the skip
+    assert counts["true_route_broken"] == {"first": 1, "second": 2, "third": 3}
+    np.testing.assert_array_equal(whole, [True, True, False, False, False])
+    assert counts["place_model_first"] == 6 and counts["turns"] == 2
+    assert counts["true_turn_rejected"] == 0

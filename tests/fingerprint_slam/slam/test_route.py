@@ -5,10 +5,12 @@ from __future__ import annotations
 import itertools
 import math
 
+import networkx as nx
 import numpy as np
 import pytest
 
-from fingerprint_slam.fingerprint import Feature, Fingerprint
+from bayesprog.errors import DomainError
+from fingerprint_slam.fingerprint import Feature, Fingerprint, wrap_angle
 from fingerprint_slam.place import FingerprintModel
 from fingerprint_slam.place.fingerprint_model import place_category
 from fingerprint_slam.slam.mapping import MappingConfig
@@ -20,6 +22,7 @@ from fingerprint_slam.slam.route import (
     edge_weights,
     map_moves,
     route_end_weights,
+    route_evidence,
     route_localize,
     turn_compatible,
 )
@@ -86,6 +89,64 @@ def test_turns_constrain_consecutive_moves_by_their_directions_of_travel():
     assert left[0, 1, 2] and not straight[0, 1, 2]
     assert straight[1, 1, 2] and left[1, 1, 2]  # a stay has no direction
     assert not straight[2, 1, 0] and not left[2, 1, 0]  # 2 -> 1 -> 0 turns right
+
+
+def _random_map(rng: np.random.Generator, n: int) -> TopologicalMap:
+    """n nodes at random poses, joined by a random spanning tree and a few more edges."""
+    poses = [(float(x), float(y), float(h)) for x, y, h in
+             zip(rng.uniform(0, 10, n), rng.uniform(0, 10, n), rng.uniform(-3, 3, n),
+                 strict=True)]
+    nodes = [MapNode(k, _place(0), (), None, 1, p, p, None) for k, p in enumerate(poses)]
+    pairs = {(int(rng.integers(k)), k) for k in range(1, n)}
+    pairs |= {tuple(sorted(map(int, rng.choice(n, 2, replace=False)))) for _ in range(n // 2)}
+    edges = []
+    for a, b in sorted(pairs):
+        (xa, ya, ha), (xb, yb, hb) = poses[a], poses[b]
+        c, s_ = math.cos(ha), math.sin(ha)
+        dx, dy = c * (xb - xa) + s_ * (yb - ya), -s_ * (xb - xa) + c * (yb - ya)
+        edges.append(MapEdge(a, b, dx, dy, hb - ha, math.hypot(dx, dy) * rng.uniform(1, 1.3)))
+    return TopologicalMap(tuple(nodes), tuple(edges), "random")
+
+
+@pytest.mark.parametrize("reach", [1, 2, 3])
+def test_moves_within_reach_are_the_shortest_paths_of_at_most_reach_edges(reach):
+    rng = np.random.default_rng(reach)
+    topomap = _random_map(rng, 9)
+    adjacent, length, direction = map_moves(topomap, reach)
+    graph = topomap.graph
+    xy = topomap.poses()[:, :2]
+    for u, v in itertools.product(range(len(topomap)), repeat=2):
+        a, b = topomap.ids[u], topomap.ids[v]
+        # brute force: every simple path of at most `reach` edges
+        paths = list(nx.all_simple_paths(graph, a, b, cutoff=reach)) if u != v else []
+        assert adjacent[u, v] == (u == v or bool(paths))
+        if u == v or not paths:
+            assert length[u, v] == 0.0 and np.isnan(direction[u, v])
+            continue
+        costs = [sum(topomap.edge(p, q).length for p, q in itertools.pairwise(path))
+                 for path in paths]
+        assert length[u, v] == pytest.approx(min(costs))
+        # the net displacement of consistent poses is the straight line between them
+        dx, dy = xy[v] - xy[u]
+        assert abs(wrap_angle(direction[u, v] - math.atan2(dy, dx))) < 1e-9
+    edges, edge_length, _ = map_moves(topomap, 1)
+    assert (adjacent >= edges).all()  # a longer reach only adds moves, or shortens them
+    assert (length[edges] <= edge_length[edges] + 1e-12).all()
+
+
+def test_evidence_match_is_the_calibrated_likelihood_relative_to_the_best_node():
+    rng = np.random.default_rng(5)
+    topomap = chain_map(rng, n=4, members=6, spacing=1.5)
+    fps = [noisy_copy(topomap.nodes[k].mean, rng, drop=0.05) for k in (0, 0, 0, 3, 3, 3)]
+    odometry = np.column_stack([0.5 * np.arange(6), np.zeros(6), np.zeros(6)])
+    model = MODEL.with_sharpness(3.0)
+    evidence = route_evidence(topomap, fps, odometry, model, MappingConfig(theta=0.55))
+    views = model.views(topomap, 0)
+    for node, match in zip(evidence.nodes, evidence.match, strict=True):
+        mean = np.mean([model.scores(views, fps[t]) for t in range(node.start, node.stop)],
+                       axis=0)
+        np.testing.assert_allclose(match, np.exp(3.0 * (mean - mean.max())))
+        assert match.max() == pytest.approx(1.0)
 
 
 def test_routes_localize_a_drive_along_a_chain():
@@ -226,3 +287,10 @@ def test_higher_order_routes_lower_the_ael_on_a_ring_of_look_alikes():
             totals[k] += v
     assert totals[1] > 0.3
     assert totals[3] < 0.5 * totals[1]
+
+
+@pytest.mark.parametrize("field", ["order", "reach"])
+@pytest.mark.parametrize("value", [0, True, 1.5])
+def test_route_config_names_a_bad_count(field, value):
+    with pytest.raises(DomainError, match=f"RouteConfig.{field}"):
+        RouteConfig(**{field: value})
