@@ -119,6 +119,10 @@ def test_a_loop_is_detected_and_closed_without_duplicates():
     assert len(pairs) == 6
     assert result.topomap.hops(result.assignment[0], result.assignment[55]) == 1  # ring closed
     assert set(result.mode[event.step + 1 :]) == {2}  # following the map after the closure
+    # the edge that closes the ring is one step between places long (1.5 m of travel), not
+    # the travel around the ring since its old node was mapped
+    closing = result.topomap.edge(int(result.assignment[55]), int(result.assignment[0]))
+    assert closing is not None and closing.length < 2.5
     # every move of the drive is an edge of the map (join_places)
     assert all(a == b or result.topomap.edge(int(a), int(b)) is not None
                for a, b in itertools.pairwise(result.assignment))
