@@ -21,7 +21,7 @@ import numpy as np
 
 from fingerprint_slam.io.atomic import atomic_write_bytes, atomic_write_text
 
-__all__ = ["ResultTable", "markdown_table", "plot_confusion", "write_result"]
+__all__ = ["ResultTable", "markdown_table", "percent", "plot_confusion", "write_result"]
 
 
 @dataclass(frozen=True)
@@ -44,6 +44,11 @@ def _cell(value: Any) -> str:
     if isinstance(value, float):
         return "–" if math.isnan(value) else f"{value:.4g}"
     return str(value)
+
+
+def percent(fraction: float) -> str:
+    """A fraction in [0, 1] as a percentage with one decimal ("81.3%")."""
+    return f"{100 * fraction:.1f}%"
 
 
 def markdown_table(header: tuple[str, ...], rows: tuple[tuple[Any, ...], ...]) -> str:

@@ -14,12 +14,13 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from fingerprint_slam.experiments.report import markdown_table
+from fingerprint_slam.experiments.report import markdown_table, percent
 from fingerprint_slam.fingerprint import Fingerprint
 from fingerprint_slam.io.atomic import atomic_write_text
 from fingerprint_slam.io.mapfile import save_map
 from fingerprint_slam.mission.config import config_to_dict, config_to_toml
 from fingerprint_slam.mission.evaluation import node_regions
+from fingerprint_slam.mission.route_report import route_markdown, route_summary
 from fingerprint_slam.plots import (
     plot_beliefs,
     plot_entropy,
@@ -30,7 +31,7 @@ from fingerprint_slam.plots import (
 )
 
 __all__ = ["PAPER_TABLE_1", "json_value", "node_owners", "per_region", "report_markdown",
-           "route_summary", "summary", "write_mission", "write_report"]
+           "summary", "write_mission", "write_report"]
 
 #: Table 1 of paper 001 (indoor localization with POMDP)
 PAPER_TABLE_1 = {
@@ -175,92 +176,6 @@ def summary(config, setup, explore, slam, topomap, loops, records, scores, compa
     }
 
 
-def route_summary(comparison: dict) -> dict:
-    """The route-consistency figures of the original condition: ``route_success`` (strict)
-    beside ``route_pomdp_success`` (the POMDP's, same drives and places), the lenient ones,
-    ``route_ael_by_order`` (first, second, third order: W'_1, W'_12, W'_123, paper 003's
-    Fig. 11), the same without the continuity modification (W_1, W_12, W_123) and
-    ``route_fit`` (the hyperparameters fitted on the validation path)."""
-    c = comparison["original"]
-    return {
-        "route_success": c["route"]["success"],
-        "route_pomdp_success": c["pomdp"]["success"],
-        "route_success_lenient": c["route"]["success_lenient"],
-        "route_pomdp_success_lenient": c["pomdp"]["success_lenient"],
-        "route_places": c["route"]["total"],
-        "route_ael_by_order": dict(c["route"]["ael_by_order"]),
-        "route_ael_by_order_no_continuity": dict(c["route"]["ael_by_order_no_continuity"]),
-        "route_fit": dict(c["route"]["fit"]),
-        "route_diagnosis": dict(c["route"]["diagnosis"]),
-    }
-
-
-def _route_markdown(r: dict) -> list[str]:
-    fit = r["route_fit"]
-    ael = r["route_ael_by_order"]
-    d = r["route_diagnosis"]
-    fitted = ("fitted on the validation path over its "
-              f"{fit['validation_edges']} edges, fewest misses (errors and ties: "
-              f"{fit.get('validation_misses')}) then least AEL "
-              f"({fit['validation_ael']:.2f})"
-              if fit["validation_ael"] is not None else "as configured (no validation fit)")
-    return [
-        "### Route consistency (paper 003)",
-        "",
-        f"Strict success {_pct(r['route_success'])} against the POMDP's "
-        f"{_pct(r['route_pomdp_success'])} at the same {r['route_places']} observed places "
-        f"(lenient: {_pct(r['route_success_lenient'])} and "
-        f"{_pct(r['route_pomdp_success_lenient'])}); order {fit['order']}, α = "
-        f"{fit['alpha']:g}, moves of up to {fit.get('reach', 1)} map edges, γ₁ = "
-        f"{fit['gamma']:g}, γ₂ = {fit['gamma_objects']:g}, "
-        f"K₁ = {fit['k1']:g}, K₂ = {fit['k2']:g}, {fitted}.",
-        "",
-        markdown_table(("", "W'_1", "W'_12", "W'_123"),
-                       (("AEL, W' (this run)", round(ael["first"], 2), round(ael["second"], 2),
-                         round(ael["third"], 2)),
-                        ("AEL, W without continuity (this run)",
-                         *(round(r["route_ael_by_order_no_continuity"][k], 2)
-                           for k in ("first", "second", "third"))),
-                        ("AEL (paper 003, test sequence 1)", 0.90, 0.37, 0.32))),
-        "",
-        "Where the route model cannot follow the truth: of the "
-        f"{d['edges']} observed edges, {d['true_move_not_in_map']} join true nodes more than "
-        f"{fit.get('reach', 1)} map edges apart (the drive's segmentation into places does "
-        "not match the map's nodes, or the map holds a place twice on paths far apart in "
-        "its graph: no route of the map is the real one); of "
-        f"{d['turns']} true routes of two moves, the encoders' turn rejects "
-        f"{d['true_turn_rejected']}; the place model ranks the true node first at "
-        f"{d['place_model_first']} of {d['places']} observed places. The POMDP uses "
-        "every reading and its motion model; the route model one match per observed place "
-        "(its readings averaged) and nothing of the readings between places.",
-        "",
-        *_route_breaks(d),
-    ]
-
-
-def _route_breaks(d: dict) -> list[str]:
-    """The AEL per order split by whether the true route of the last 3 edges is a route of
-    the model: where it is not (a move beyond reach, a turn rejected), its weight is 0
-    for every window that holds the break, and longer windows hold more breaks."""
-    if "true_route_broken" not in d:
-        return []
-    broken, whole = d["ael_by_order_true_route_broken"], d["ael_by_order_true_route_whole"]
-    orders = ("first", "second", "third")
-    return [
-        "The true route of the last 1, 2, 3 observed edges is no route of the model (weight "
-        "0) at " + ", ".join(str(d["true_route_broken"][k]) for k in orders)
-        + f" of the {d['edges']} edges. AEL per order over the "
-        f"{d['edges'] - d['true_route_broken']['third']} edges whose true route of 3 edges "
-        "is whole and over the others:",
-        "",
-        markdown_table(("", "W'_1", "W'_12", "W'_123"),
-                       (("AEL, true route of 3 edges whole", *(round(whole[k], 2)
-                                                                for k in orders)),
-                        ("AEL, true route broken", *(round(broken[k], 2) for k in orders)))),
-        "",
-    ]
-
-
 def _figures(out: Path, setup, explore, slam, topomap, records, confident: float,
              member_xy, member_node) -> None:
     """map.png, node-regions.png, belief.png, entropy.png and, for fingerprints,
@@ -298,10 +213,6 @@ def _figures(out: Path, setup, explore, slam, topomap, records, confident: float
     save_figure(ax.figure, out / "fingerprints.png")
 
 
-def _pct(x: float) -> str:
-    return f"{100 * x:.1f}%"
-
-
 def report_markdown(report: dict) -> str:
     """The mission report in Markdown: Table 1 of paper 001 side by side with this run."""
     r = report
@@ -312,10 +223,10 @@ def report_markdown(report: dict) -> str:
         ("Kidnapping", PAPER_TABLE_1["kidnapping"],
          f"{r['kidnappings_recovered']}/{r['kidnappings']}"),
         ("Fingerprint Matching (GA)", PAPER_TABLE_1["ga"],
-         f"{_pct(r['ga_only_success'])} (lenient {_pct(r['ga_only_success_lenient'])})"),
+         f"{percent(r['ga_only_success'])} (lenient {percent(r['ga_only_success_lenient'])})"),
         ("POMDP localization", PAPER_TABLE_1["pomdp"],
-         f"{_pct(r['localization_success'])} (lenient "
-         f"{_pct(r['localization_success_lenient'])})"),
+         f"{percent(r['localization_success'])} (lenient "
+         f"{percent(r['localization_success_lenient'])})"),
         ("Loop closing", PAPER_TABLE_1["loops"],
          f"{r['loop_closures_detected']}/{r['loop_closures']} "
          f"({r['false_merges']} false merges)"),
@@ -361,9 +272,9 @@ def report_markdown(report: dict) -> str:
         f"lies within {r['config']['evaluation']['truth_tolerance_m']:g} m of the distance "
         "to the nearest mapping reading (the node across a place boundary, a node mapped "
         "twice over the same place): POMDP "
-        f"{_pct(r['localization_success_lenient'])}, GA alone "
-        f"{_pct(r['ga_only_success_lenient'])}. On each path "
-        f"{_pct(r['doors_changed_share'])} of the {r['doors_with_leaf']} doors with a leaf "
+        f"{percent(r['localization_success_lenient'])}, GA alone "
+        f"{percent(r['ga_only_success_lenient'])}. On each path "
+        f"{percent(r['doors_changed_share'])} of the {r['doors_with_leaf']} doors with a leaf "
         "were in another state than while mapping (never a door the path passes). "
         f"Mean step: {r['mean_step_ms']:.1f} ms (feature extraction, matching, belief update; "
         f"the simulator's rendering excluded). Map updates: {r['map_updates']}.",
@@ -371,9 +282,9 @@ def report_markdown(report: dict) -> str:
         markdown_table(("path", "steps", "converged at", "success after convergence",
                         "lenient", "GA only", "kidnappings recovered", "doors changed"),
                        tuple((k + 1, s["steps"], s["converged_at"],
-                              _pct(s["correct"] / max(1, s["counted"])),
-                              _pct(s["correct_lenient"] / max(1, s["counted"])),
-                              _pct(s["ga_correct"] / max(1, s["steps"])),
+                              percent(s["correct"] / max(1, s["counted"])),
+                              percent(s["correct_lenient"] / max(1, s["counted"])),
+                              percent(s["ga_correct"] / max(1, s["steps"])),
                               f"{sum(s['recovered'])}/{len(s['recovered'])}",
                               ", ".join(f"{d} {v}" for d, v in s["doors_changed"].items())
                               or "—")
@@ -386,9 +297,9 @@ def report_markdown(report: dict) -> str:
         "",
         markdown_table(("room", "nodes", "steps", "success", "lenient"),
                        tuple((name, r["nodes_per_room"][name], v["steps"],
-                              "—" if v["success"] is None else _pct(v["success"]),
+                              "—" if v["success"] is None else percent(v["success"]),
                               "—" if v["success_lenient"] is None
-                              else _pct(v["success_lenient"]))
+                              else percent(v["success_lenient"]))
                              for name, v in r["per_room"].items())),
         "",
         "![belief](belief.png)",
@@ -411,7 +322,7 @@ def report_markdown(report: dict) -> str:
                    _maybe(c, "stability", "ael"), round(c["route"]["ael"], 2),
                    c["pomdp"]["total"]) for name, c in r["comparison"].items())),
         "",
-        *_route_markdown(r),
+        *route_markdown(r),
         "## Loop closing",
         "",
         f"{r['loop_closures']} revisits in the exploration (ground truth: the robot back "
@@ -434,7 +345,7 @@ def report_markdown(report: dict) -> str:
 
 
 def _both(method: dict) -> str:
-    return f"{_pct(method['success'])} ({_pct(method['success_lenient'])})"
+    return f"{percent(method['success'])} ({percent(method['success_lenient'])})"
 
 
 def _maybe(comparison: dict, method: str, key: str) -> str:
