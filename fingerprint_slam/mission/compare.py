@@ -154,12 +154,15 @@ def _condition_scores(topomap: TopologicalMap, parts: Sequence[Drive],
         truth_all = truth_nodes(topomap, member_xy, member_node, part.true_poses[at_all, :2])
         at, truth = at_all[1:], truth_all[1:]
         right = truth_sets(topomap, member_xy, member_node, part.true_poses[at, :2])
-        result = route_from_evidence(evidence, route)
+        # one localization per order (the configured one among them)
+        runs = {k: route_from_evidence(evidence, replace(route, order=k))
+                for k in {*ORDERS.values(), route.order}}
+        result = runs[route.order]
         whole = _diagnose(diagnosis, evidence, truth_all, route)
         no_continuity = ael_by_order(evidence, truth_all, replace(route, alpha=1.0),
                                      tuple(ORDERS.values()))
         for name, k in ORDERS.items():
-            ends = route_from_evidence(evidence, replace(route, order=k)).end_weights
+            ends = runs[k].end_weights
             ael_sums["continuity"][name] += ael(ends, truth)
             ael_sums["no_continuity"][name] += no_continuity[k]
             for part_name, where in (("whole", whole), ("broken", ~whole)):
