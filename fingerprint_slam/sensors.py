@@ -34,12 +34,14 @@ __all__ = [
     "LaserScan",
     "Odometry",
     "PanoramicImage",
+    "heading_variance",
     "integrate_odometry",
     "odometry_jacobians",
     "odometry_step",
     "propagate_covariance",
     "sample_wheel_slip",
     "wheel_displacements",
+    "wheels_between",
 ]
 
 
@@ -183,6 +185,32 @@ def wheel_displacements(
     return d_rho + 0.5 * wheelbase * d_theta, d_rho - 0.5 * wheelbase * d_theta
 
 
+def wheels_between(poses: np.ndarray, wheelbase: float) -> tuple[np.ndarray, np.ndarray]:
+    """Right and left wheel displacements (T−1,), metres, that move a differential drive
+    from each of the (T, 3) poses to the next (the inverse of eq. 2.3 per step): δθ the
+    wrapped heading change, δρ the distance signed by whether the move was forward along
+    the mid heading θ + δθ/2."""
+    poses = np.asarray(poses, dtype=float)
+    d = np.diff(poses[:, :2], axis=0)
+    d_theta = _wrap(np.diff(poses[:, 2]))
+    mid = poses[:-1, 2] + 0.5 * d_theta
+    d_rho = np.hypot(d[:, 0], d[:, 1]) * np.sign(
+        np.cos(mid) * d[:, 0] + np.sin(mid) * d[:, 1] + 1e-12)
+    return d_rho + 0.5 * wheelbase * d_theta, d_rho - 0.5 * wheelbase * d_theta
+
+
+def heading_variance(poses: np.ndarray, wheelbase: float, k_right: float, k_left: float
+                     ) -> np.ndarray:
+    """(T,) the variance (rad²) of the dead-reckoned heading's error at each of the (T, 3)
+    odometric poses since the first, under eq. 2.2: V_t = Σ_{s<t} (k_R |δρ_R| + k_L |δρ_L|)
+    / d², the wheel displacements of :func:`wheels_between` (the heading's row of eq. 2.4,
+    which the position does not feed).  The heading error between poses i and j has
+    variance |V_j − V_i| (independent wheel errors)."""
+    right, left = wheels_between(poses, wheelbase)
+    step = (k_right * np.abs(right) + k_left * np.abs(left)) / wheelbase ** 2
+    return np.concatenate([[0.0], np.cumsum(step)])
+
+
 def odometry_step(
     pose: np.ndarray, d_right: np.ndarray | float, d_left: np.ndarray | float, wheelbase: float
 ) -> np.ndarray:
@@ -320,6 +348,11 @@ class Odometry:
     def measure(self, rng: np.random.Generator, d_right, d_left) -> tuple[np.ndarray, np.ndarray]:
         """:func:`sample_wheel_slip` with this robot's constants."""
         return sample_wheel_slip(rng, d_right, d_left, self.k_right, self.k_left)
+
+    def heading_variance(self, poses: np.ndarray) -> np.ndarray:
+        """:func:`heading_variance` of the (T, 3) odometric poses with this robot's
+        constants."""
+        return heading_variance(poses, self.wheelbase, self.k_right, self.k_left)
 
     def integrate(self, pose0: np.ndarray, d_right, d_left) -> np.ndarray:
         """:func:`integrate_odometry` with this robot's wheelbase."""

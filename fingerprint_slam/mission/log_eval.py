@@ -16,16 +16,20 @@ per-log setting):
    again with other odometry noise);
 3. all-vs-all loop closure over the whole log (:func:`~fingerprint_slam.mission.
    log_metrics.loop_closure_curve`): each reading's best match among those more than
-   ``loop_gap_m`` of travel earlier; recall at 99 % and 100 % precision;
+   ``loop_gap_m`` of travel earlier whose relative heading agrees with the odometry's
+   (:func:`heading_consistent`); recall at 99 % and 100 % precision, and the same for the
+   match alone (appearance only, no odometry);
 4. the map of the whole log with loop closing: nodes, loops closed, false merges (readings
    merged more than ``false_merge_m`` apart).
 """
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -50,8 +54,8 @@ from fingerprint_slam.slam.loops import map_with_loops
 from fingerprint_slam.slam.mapping import build_map
 from fingerprint_slam.slam.topomap import MapNode, TopologicalMap
 
-__all__ = ["LogConfig", "evaluate_log", "evaluate_model", "loop_closure_scores",
-           "resolve_reading"]
+__all__ = ["LogConfig", "LoopDetections", "evaluate_log", "evaluate_model",
+           "heading_consistent", "loop_closure_scores", "resolve_reading"]
 
 
 @dataclass(frozen=True)
@@ -65,7 +69,12 @@ class LogConfig:
     is the same place; loop_gap_m: loop-closure pairs closer than this (metres of travel)
     are excluded; false_merge_m: a merge of readings farther apart (metres) is false;
     loops: build the map of the whole log with loop closing; resolve_reach_m, resolve_m,
-    resolve_deg: the place resolution of a loop-closure match (:func:`resolve_reading`).
+    resolve_deg: the place resolution of a loop-closure match (:func:`resolve_reading`);
+    odometry: the constants of eq. 2.2 the odometry is made with (and its heading error
+    predicted by); heading_gate: a loop-closure match whose relative heading differs from
+    the odometry's by more than this many standard deviations is not a detection (None:
+    appearance only), heading_floor_deg the match's own heading error (degrees) added to
+    the odometry's (:func:`heading_consistent`).
     """
 
     slam: SlamConfig = field(default_factory=lambda: LOG_SLAM["laser-submap"])
@@ -80,11 +89,18 @@ class LogConfig:
     resolve_reach_m: float = 3.0
     resolve_m: float = 0.9
     resolve_deg: float = 40.0
+    odometry: Odometry = field(default_factory=Odometry)
+    heading_gate: float | None = 3.0
+    heading_floor_deg: float = 2.0
 
     def __post_init__(self) -> None:
         if not 0.0 < self.split < 1.0:
             raise DomainError(f"LogConfig.split = {self.split!r}: must lie in (0, 1)")
-        for name in ("radius_m", "heading_deg", "loop_gap_m", "false_merge_m"):
+        if self.heading_gate is not None and not self.heading_gate > 0:
+            raise DomainError(f"LogConfig.heading_gate = {self.heading_gate!r}: must be > 0 "
+                              "standard deviations (or None)")
+        for name in ("radius_m", "heading_deg", "loop_gap_m", "false_merge_m",
+                     "heading_floor_deg"):
             if not getattr(self, name) > 0:
                 raise DomainError(f"LogConfig.{name} must be > 0")
         unknown = [m for m in self.compare if m not in LOG_SLAM]
@@ -131,19 +147,54 @@ def resolve_reading(j: int, pose: np.ndarray, odometry: np.ndarray, travelled: n
     return int(near[k]) if gap[k] <= config.resolve_m else -1
 
 
+def heading_consistent(pose: np.ndarray, t: int, j: int, odometry: np.ndarray,
+                       variance: np.ndarray, config: LogConfig) -> bool:
+    """Whether a match of reading ``j`` at ``pose`` (j's pose (dx, dy, dθ) in reading t's
+    frame) agrees with the odometry on the relative heading: |wrap(−dθ − (θ_t − θ_j))| ≤
+    z σ, θ the odometric headings (T, 3 ``odometry``), σ² = floor² + |V_t − V_j| with V
+    (T,) the odometric heading's error variance (rad², :meth:`~fingerprint_slam.sensors.
+    Odometry.heading_variance`), floor = ``heading_floor_deg`` and z = ``heading_gate``
+    (always True when it is None).
+
+    The gate is a test of the match against dead reckoning, not a prior on where loops
+    close: a place matched turned by a right angle or reversed (a corridor, the corners of
+    a rectangular room) disagrees with a heading that drifts by degrees over hundreds of
+    metres."""
+    if config.heading_gate is None:
+        return True
+    sigma = math.sqrt(math.radians(config.heading_floor_deg) ** 2
+                      + abs(float(variance[t]) - float(variance[j])))
+    turn = heading_difference(-float(pose[2]), float(odometry[t, 2] - odometry[j, 2]))
+    return bool(turn <= config.heading_gate * sigma)
+
+
+class LoopDetections(NamedTuple):
+    """Each reading's loop-closure detection (T,): ``score`` the best score (−inf: none)
+    and ``best`` the detected earlier reading (−1: none), with the odometric heading gate
+    (:func:`heading_consistent`); ``appearance_score`` and ``appearance_best`` the same by
+    the match alone."""
+
+    score: np.ndarray
+    best: np.ndarray
+    appearance_score: np.ndarray
+    appearance_best: np.ndarray
+
+
 def loop_closure_scores(model: PlaceModel, driven: Drive, config: LogConfig,
-                        progress: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """(best score (T,), detected earlier reading (T,)) of every reading against the
-    readings more than ``loop_gap_m`` of travel earlier (−inf and −1 where there is none).
+                        progress: bool = False) -> LoopDetections:
+    """Every reading's best match among the readings more than ``loop_gap_m`` of travel
+    earlier.
 
     With a place model that gives verified matches with relative poses (``matches``), the
-    best match that resolves (:func:`resolve_reading`) is the detection; otherwise the
-    reading of the best score."""
+    detection is the best match that resolves (:func:`resolve_reading`) and, with the gate,
+    agrees with the odometry's heading; otherwise the reading of the best score (no pose
+    to gate: the appearance and gated detections are the same)."""
     nodes = tuple(MapNode(t, d, (d,)) for t, d in enumerate(driven.descriptors))
     views = model.views(TopologicalMap(nodes, (), "readings"), 0)
     travelled, odometry = driven.travelled, driven.odometry
-    best_score = np.full(len(driven), -np.inf)
-    best = np.full(len(driven), -1, dtype=np.int64)
+    variance = config.odometry.heading_variance(odometry)
+    out = [np.full(len(driven), -np.inf), np.full(len(driven), -1, dtype=np.int64),
+           np.full(len(driven), -np.inf), np.full(len(driven), -1, dtype=np.int64)]
     matches = getattr(model, "matches", None)
     with log_progress(progress, len(driven), "loop closure") as bar:
         for t, d in enumerate(driven.descriptors):
@@ -151,18 +202,23 @@ def loop_closure_scores(model: PlaceModel, driven: Drive, config: LogConfig,
             allowed = travelled < travelled[t] - config.loop_gap_m
             if not allowed.any():
                 continue
-            if matches is not None:
-                for j, score, pose in matches(views, d, allowed):
-                    k = resolve_reading(j, pose, odometry, travelled, allowed, config)
-                    if k >= 0:
-                        best[t], best_score[t] = k, score
-                        break
+            if matches is None:
+                scores = np.where(allowed, np.asarray(model.scores(views, d), dtype=float),
+                                  -np.inf)
+                k = int(np.argmax(scores))
+                out[0][t] = out[2][t] = scores[k]
+                out[1][t] = out[3][t] = k
                 continue
-            scores = np.where(allowed, np.asarray(model.scores(views, d), dtype=float),
-                              -np.inf)
-            best[t] = int(np.argmax(scores))
-            best_score[t] = scores[best[t]]
-    return best_score, best
+            for j, score, pose in matches(views, d, allowed):
+                k = resolve_reading(j, pose, odometry, travelled, allowed, config)
+                if k < 0:
+                    continue
+                if out[3][t] < 0:
+                    out[2][t], out[3][t] = score, k
+                if heading_consistent(pose, t, j, odometry, variance, config):
+                    out[0][t], out[1][t] = score, k
+                    break
+    return LoopDetections(*out)
 
 
 def evaluate_model(path: str | Path, slam: SlamConfig, config: LogConfig,
@@ -171,7 +227,8 @@ def evaluate_model(path: str | Path, slam: SlamConfig, config: LogConfig,
     pictures need are under the key ``"arrays"``."""
     model = slam.place.build()
     mapping = slam.mapping
-    whole = log_drive(path, model, delta_d=mapping.delta_d, seed=config.seed, progress=progress)
+    whole = log_drive(path, model, delta_d=mapping.delta_d, seed=config.seed,
+                      odometry=config.odometry, progress=progress)
     if len(whole) < 10:
         raise DomainError(f"{path}: {len(whole)} readings are too few to evaluate")
     k = max(2, min(len(whole) - 2, int(config.split * len(whole))))
@@ -191,19 +248,25 @@ def evaluate_model(path: str | Path, slam: SlamConfig, config: LogConfig,
                           config.radius_m)
 
     # the same readings (sampled on the truth) with other odometry noise
-    again = log_drive(path, model, delta_d=mapping.delta_d, seed=config.seed + 1).part(0, k)
+    again = log_drive(path, model, delta_d=mapping.delta_d, seed=config.seed + 1,
+                      odometry=config.odometry).part(0, k)
     same_run, _ = _localize(topomap, model, slam, again)
     same_right = node_is_right(same_run.best, members, again.true_poses[:, :2],
                                config.radius_m)
     same, _ = success_after_convergence(same_right, np.ones(len(again), bool),
                                         same_run.entropy, confident)
 
-    best_score, best = loop_closure_scores(model, whole, config, progress)
+    detected = loop_closure_scores(model, whole, config, progress)
     matches = true_matches(whole.true_poses, whole.travelled, config.loop_gap_m,
                            config.radius_m, config.heading)
     has_true = np.array([m.size > 0 for m in matches])
-    correct = np.array([b >= 0 and b in m for b, m in zip(best, matches, strict=True)])
-    _, precision, recall = loop_closure_curve(best_score, correct, has_true)
+
+    def curve(score, best):
+        correct = [b >= 0 and b in m for b, m in zip(best, matches, strict=True)]
+        return loop_closure_curve(score, np.array(correct, dtype=bool), has_true)[1:]
+
+    precision, recall = curve(detected.score, detected.best)
+    appearance = curve(detected.appearance_score, detected.appearance_best)
 
     result = None
     if config.loops:
@@ -236,6 +299,8 @@ def evaluate_model(path: str | Path, slam: SlamConfig, config: LogConfig,
         "loop_recall_at_95": recall_at_precision(precision, recall, 0.95),
         "loop_recall_at_99": recall_at_precision(precision, recall, 0.99),
         "loop_recall_at_100": recall_at_precision(precision, recall, 1.0),
+        "loop_recall_at_99_appearance": recall_at_precision(*appearance, 0.99),
+        "loop_recall_at_100_appearance": recall_at_precision(*appearance, 1.0),
         "map_nodes": None if result is None else len(result.topomap),
         "loops_closed": None if result is None else len(result.events),
         "false_merges": None if result is None else len(false),
@@ -260,4 +325,4 @@ def evaluate_log(path: str | Path, out: str | Path, config: LogConfig = LogConfi
     for name in config.compare:
         slam = replace(LOG_SLAM[name])
         by_model[name] = evaluate_model(path, slam, config, progress)
-    return write_log_report(Path(out), path, config, by_model, Odometry())
+    return write_log_report(Path(out), path, config, by_model, config.odometry)

@@ -2,7 +2,8 @@
 
 report.json holds the primary place model's figures at the top level (fractions in
 [0, 1]: ``coverage``, ``chance``, ``success_localizable``, ``success_same_half``,
-``descriptor_only_success``, ``loop_recall_at_99``, ``loop_recall_at_100``; counts
+``descriptor_only_success``, ``loop_recall_at_99``, ``loop_recall_at_100`` and the same
+by appearance alone, ``loop_recall_at_99_appearance``, ``loop_recall_at_100_appearance``; counts
 ``map_nodes``, ``loops_closed``, ``false_merges``; ``mean_step_ms``), the same for every
 place model compared under ``by_model``, the odometry noise and the configuration.
 """
@@ -37,6 +38,9 @@ _ROWS = (
     ("loop-closure recall at 95 % precision", "loop_recall_at_95", "{:.3f}"),
     ("loop-closure recall at 99 % precision", "loop_recall_at_99", "{:.3f}"),
     ("loop-closure recall at 100 % precision", "loop_recall_at_100", "{:.3f}"),
+    ("the same at 99 % by appearance alone (no heading gate)",
+     "loop_recall_at_99_appearance", "{:.3f}"),
+    ("the same at 100 % by appearance alone", "loop_recall_at_100_appearance", "{:.3f}"),
     ("nodes of the map with loop closing", "map_nodes", "{}"),
     ("loops closed", "loops_closed", "{}"),
     ("false merges", "false_merges", "{}"),
@@ -73,8 +77,13 @@ def log_report_markdown(report: dict) -> str:
         "success is counted from the first step whose entropy is under the confidence level. "
         "Loop closure: every reading's best match among the readings more than "
         f"{c['loop_gap_m']} m of travel earlier, a true detection within {c['radius_m']} m "
-        f"and {c['heading_deg']}°. A merge of readings more than {c['false_merge_m']} m apart "
-        "is false.",
+        f"and {c['heading_deg']}°; "
+        + ("a match whose relative heading differs from the odometry's by more than "
+           f"{c['heading_gate']} σ (eq. 2.2's heading variance over the travel between the "
+           f"two readings, plus ({c['heading_floor_deg']}°)² for the match) is not a "
+           "detection, and the figures by appearance alone leave that test out. "
+           if c.get("heading_gate") is not None else "appearance alone. ")
+        + f"A merge of readings more than {c['false_merge_m']} m apart is false.",
         "",
         "![loop closure](loop_closure.png)",
         "",

@@ -78,12 +78,15 @@ def log_progress(enabled: bool, total: int, desc: str):
 
 
 def log_drive(path: str | Path, model: PlaceModel, *, start: float = 0.0, stop: float = 1.0,
-              delta_d: float = 0.15, seed: int = 0, progress: bool = False) -> Drive:
+              delta_d: float = 0.15, seed: int = 0, odometry: Odometry | None = None,
+              progress: bool = False) -> Drive:
     """The readings of a CARMEN log as a drive described by ``model``, every Δd metres.
 
     The part from fraction ``start`` to ``stop`` of the log's scans is used.  The logged
     (pose-corrected) laser poses are the ground truth; the odometry is made from them with
-    the noise of eq. 2.2 (seeded), since these logs carry no raw odometry.
+    the noise of eq. 2.2 with ``odometry``'s constants (default :class:`~fingerprint_slam.
+    sensors.Odometry`; seeded), since these logs carry no
+    raw odometry.
     """
     if not 0.0 <= start < stop <= 1.0:
         raise DomainError(f"log part [{start}, {stop}] must satisfy 0 <= start < stop <= 1")
@@ -96,7 +99,7 @@ def log_drive(path: str | Path, model: PlaceModel, *, start: float = 0.0, stop: 
     scans = [scans[k] for k in keep]
     poses = poses[keep]
     rng = np.random.default_rng(seed)
-    odo = odometry_readings(poses, Odometry(), rng)
+    odo = odometry_readings(poses, Odometry() if odometry is None else odometry, rng)
     descriptors, ms = [], []
     state = model.start()
     with log_progress(progress, len(scans), "describing") as bar:

@@ -19,7 +19,7 @@ import numpy as np
 from bayesprog.errors import DomainError
 from fingerprint_slam.fingerprint import wrap_angle
 from fingerprint_slam.place.model import PlaceModel, Reading
-from fingerprint_slam.sensors import Odometry
+from fingerprint_slam.sensors import Odometry, wheels_between
 from fingerprint_slam.sim.geometry import region_at
 from fingerprint_slam.sim.world import World
 
@@ -33,14 +33,7 @@ def odometry_readings(
     consecutive true poses, each disturbed by the slip noise of eq. 2.2 (none without
     ``rng``); the first pose is the true one."""
     true_poses = np.asarray(true_poses, dtype=float)
-    d = np.diff(true_poses[:, :2], axis=0)
-    d_theta = np.array([wrap_angle(a) for a in np.diff(true_poses[:, 2])])
-    mid = true_poses[:-1, 2] + 0.5 * d_theta
-    # the travelled distance signed by whether the move was forward along the mid heading
-    d_rho = np.hypot(d[:, 0], d[:, 1]) * np.sign(
-        np.cos(mid) * d[:, 0] + np.sin(mid) * d[:, 1] + 1e-12)
-    right = d_rho + 0.5 * odometry.wheelbase * d_theta
-    left = d_rho - 0.5 * odometry.wheelbase * d_theta
+    right, left = wheels_between(true_poses, odometry.wheelbase)
     if rng is not None:
         right, left = odometry.measure(rng, right, left)
     return odometry.integrate(true_poses[0], right, left)

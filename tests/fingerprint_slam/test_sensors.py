@@ -14,13 +14,16 @@ from fingerprint_slam.sensors import (
     LaserScan,
     Odometry,
     PanoramicImage,
+    heading_variance,
     integrate_odometry,
     odometry_jacobians,
     odometry_step,
     propagate_covariance,
     sample_wheel_slip,
     wheel_displacements,
+    wheels_between,
 )
+from fingerprint_slam.sim.drive import odometry_readings
 
 
 def test_laser_scan_validity_and_points():
@@ -125,6 +128,54 @@ def test_covariance_propagation_matches_monte_carlo():
     np.testing.assert_allclose(np.diag(empirical), np.diag(cov), rtol=0.06)
     corr = lambda c: c[0, 2] / math.sqrt(c[0, 0] * c[2, 2])  # noqa: E731
     assert abs(corr(empirical) - corr(cov)) < 0.03
+
+
+def _curvy_path(rng, steps: int = 120) -> tuple[np.ndarray, np.ndarray]:
+    """Wheel displacements of a drive forward with turns, including turns on the spot."""
+    d_rho = rng.uniform(0.0, 0.2, steps)
+    d_rho[::10] = 0.0
+    d_theta = rng.uniform(-0.3, 0.3, steps)
+    return d_rho + 0.25 * d_theta, d_rho - 0.25 * d_theta
+
+
+def test_wheels_between_inverts_the_integration():
+    d_right, d_left = _curvy_path(np.random.default_rng(3))
+    poses = integrate_odometry(np.array([2.0, -1.0, 3.0]), d_right, d_left, 0.5)
+    right, left = wheels_between(poses, 0.5)
+    np.testing.assert_allclose(right, d_right, atol=1e-9)
+    np.testing.assert_allclose(left, d_left, atol=1e-9)
+
+
+def test_heading_variance_is_the_heading_row_of_eq_2_4():
+    """The cumulative heading variance against eq. 2.4's propagated θθ entry, step by
+    step, on a curvy path with turns on the spot."""
+    drive = Odometry(wheelbase=0.5, k_right=4e-4, k_left=1e-4)
+    d_right, d_left = _curvy_path(np.random.default_rng(4))
+    poses = drive.integrate(np.zeros(3), d_right, d_left)
+    pose, cov, expected = np.zeros(3), np.zeros((3, 3)), [0.0]
+    for r, left in zip(d_right, d_left, strict=True):
+        cov = drive.covariance(pose, cov, r, left)
+        pose = drive.step(pose, r, left)
+        expected.append(cov[2, 2])
+    np.testing.assert_allclose(drive.heading_variance(poses), expected, rtol=1e-9, atol=1e-15)
+    assert heading_variance(poses, 0.5, 0.0, 0.0).max() == 0.0
+
+
+def test_heading_variance_matches_the_heading_error_of_noisy_odometry():
+    """The heading error of odometry made from a true path with eq. 2.2's noise, over 2 000
+    noisy runs, against the variance predicted from the true path: between two poses the
+    error's variance is |V_j − V_i|."""
+    drive = Odometry(wheelbase=0.5, k_right=2e-4, k_left=3e-4)
+    truth = drive.integrate(np.zeros(3), *_curvy_path(np.random.default_rng(5)))
+    rng = np.random.default_rng(6)
+    errors = np.array([odometry_readings(truth, drive, rng)[:, 2] - truth[:, 2]
+                       for _ in range(2000)])
+    errors = (errors + np.pi) % (2 * np.pi) - np.pi
+    v = drive.heading_variance(truth)
+    i, j = 30, 110
+    # the sample variance of 2 000 draws is within 10 % of the truth (> 3 standard errors)
+    assert errors[:, j].var() == pytest.approx(v[j], rel=0.1)
+    assert (errors[:, j] - errors[:, i]).var() == pytest.approx(v[j] - v[i], rel=0.1)
 
 
 def test_wheel_slip_variance_is_proportional_to_distance():
