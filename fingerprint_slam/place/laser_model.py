@@ -207,15 +207,17 @@ class LaserSubmapModel:
         return views
 
     def view_scores(self, views: LaserViews, descriptor: LaserReading,
-                    allowed: np.ndarray | None = None) -> tuple[np.ndarray, Any]:
-        """(V,) the score of each view (the floor unless verified) and the verification."""
+                    allowed: np.ndarray | None = None, top_k: int | None = None
+                    ) -> tuple[np.ndarray, Any]:
+        """(V,) the score of each view (the floor unless verified) and the verification
+        of the ``top_k`` best views by descriptor (default the configuration's)."""
         if not descriptor.can_query:
             raise DomainError("a laser reading loaded from a map file cannot be matched as a "
                               "query (it has no submap)")
         out = np.full(views.owner.shape[0], self.floor_score)
         if views.bank is None:
             return out, None
-        config = self.submap
+        config = self.submap if top_k is None else replace(self.submap, top_k=top_k)
         index, _, guesses = retrieve(descriptor.queries, views.bank, config, allowed)
         if index.size == 0:
             return out, None
@@ -237,8 +239,9 @@ class LaserSubmapModel:
     def matches(self, views: LaserViews, descriptor: LaserReading,
                 allowed: np.ndarray | None = None) -> list[tuple[int, float, np.ndarray]]:
         """The verified views with some support, best first: (view index, score, the view's
-        pose (dx, dy, dθ) in the reading's frame, metres and radians)."""
-        _, verified = self.view_scores(views, descriptor, allowed)
+        pose (dx, dy, dθ) in the reading's frame, metres and radians), of the
+        ``loop_top_k`` best views by descriptor (a loop-closure query)."""
+        _, verified = self.view_scores(views, descriptor, allowed, self.submap.loop_top_k)
         if verified is None:
             return []
         return [(int(j), float(s), pose) for j, s, pose, v in

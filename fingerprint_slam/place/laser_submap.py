@@ -95,7 +95,9 @@ class SubmapConfig:
     robot frame) of the query's images; ``distance_scale`` turns a descriptor distance
     d ∈ [0, 1] into the score −d / distance_scale.
 
-    Retrieval: the ``top_k`` best references by descriptor are verified.  A bank of at
+    Retrieval: the ``top_k`` best references by descriptor are verified (``loop_top_k``
+    for a loop-closure query, which has no belief to narrow it and is not timed per step:
+    :meth:`~fingerprint_slam.place.laser_model.LaserSubmapModel.matches`).  A bank of at
     most ``exhaustive_views`` references (allowed ones) is compared by descriptor in full;
     a larger one only at the ``candidates`` nearest ring keys of each query image.
 
@@ -127,6 +129,7 @@ class SubmapConfig:
     candidates: int = 50
     exhaustive_views: int = 5000
     top_k: int = 10
+    loop_top_k: int = 25
     match_resolution_m: float = 0.05
     coarse_factor: int = 4
     match_sigma_m: float = 0.1
@@ -152,8 +155,8 @@ class SubmapConfig:
         for name in positive:
             if not getattr(self, name) > 0:
                 raise DomainError(f"SubmapConfig.{name} must be > 0, got {getattr(self, name)}")
-        for name in ("max_scans", "rings", "sectors", "candidates", "top_k", "coarse_factor",
-                     "refine_cells", "refine_stride"):
+        for name in ("max_scans", "rings", "sectors", "candidates", "top_k", "loop_top_k",
+                     "coarse_factor", "refine_cells", "refine_stride"):
             if not getattr(self, name) >= 1:
                 raise DomainError(f"SubmapConfig.{name} must be >= 1, got {getattr(self, name)}")
         for name in ("window_rad", "free_margin_m", "free_penalty", "flip_weight",

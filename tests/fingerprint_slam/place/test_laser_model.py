@@ -3,6 +3,8 @@ map of their own log, kept in a map file."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -56,6 +58,25 @@ def test_a_reading_is_its_submap_and_matches_its_own_place_best(intel):
     assert scores.min() == model.floor_score  # nodes not verified: the floor
     matched = model.matches(views, again.descriptors[60])
     assert matched and all(score <= 0 for _, score, _ in matched)
+
+
+def test_a_loop_closure_query_verifies_its_own_number_of_candidates(intel):
+    """``matches`` verifies the ``loop_top_k`` best views by descriptor, localization's
+    ``scores`` the ``top_k``; over the same candidates they agree."""
+    model, first, again = intel
+    views = model.views(build_map(first.descriptors, first.odometry, model, MAPPING)[0], 0)
+    assert views.owner.size > 6
+    narrow = LaserSubmapModel(submap=replace(model.submap, top_k=2, loop_top_k=6))
+    reading = again.descriptors[60]
+    _, verified = narrow.view_scores(views, reading)
+    assert verified.index.size == 2
+    matched = narrow.matches(views, reading)
+    assert 2 < len(matched) <= 6
+    # a view verified by both queries has the same score in both
+    by_view = {j: score for j, score, _ in matched}
+    for j, score in zip(verified.index, verified.scores, strict=True):
+        if j in by_view:
+            assert score == pytest.approx(by_view[j])
 
 
 def test_a_laser_map_survives_its_file(intel, tmp_path):
