@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import base64
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, NamedTuple
 
@@ -45,7 +45,13 @@ from fingerprint_slam.place.laser_submap import (
     submap_push,
 )
 from fingerprint_slam.place.model import NodeSummary, Reading, register_place_model
-from fingerprint_slam.place.submap_match import match_grid, scan_match, to_frame, verify
+from fingerprint_slam.place.submap_match import (
+    match_grid,
+    match_slack,
+    scan_match,
+    to_frame,
+    verify,
+)
 from fingerprint_slam.slam.topomap import MapNode, TopologicalMap
 
 __all__ = ["LaserReading", "LaserSubmapModel", "LaserViews", "laser_submap_model"]
@@ -206,24 +212,31 @@ class LaserSubmapModel:
         """The nodes' medoids never change: the views stay."""
         return views
 
+    def _verified(self, views: LaserViews, descriptor: LaserReading,
+                  allowed: np.ndarray | None, top_k: int | None) -> tuple[Any, Any]:
+        """(the verification of the ``top_k`` best views by descriptor, the query's match
+        grid), (None, None) when nothing is retrieved."""
+        if not descriptor.can_query:
+            raise DomainError("a laser reading loaded from a map file cannot be matched as a "
+                              "query (it has no submap)")
+        if views.bank is None:
+            return None, None
+        config = self.submap if top_k is None else replace(self.submap, top_k=top_k)
+        index, _, guesses = retrieve(descriptor.queries, views.bank, config, allowed)
+        if index.size == 0:
+            return None, None
+        grid = match_grid(descriptor.points, config, descriptor.origins, descriptor.owner)
+        return verify(grid, views.bank, index, guesses, config), grid
+
     def view_scores(self, views: LaserViews, descriptor: LaserReading,
                     allowed: np.ndarray | None = None, top_k: int | None = None
                     ) -> tuple[np.ndarray, Any]:
         """(V,) the score of each view (the floor unless verified) and the verification
         of the ``top_k`` best views by descriptor (default the configuration's)."""
-        if not descriptor.can_query:
-            raise DomainError("a laser reading loaded from a map file cannot be matched as a "
-                              "query (it has no submap)")
         out = np.full(views.owner.shape[0], self.floor_score)
-        if views.bank is None:
-            return out, None
-        config = self.submap if top_k is None else replace(self.submap, top_k=top_k)
-        index, _, guesses = retrieve(descriptor.queries, views.bank, config, allowed)
-        if index.size == 0:
-            return out, None
-        grid = match_grid(descriptor.points, config, descriptor.origins, descriptor.owner)
-        verified = verify(grid, views.bank, index, guesses, config)
-        out[verified.index] = verified.scores
+        verified, _ = self._verified(views, descriptor, allowed, top_k)
+        if verified is not None:
+            out[verified.index] = verified.scores
         return out, verified
 
     def scores(self, views: LaserViews, descriptor: LaserReading,
@@ -237,16 +250,26 @@ class LaserSubmapModel:
         return out
 
     def matches(self, views: LaserViews, descriptor: LaserReading,
-                allowed: np.ndarray | None = None) -> list[tuple[int, float, np.ndarray]]:
-        """The verified views with some support, best first: (view index, score, the view's
-        pose (dx, dy, dθ) in the reading's frame, metres and radians), of the
-        ``loop_top_k`` best views by descriptor (a loop-closure query)."""
-        _, verified = self.view_scores(views, descriptor, allowed, self.submap.loop_top_k)
+                allowed: np.ndarray | None = None) -> Iterator[tuple[int, float, np.ndarray]]:
+        """A loop-closure query: the verified views with some support among the
+        ``loop_top_k`` best by descriptor, in the order of their support (which place):
+        (view index, score, the view's pose (dx, dy, dθ) in the reading's frame, metres
+        and radians), lazily (a caller that stops at the first it accepts pays for no
+        more).  The score is the detection's confidence, −(1 − max(v − w · slack, 0)) /
+        match_scale with v the support and w = ``slack_weight``
+        (:func:`~fingerprint_slam.place.submap_match.match_slack`): a match that slides
+        along the query points to a place it cannot tell from its neighbours."""
+        config = self.submap
+        verified, grid = self._verified(views, descriptor, allowed, config.loop_top_k)
         if verified is None:
-            return []
-        return [(int(j), float(s), pose) for j, s, pose, v in
-                zip(verified.index, verified.scores, verified.poses, verified.support,
-                    strict=True) if v > 0]
+            return
+        for j, pose, v in zip(verified.index, verified.poses, verified.support, strict=True):
+            if v <= 0:
+                continue
+            slack = (match_slack(grid, views.bank.points[j], pose, config)
+                     if config.slack_weight > 0 else 0.0)
+            confidence = max(float(v) - config.slack_weight * slack, 0.0)
+            yield int(j), -(1.0 - confidence) / config.match_scale, pose
 
     def dissimilarity(self, descriptor: LaserReading, references: Sequence[LaserReading]
                       ) -> float:

@@ -113,7 +113,10 @@ class SubmapConfig:
     candidate turned by π, searched when the quality exceeds ``flip_floor``; presence: the
     share of the query's newest scan the candidate explains; 0, the default, leaves it
     out); ``match_scale`` turns that support v into the score −(1 − max(v, 0)) /
-    match_scale.
+    match_scale.  A loop-closure detection's confidence can also discount
+    ``slack_weight`` × the match's slack, the share of its reverse quality kept when it is
+    displaced by ``slack_m`` metres (:func:`~fingerprint_slam.place.submap_match.
+    match_slack`; 0, the default, leaves it out).
     """
 
     length_m: float = 4.0
@@ -145,13 +148,15 @@ class SubmapConfig:
     free_penalty: float = 1.0
     flip_weight: float = 0.4
     flip_floor: float = 0.3
+    slack_m: float = 0.3
+    slack_weight: float = 0.0
     newest_power: float = 0.0
     match_scale: float = 0.1
 
     def __post_init__(self) -> None:
         positive = ("length_m", "radius_m", "match_radius_m", "voxel_m", "distance_scale",
                     "match_resolution_m", "match_sigma_m", "coarse_sigma_m", "search_voxel_m",
-                    "window_m", "angular_step_rad", "match_scale")
+                    "window_m", "angular_step_rad", "match_scale", "slack_m")
         for name in positive:
             if not getattr(self, name) > 0:
                 raise DomainError(f"SubmapConfig.{name} must be > 0, got {getattr(self, name)}")
@@ -160,7 +165,7 @@ class SubmapConfig:
             if not getattr(self, name) >= 1:
                 raise DomainError(f"SubmapConfig.{name} must be >= 1, got {getattr(self, name)}")
         for name in ("window_rad", "free_margin_m", "free_penalty", "flip_weight",
-                     "flip_floor", "exhaustive_views", "newest_power"):
+                     "flip_floor", "exhaustive_views", "newest_power", "slack_weight"):
             if not getattr(self, name) >= 0:
                 raise DomainError(f"SubmapConfig.{name} must be >= 0, got {getattr(self, name)}")
         if not 0 <= self.levels <= 8:

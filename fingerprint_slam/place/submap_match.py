@@ -32,6 +32,7 @@ __all__ = [
     "check_points",
     "check_pose",
     "match_grid",
+    "match_slack",
     "query_grid",
     "reverse_quality",
     "scan_match",
@@ -277,6 +278,34 @@ def scan_match(points_a, points_b, initial_guess, config: SubmapConfig
         config: search window and grids.
     """
     return scan_match_grid(match_grid(points_a, config), points_b, initial_guess, config)
+
+
+#: the unit directions (query frame) a match is displaced along to measure its slack
+_SLACK_DIRECTIONS = tuple((math.cos(a), math.sin(a))
+                          for a in (0.0, math.pi / 4, math.pi / 2, 3 * math.pi / 4))
+
+
+def match_slack(grid: MatchGrid, points_b, pose, config: SubmapConfig) -> float:
+    """How loosely a match is pinned down in translation: max over the 8 displacements δ
+    of ±``slack_m`` metres along 0°, 45°, 90° and 135° (the query's frame) of
+    q_r(pose + δ) / q_r(pose), clipped to [0, 1], q_r the reverse quality of
+    :func:`reverse_quality` (how much of the query the placed reference b explains); 0
+    when q_r(pose) is 0.
+
+    Near 1 when b slides along the query without losing what it explains (a corridor
+    without doors, a street between long walls): the match's position, and so the place
+    it points to, is then known no better than the slide."""
+    pts = _within(check_points(points_b, "points_b"), config.match_radius_m)
+    x, y, theta = (float(v) for v in check_pose(pose, "pose"))
+    sigma = config.match_sigma_m
+    at = K.mean_nearest_likelihood(grid.points, pts, x, y, theta, sigma)
+    if at <= 0:
+        return 0.0
+    step = config.slack_m
+    moved = max(K.mean_nearest_likelihood(grid.points, pts, x + sign * step * cx,
+                                          y + sign * step * cy, theta, sigma)
+                for cx, cy in _SLACK_DIRECTIONS for sign in (1.0, -1.0))
+    return min(moved / at, 1.0)
 
 
 # --------------------------------------------------------------------------- verification

@@ -13,6 +13,7 @@ from fingerprint_slam.io.mapfile import MapFileError, load_map, save_map
 from fingerprint_slam.mission.logs import log_drive
 from fingerprint_slam.place import PlaceModel, resolve_place_model
 from fingerprint_slam.place.laser_model import LaserReading, LaserSubmapModel
+from fingerprint_slam.place.submap_match import match_grid, match_slack
 from fingerprint_slam.slam import MappingConfig, build_map
 from tests.conftest import shared_path
 
@@ -56,27 +57,38 @@ def test_a_reading_is_its_submap_and_matches_its_own_place_best(intel):
     scores = model.scores(views, again.descriptors[60])
     assert scores.shape == (len(topomap),) and scores.max() <= 0.0
     assert scores.min() == model.floor_score  # nodes not verified: the floor
-    matched = model.matches(views, again.descriptors[60])
+    matched = list(model.matches(views, again.descriptors[60]))
     assert matched and all(score <= 0 for _, score, _ in matched)
 
 
 def test_a_loop_closure_query_verifies_its_own_number_of_candidates(intel):
     """``matches`` verifies the ``loop_top_k`` best views by descriptor, localization's
-    ``scores`` the ``top_k``; over the same candidates they agree."""
+    ``scores`` the ``top_k``; in the order of their support, each scored by its support
+    less ``slack_weight`` × its slack (the plain verification score without it)."""
     model, first, again = intel
     views = model.views(build_map(first.descriptors, first.odometry, model, MAPPING)[0], 0)
     assert views.owner.size > 6
-    narrow = LaserSubmapModel(submap=replace(model.submap, top_k=2, loop_top_k=6))
     reading = again.descriptors[60]
-    _, verified = narrow.view_scores(views, reading)
-    assert verified.index.size == 2
-    matched = narrow.matches(views, reading)
+    plain = LaserSubmapModel(submap=replace(model.submap, top_k=6, slack_weight=0.0))
+    _, verified = plain.view_scores(views, reading)
+    support = dict(zip(verified.index.tolist(), verified.support.tolist(), strict=True))
+    narrow = replace(plain, submap=replace(plain.submap, top_k=2, loop_top_k=6))
+    assert narrow.view_scores(views, reading)[1].index.size == 2
+    matched = list(narrow.matches(views, reading))
     assert 2 < len(matched) <= 6
-    # a view verified by both queries has the same score in both
-    by_view = {j: score for j, score, _ in matched}
-    for j, score in zip(verified.index, verified.scores, strict=True):
-        if j in by_view:
-            assert score == pytest.approx(by_view[j])
+    assert [j for j, _, _ in matched] == [j for j in verified.index if support[j] > 0]
+    for j, score, _ in matched:
+        assert score == pytest.approx(verified.scores[verified.index.tolist().index(j)])
+    slacked = replace(narrow, submap=replace(narrow.submap, slack_weight=0.5))
+    for (j, score, pose), (j0, score0, _) in zip(slacked.matches(views, reading), matched,
+                                                strict=True):
+        slack = match_slack(match_grid(reading.points, model.submap, reading.origins,
+                                       reading.owner), views.bank.points[j], pose,
+                            model.submap)
+        assert j == j0 and 0.0 <= slack <= 1.0
+        confidence = max(support[j] - 0.5 * slack, 0.0)
+        assert score == pytest.approx(-(1.0 - confidence) / model.submap.match_scale)
+        assert score <= score0 + 1e-12
 
 
 def test_a_laser_map_survives_its_file(intel, tmp_path):

@@ -35,6 +35,7 @@ from fingerprint_slam.place.laser_submap import (
 )
 from fingerprint_slam.place.submap_match import (
     match_grid,
+    match_slack,
     reverse_quality,
     scan_match_grid,
     to_frame,
@@ -323,6 +324,29 @@ def test_a_symmetric_corridor_is_ambiguous_and_loses_support():
     alone = verify(query_grid(state, CONFIG), bank, [0], [(0.0, 0.0, 0.0)],
                    SubmapConfig(flip_weight=0.0, newest_power=0.0))
     assert alone.ambiguity[0] == 0.0 and alone.support[0] == alone.quality[0]
+
+
+def test_slack_is_the_reverse_quality_a_displaced_match_keeps():
+    """A long straight wall slides along itself (slack near 1, its ends lost); a closed
+    room does not (moved 0.3 m along one axis it keeps the two walls along that axis,
+    half of it); nothing explained: 0.  Against the reverse quality at the 8 displaced
+    poses, computed directly."""
+    along = np.linspace(-8.0, 8.0, 321)
+    wall = np.column_stack([along, np.full_like(along, 1.5)])
+    side = np.linspace(-2.0, 2.0, 81)
+    room = np.concatenate([np.column_stack([side, np.full_like(side, s)]) for s in (-2, 2)]
+                          + [np.column_stack([np.full_like(side, s), side]) for s in (-2, 2)])
+    for points, low, high in ((wall, 0.97, 1.0), (room, 0.45, 0.55)):
+        grid = match_grid(points, CONFIG)
+        slack = match_slack(grid, points, (0.0, 0.0, 0.0), CONFIG)
+        assert low <= slack <= high
+        at = reverse_quality(grid, points, (0.0, 0.0, 0.0), CONFIG)
+        moved = [reverse_quality(grid, points, (sign * 0.3 * math.cos(a),
+                                                sign * 0.3 * math.sin(a), 0.0), CONFIG)
+                 for a in np.arange(4) * math.pi / 4 for sign in (1, -1)]
+        assert slack == pytest.approx(min(max(moved) / at, 1.0))
+    far = match_grid(wall + np.array([0.0, 5.0]), CONFIG)
+    assert match_slack(far, wall, (0.0, 0.0, 0.0), CONFIG) == 0.0
 
 
 def test_presence_is_the_share_of_the_newest_scan_a_candidate_explains(fr079):
