@@ -193,8 +193,8 @@ def loop_closure_scores(model: PlaceModel, driven: Drive, config: LogConfig,
     views = model.views(TopologicalMap(nodes, (), "readings"), 0)
     travelled, odometry = driven.travelled, driven.odometry
     variance = config.odometry.heading_variance(odometry)
-    out = [np.full(len(driven), -np.inf), np.full(len(driven), -1, dtype=np.int64),
-           np.full(len(driven), -np.inf), np.full(len(driven), -1, dtype=np.int64)]
+    score, appearance_score = np.full(len(driven), -np.inf), np.full(len(driven), -np.inf)
+    best, appearance_best = (np.full(len(driven), -1, dtype=np.int64) for _ in range(2))
     matches = getattr(model, "matches", None)
     with log_progress(progress, len(driven), "loop closure") as bar:
         for t, d in enumerate(driven.descriptors):
@@ -206,19 +206,19 @@ def loop_closure_scores(model: PlaceModel, driven: Drive, config: LogConfig,
                 scores = np.where(allowed, np.asarray(model.scores(views, d), dtype=float),
                                   -np.inf)
                 k = int(np.argmax(scores))
-                out[0][t] = out[2][t] = scores[k]
-                out[1][t] = out[3][t] = k
+                score[t] = appearance_score[t] = scores[k]
+                best[t] = appearance_best[t] = k
                 continue
-            for j, score, pose in matches(views, d, allowed):
+            for j, s, pose in matches(views, d, allowed):
                 k = resolve_reading(j, pose, odometry, travelled, allowed, config)
                 if k < 0:
                     continue
-                if out[3][t] < 0:
-                    out[2][t], out[3][t] = score, k
+                if appearance_best[t] < 0:
+                    appearance_score[t], appearance_best[t] = s, k
                 if heading_consistent(pose, t, j, odometry, variance, config):
-                    out[0][t], out[1][t] = score, k
+                    score[t], best[t] = s, k
                     break
-    return LoopDetections(*out)
+    return LoopDetections(score, best, appearance_score, appearance_best)
 
 
 def evaluate_model(path: str | Path, slam: SlamConfig, config: LogConfig,

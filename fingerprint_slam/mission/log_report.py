@@ -3,8 +3,8 @@
 report.json holds the primary place model's figures at the top level (fractions in
 [0, 1]: ``coverage``, ``chance``, ``success_localizable``, ``success_same_half``,
 ``descriptor_only_success``, ``loop_recall_at_99``, ``loop_recall_at_100`` and the same
-by appearance alone, ``loop_recall_at_99_appearance``, ``loop_recall_at_100_appearance``; counts
-``map_nodes``, ``loops_closed``, ``false_merges``; ``mean_step_ms``), the same for every
+by appearance alone, ``loop_recall_at_99_appearance`` and ``loop_recall_at_100_appearance``;
+counts ``map_nodes``, ``loops_closed``, ``false_merges``; ``mean_step_ms``), the same for every
 place model compared under ``by_model``, the odometry noise and the configuration.
 """
 

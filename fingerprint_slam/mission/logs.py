@@ -85,8 +85,7 @@ def log_drive(path: str | Path, model: PlaceModel, *, start: float = 0.0, stop: 
     The part from fraction ``start`` to ``stop`` of the log's scans is used.  The logged
     (pose-corrected) laser poses are the ground truth; the odometry is made from them with
     the noise of eq. 2.2 with ``odometry``'s constants (default :class:`~fingerprint_slam.
-    sensors.Odometry`; seeded), since these logs carry no
-    raw odometry.
+    sensors.Odometry`; seeded), since these logs carry no raw odometry.
     """
     if not 0.0 <= start < stop <= 1.0:
         raise DomainError(f"log part [{start}, {stop}] must satisfy 0 <= start < stop <= 1")
