@@ -308,9 +308,9 @@ def close_loop(state: LoopState, t: int, inputs: LoopInputs) -> LoopState:
             _matching_update(topomap.node(target), inputs.descriptors[i], inputs))
         owner[i] = target
     if state.previous is not None and state.previous in topomap and state.previous != first:
-        # the edge that closes the loop: the last new place to the first old one, as long
-        # as the travel from the new place's medoid to the robot's entry into the old one
-        # (the old node's own medoid was passed a loop ago)
+        # the edge that closes the loop joins the last new place to the first old one; its
+        # length is the travel from the new place's medoid to the robot's entry into the
+        # old one (the old node's own medoid was passed a loop ago)
         a, b = topomap.node(state.previous), topomap.node(first)
         entry = float(inputs.travelled[after[0] if after else t])
         topomap = topomap.add_edge(odometry_edge(a, b, abs(entry - state.at[state.previous])))
