@@ -2,7 +2,9 @@
 
 report.json holds the primary place model's figures at the top level (fractions in
 [0, 1]: ``coverage``, ``chance``, ``success_localizable``, ``success_same_half``,
-``descriptor_only_success``, ``loop_recall_at_99``, ``loop_recall_at_100`` and the same
+``descriptor_only_success``, ``unmapped_belief_localizable`` and
+``unmapped_belief_elsewhere`` (the localizer's mean P(UNMAPPED) on the localizable query
+steps and on the others), ``loop_recall_at_99``, ``loop_recall_at_100`` and the same
 by appearance alone, ``loop_recall_at_99_appearance`` and ``loop_recall_at_100_appearance``;
 counts ``map_nodes``, ``loops_closed``, ``false_merges``; ``mean_step_ms``), the same for every
 place model compared under ``by_model``, the odometry noise and the configuration.
@@ -32,6 +34,8 @@ _ROWS = (
     ("success after convergence, localizable steps", "success_localizable", "pct"),
     ("success on the mapped half (other odometry noise)", "success_same_half", "pct"),
     ("the place model's scores alone, localizable steps", "descriptor_only_success", "pct"),
+    ("mean P(UNMAPPED), localizable steps", "unmapped_belief_localizable", "pct"),
+    ("mean P(UNMAPPED), the other query steps", "unmapped_belief_elsewhere", "pct"),
     ("converged after", "converged_after_m", "{} m"),
     ("mean step (description, matching, belief update)", "mean_step_ms", "{:.1f} ms"),
     ("loop-closure queries with a true match", "loop_queries", "{}"),
@@ -60,6 +64,7 @@ def log_report_markdown(report: dict) -> str:
                  for label, key, fmt in _ROWS)
     odo = report["odometry_noise"]
     c = report["config"]
+    motion = c["slam"]["localizer"]["motion"]
     return "\n".join([
         f"# Real-log evaluation: `{Path(report['log']).name}`",
         "",
@@ -75,7 +80,10 @@ def log_report_markdown(report: dict) -> str:
         f"reading lies within {c['radius_m']} m and {c['heading_deg']}° of it, and right when "
         f"the most probable node has a mapping reading within {c['radius_m']} m of the robot; "
         "success is counted from the first step whose entropy is under the confidence level. "
-        "Loop closure: every reading's best match among the readings more than "
+        + (f"The POMDP has an UNMAPPED state, entered at {motion['exit_rate']} per metre of "
+           f"travel and left at {motion['return_rate']} per metre, whose observation is the "
+           "place model's reference score. " if motion.get("exit_rate") is not None else "")
+        + "Loop closure: every reading's best match among the readings more than "
         f"{c['loop_gap_m']} m of travel earlier, a true detection within {c['radius_m']} m "
         f"and {c['heading_deg']}°; "
         + ("a match whose relative heading differs from the odometry's by more than "

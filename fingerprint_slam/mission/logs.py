@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import time
 import warnings
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -46,6 +47,7 @@ from fingerprint_slam.slam.mapping import (
 from fingerprint_slam.slam.topomap import TopologicalMap
 
 __all__ = [
+    "LOG_LOCALIZER",
     "LOG_SLAM",
     "calibrated_sharpness",
     "localize_log",
@@ -55,20 +57,28 @@ __all__ = [
     "map_model",
 ]
 
-#: the SLAM settings of the real-log commands, per place model, with the mission's
-#: localizer: the laser submap, whose places are cut by their extent in space (its
-#: descriptor changes too little from one reading to the next for θ), and the thesis's
-#: fingerprints from the laser alone (θ calibrated on the simulated office with its laser's
-#: back half blinded).  An off-line map of a log joins the places its drive came within
-#: 1.5 m of in the odometric frame: a robot crosses its own path at other angles, and the
-#: thesis's chain of consecutive nodes has no edge there.
+#: the localizer of the real-log commands: the mission's, with the UNMAPPED motion state
+#: (:class:`~fingerprint_slam.slam.motion.MotionConfig`'s ``exit_rate``; left once per
+#: 20 m of travel on average, an excursion 10 m long on average): a log's query drive
+#: leaves the part of the building the map holds, where the simulator's paths do not.
+LOG_LOCALIZER = replace(PRESETS["mission"].localizer,
+                        motion=replace(PRESETS["mission"].localizer.motion, exit_rate=0.05,
+                                       return_rate=0.1))
+
+#: the SLAM settings of the real-log commands, per place model, with :data:`LOG_LOCALIZER`:
+#: the laser submap, whose places are cut by their extent in space (its descriptor changes
+#: too little from one reading to the next for θ), and the thesis's fingerprints from the
+#: laser alone (θ calibrated on the simulated office with its laser's back half blinded).
+#: An off-line map of a log joins the places its drive came within 1.5 m of in the
+#: odometric frame: a robot crosses its own path at other angles, and the thesis's chain
+#: of consecutive nodes has no edge there.
 LOG_SLAM = {
     "laser-submap": SlamConfig(place=PlaceConfig("laser-submap"),
                                mapping=MappingConfig(theta=0.999, join=1.5),
-                               localizer=PRESETS["mission"].localizer),
+                               localizer=LOG_LOCALIZER),
     "fingerprint": SlamConfig(place=PlaceConfig("fingerprint"),
                               mapping=MappingConfig(theta=DEFAULT_THETA_LASER, join=1.5),
-                              localizer=PRESETS["mission"].localizer),
+                              localizer=LOG_LOCALIZER),
 }
 
 
@@ -178,8 +188,10 @@ def localize_log(path: str | Path, topomap: TopologicalMap, out: str | Path, *,
     Ground truth: the map node whose true pose (the mean logged pose of its readings) is
     nearest to the logged pose.  Success is counted after convergence (entropy under the
     confidence level); chance is 1 / nodes, coverage the share of steps within 1.5 m and
-    45° of a node's true pose.  A map of a simulated world is refused, one of another log
-    warned about.  Writes ``out``/report.json, report.md and the pictures.
+    45° of a node's true pose; ``mean_unmapped_belief`` the localizer's mean P(UNMAPPED)
+    (:class:`~fingerprint_slam.slam.motion.MotionConfig`'s ``exit_rate``).  A map of a
+    simulated world is refused, one of another log warned about.  Writes
+    ``out``/report.json, report.md and the pictures.
     """
     if "world" in topomap.meta:
         raise DomainError(f"map {topomap.name!r} was built in the simulated world "
@@ -216,6 +228,7 @@ def localize_log(path: str | Path, topomap: TopologicalMap, out: str | Path, *,
         "converged_at": score["converged_at"],
         "localization_success": score["correct"] / max(1, score["counted"]),
         "ga_only_success": score["ga_correct"] / max(1, score["steps"]),
+        "mean_unmapped_belief": float(np.mean(run.unmapped)),
         "mean_step_ms": float(np.mean(d.extract_ms) + step_ms),
     }
     out = Path(out)

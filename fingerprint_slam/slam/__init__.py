@@ -4,11 +4,13 @@ closing (its reference score calibrated on the exploration), route consistency."
 
 from fingerprint_slam.slam.gating import GatedMatch, GatingConfig, NodeIndex
 from fingerprint_slam.slam.localizer import (
+    UNMAPPED,
     Localizer,
     LocalizerConfig,
     ResetConfig,
     RunResult,
     StepResult,
+    encoded_scores,
     localization_program,
 )
 from fingerprint_slam.slam.loop_calibration import calibrate_reference
@@ -31,6 +33,7 @@ from fingerprint_slam.slam.update import UpdateConfig, update_map
 __all__ = [
     "DEFAULT_THETA",
     "DEFAULT_THETA_LASER",
+    "UNMAPPED",
     "GatedMatch",
     "GatingConfig",
     "Localizer",
@@ -54,6 +57,7 @@ __all__ = [
     "build_map",
     "calibrate_reference",
     "calibrate_theta",
+    "encoded_scores",
     "join_places",
     "localization_program",
     "map_with_loops",

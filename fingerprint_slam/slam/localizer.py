@@ -1,9 +1,9 @@
 """POMDP localization on a topological map: the engine's compilation of the program.
 
 The POMDP of paper 001 §III.B (thesis §6.3.3): states are the map's nodes (or the motion
-states of :mod:`fingerprint_slam.slam.motion`), the action of a step is the odometric
-distance d (metres) travelled since the previous reading, the observation is the reading's
-descriptor.  The belief update is
+states of :mod:`fingerprint_slam.slam.motion`, UNMAPPED among them), the action of a step
+is the odometric distance d (metres) travelled since the previous reading, the observation
+is the reading's descriptor.  The belief update is
 
     SE'(s') ∝ OS(o, s') Σ_s T(s, d, s') SE(s)
 
@@ -44,14 +44,31 @@ from fingerprint_slam.slam.topomap import TopologicalMap
 from programs.pomdp_localization import pomdp_localization
 
 __all__ = [
+    "UNMAPPED",
     "Localizer",
     "LocalizerConfig",
     "ResetConfig",
     "RunResult",
     "StepResult",
+    "encoded_scores",
     "localization_program",
     "motion_state_names",
 ]
+
+#: the motion state "off the map" (:class:`~fingerprint_slam.slam.motion.MotionConfig`'s
+#: ``exit_rate``)
+UNMAPPED = "UNMAPPED"
+
+
+def encoded_scores(scores: np.ndarray, model: PlaceModel, motion: NodeMotion) -> np.ndarray:
+    """The observation's vector for the filter: the place model's scores (..., N) of the
+    nodes, then the UNMAPPED state's, the model's reference score (a place not mapped),
+    when the motion has that state."""
+    scores = np.asarray(scores, dtype=float)
+    if not motion.unmapped:
+        return scores
+    reference = np.full((*scores.shape[:-1], 1), float(model.reference_score))
+    return np.concatenate([scores, reference], axis=-1)
 
 
 @dataclass(frozen=True)
@@ -96,8 +113,10 @@ class StepResult(NamedTuple):
     probable node's index, the place model's scores of the reading against every node
     (N,; NaN without a reading; a node the step did not match holds the gated default,
     :mod:`~fingerprint_slam.slam.gating`), the posterior over the motion states (S,),
-    which the next step starts from, and which nodes were matched (:class:`~fingerprint_
-    slam.slam.gating.GatedMatch`; its ``nodes`` None for a full match)."""
+    which the next step starts from, which nodes were matched (:class:`~fingerprint_
+    slam.slam.gating.GatedMatch`; its ``nodes`` None for a full match) and P(UNMAPPED)
+    (0 without that state; the node posterior then sums to one minus it, and the entropy
+    counts it as one more outcome)."""
 
     belief: np.ndarray
     entropy: float
@@ -105,12 +124,13 @@ class StepResult(NamedTuple):
     scores: np.ndarray
     state: np.ndarray
     match: GatedMatch = GatedMatch(None, False, 0.0)
+    unmapped: float = 0.0
 
 
 class RunResult(NamedTuple):
     """A localization run of T steps: beliefs over nodes (T, N), their entropies (T,) nats,
-    argmax node indices (T,), scores (T, N), log evidence (T,) and the last posterior over
-    the motion states (S,)."""
+    argmax node indices (T,), scores (T, N), log evidence (T,), the last posterior over
+    the motion states (S,) and P(UNMAPPED) (T,) (as in :class:`StepResult`)."""
 
     beliefs: np.ndarray
     entropy: np.ndarray
@@ -118,14 +138,16 @@ class RunResult(NamedTuple):
     scores: np.ndarray
     log_evidence: np.ndarray
     state: np.ndarray
+    unmapped: np.ndarray | None = None
 
 
 def motion_state_names(topomap: TopologicalMap, motion: NodeMotion) -> list[Any]:
     """The values of S: node ids for one state per node, else (node id, k) for the k-th
-    motion state of a node."""
-    node = np.asarray(motion.node)
-    if motion.num_states == len(topomap):
-        return list(topomap.ids)
+    motion state of a node; then :data:`UNMAPPED` when the motion has that state."""
+    node = np.asarray(motion.node)[: motion.moves.num_states]
+    off_map = [UNMAPPED] if motion.unmapped else []
+    if node.size == len(topomap):
+        return [*topomap.ids, *off_map]
     ids = topomap.ids
     seen: dict[int, int] = {}
     names = []
@@ -133,7 +155,7 @@ def motion_state_names(topomap: TopologicalMap, motion: NodeMotion) -> list[Any]
         k = seen.get(s, 0)
         seen[s] = k + 1
         names.append((ids[s], k))
-    return names
+    return [*names, *off_map]
 
 
 def localization_program(topomap: TopologicalMap, model: PlaceModel, views: Any,
@@ -142,7 +164,8 @@ def localization_program(topomap: TopologicalMap, model: PlaceModel, views: Any,
     term T of ``motion`` (a :class:`bayesprog.TransitionKernel`, mixed with the arrival
     distribution by the reset mass R when ``reset``), the observation term
     log OS(o, s) = β s(o, node(s)) (a :class:`bayesprog.LikelihoodVector` over the place
-    model's scores, which a reading is encoded into by matching it against ``views``)."""
+    model's scores, which a reading is encoded into by matching it against ``views``;
+    UNMAPPED's s is the model's reference score, :func:`encoded_scores`)."""
     transition = bp.TransitionKernel(
         motion, reset_to=None if reset is None else np.asarray(motion.arrival, dtype=float),
         name="T(s_prev, d, s) over the map's edges")
@@ -150,7 +173,7 @@ def localization_program(topomap: TopologicalMap, model: PlaceModel, views: Any,
                                       name=f"{model.name} match")
 
     def encode(descriptor):
-        return model.scores(views, descriptor)
+        return encoded_scores(model.scores(views, descriptor), model, motion)
 
     resetting = None if reset is None else bp.SensorResetting(reset.threshold, reset.mix)
     return pomdp_localization(motion_state_names(topomap, motion), transition, observation,
@@ -213,7 +236,8 @@ class Localizer:
                        for a, b in zip(topomap.nodes, self.topomap.nodes, strict=True))):
             return Localizer(topomap, self.model, self.config)
         c = self.config.motion
-        extent = node_extents(topomap, c.min_extent)[np.asarray(self.motion.node)]
+        node = np.asarray(self.motion.node)[: self.motion.moves.num_states]
+        extent = node_extents(topomap, c.min_extent)[node]
         extent = jnp.asarray(extent / c.phases, self.motion.extent.dtype)
         new = object.__new__(Localizer)
         for name, value in (("topomap", topomap), ("model", self.model),
@@ -252,7 +276,8 @@ class Localizer:
             state = self.filter.step(belief, distance, None, index=index)
         elif self.index is None:
             scores = self.scores(descriptor)
-            state = self.filter.step(belief, distance, scores, encoded=True, index=index)
+            state = self.filter.step(belief, distance, self._encoded(scores), encoded=True,
+                                     index=index)
         else:
             # the prediction first: it says which nodes the reading must be matched against
             predicted = (belief if distance is None
@@ -262,13 +287,25 @@ class Localizer:
                 self.model.sharpness, self.config.gating,
                 lambda at: self.model.scores_at(self.views, descriptor, at))
             scores = gated_scores(n, nodes, matched)
-            state = self.filter.step(predicted, None, scores, encoded=True, index=index)
+            state = self.filter.step(predicted, None, self._encoded(scores), encoded=True,
+                                     index=index)
         node_belief = self.motion.node_belief(state)
+        unmapped = float(self.motion.unmapped_belief(state))
         if nodes is not None:
-            unmatched = max(0.0, float(1.0 - node_belief[nodes].sum()))
+            unmatched = max(0.0, float(1.0 - unmapped - node_belief[nodes].sum()))
             match = GatedMatch(nodes, spread, unmatched, outside)
-        return StepResult(node_belief, float(entropy(node_belief)),
-                          int(np.argmax(node_belief)), scores, state, match)
+        return StepResult(node_belief, float(self._entropy(node_belief, unmapped)),
+                          int(np.argmax(node_belief)), scores, state, match, unmapped)
+
+    def _encoded(self, scores: np.ndarray) -> np.ndarray:
+        return encoded_scores(scores, self.model, self.motion)
+
+    def _entropy(self, node_belief: np.ndarray, unmapped: np.ndarray | float) -> np.ndarray:
+        """Entropy (nats) of the belief over the nodes and, with the state, UNMAPPED."""
+        if not self.motion.unmapped:
+            return np.asarray(entropy(node_belief))
+        unmapped = np.asarray(unmapped, dtype=float)[..., None]
+        return np.asarray(entropy(np.concatenate([node_belief, unmapped], axis=-1)))
 
     def run(self, distances: Sequence[float | None], descriptors: Sequence[Any],
             belief: np.ndarray | None = None) -> RunResult:
@@ -282,7 +319,9 @@ class Localizer:
                               f"and {len(descriptors)}")
         scores = np.stack([self.scores(d) for d in descriptors])
         actions = [None if d is None else float(d) for d in distances]
-        result = self.filter.run(actions, list(scores), belief=belief, encoded=True)
+        result = self.filter.run(actions, list(self._encoded(scores)), belief=belief,
+                                 encoded=True)
         beliefs = self.motion.node_belief(result.beliefs)
-        return RunResult(beliefs, np.asarray(entropy(beliefs)),
-                         beliefs.argmax(axis=1), scores, result.log_evidence, result.final)
+        unmapped = self.motion.unmapped_belief(result.beliefs)
+        return RunResult(beliefs, self._entropy(beliefs, unmapped), beliefs.argmax(axis=1),
+                         scores, result.log_evidence, result.final, unmapped)

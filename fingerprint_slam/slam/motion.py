@@ -13,12 +13,18 @@ held back a step per place.
 
 With :class:`MotionConfig`'s ``phases`` and ``directed`` a state is a node, the neighbour
 it was entered from and the phase of the stay: the robot crosses a node before it leaves,
-and goes on rather than back.  The defaults are the thesis's POMDP, one state per node.
+and goes on rather than back.  With ``exit_rate`` one more state, UNMAPPED, is "the robot
+is somewhere the map does not hold" (a real log's query drive leaves the mapped part): it
+is entered at ``exit_rate`` per metre from anywhere in the map and left at ``return_rate``
+per metre into any node; the localizer gives it the place model's reference score (a place
+not mapped).  Without it, all the belief of a robot off the map stays on the mapped nodes,
+on the one its readings match least badly.  The defaults are the thesis's POMDP, one state
+per node.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import jax
 import jax.numpy as jnp
@@ -41,7 +47,10 @@ class MotionConfig:
 
     kidnap: the kidnap mass κ in [0, 1); min_extent: ℓ_min in metres; phases: the phases
     of a node's stay (an Erlang stay, 1: the thesis's); directed: a state also holds the
-    neighbour it was entered from; u_turn: the probability of going back the way it came.
+    neighbour it was entered from; u_turn: the probability of going back the way it came;
+    exit_rate: per metre of travel, the rate at which the robot leaves the map into
+    unmapped space (None: no UNMAPPED state); return_rate: per metre, the rate at which it
+    comes back into the map.
     """
 
     kidnap: float = 0.01
@@ -49,6 +58,8 @@ class MotionConfig:
     phases: int = 1
     directed: bool = False
     u_turn: float = 0.05
+    exit_rate: float | None = None
+    return_rate: float = 0.1
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.kidnap < 1.0:
@@ -62,6 +73,12 @@ class MotionConfig:
                               "false")
         if not 0.0 <= self.u_turn <= 1.0:
             raise DomainError(f"MotionConfig.u_turn = {self.u_turn!r}: must lie in [0, 1]")
+        if self.exit_rate is not None and not self.exit_rate > 0:
+            raise DomainError(f"MotionConfig.exit_rate = {self.exit_rate!r}: must be > 0 per "
+                              "metre (or None)")
+        if not self.return_rate > 0:
+            raise DomainError(f"MotionConfig.return_rate = {self.return_rate!r}: must be > 0 "
+                              "per metre")
 
 
 @jax.tree_util.register_dataclass
@@ -84,6 +101,14 @@ class NodeMotion:
         T(x, d, ·) = (1 − κ) exp(d Q)[x, ·] + κ a(·),   Q = diag(1/ℓ) (W − I),
 
     computed by uniformisation (a Poisson sum of one-jump steps; :meth:`predict`).
+
+    With ``unmapped`` the last state U (its ``node`` the number of nodes N, its ``arrival``
+    0) is off the map: a state of the map moves as above and is left for U with
+    e = 1 − exp(−ρ d); U is left with r = 1 − exp(−α d) for a state drawn from a(·)
+    (ρ ``exit_rate``, α ``return_rate``, per metre):
+
+        T(x, d, ·) = (1 − κ) [(1 − e) exp(d Q)[x, ·] + e δ_U(·)] + κ a(·)
+        T(U, d, ·) = (1 − κ) [r a(·) + (1 − r) δ_U(·)] + κ a(·).
     """
 
     moves: SparseTransition
@@ -91,14 +116,17 @@ class NodeMotion:
     kidnap: jax.Array
     node: jax.Array
     arrival: jax.Array
+    exit_rate: jax.Array = 0.0
+    return_rate: jax.Array = 0.0
+    unmapped: bool = field(default=False, metadata={"static": True})
 
     @property
     def num_states(self) -> int:
-        return self.moves.num_states
+        return self.moves.num_states + int(self.unmapped)
 
     @property
     def num_nodes(self) -> int:
-        return int(np.asarray(self.node).max()) + 1
+        return int(np.asarray(self.node).max()) + 1 - int(self.unmapped)
 
     def _travel(self, x: jax.Array, distance: jax.Array, event) -> jax.Array:
         """Σ_a Poisson(a; λ) Pᵃ x, λ = |d| max_x 1/ℓ_x: ``event`` applies P, one event of
@@ -126,13 +154,26 @@ class NodeMotion:
             more, one, (jnp.asarray(0.0, x.dtype), x, w0 * x, w0, w0))
         return acc + (1.0 - total) * term
 
+    def _off_map(self, distance: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """(e, r): the probabilities of leaving the map and of coming back within
+        ``distance`` metres."""
+        d = jnp.abs(distance)
+        return -jnp.expm1(-self.exit_rate * d), -jnp.expm1(-self.return_rate * d)
+
     def predict(self, belief: jax.Array, distance: jax.Array) -> jax.Array:
         """Σ_x belief[x] T(x, distance, x') for every x' (distance in metres)."""
         def event(b, jump):
             leave = jump * b
             return b - leave + self.moves.predict(leave, 0)
 
-        moved = self._travel(belief, distance, event)
+        if self.unmapped:
+            exit_, back = self._off_map(distance)
+            inside, off = belief[:-1], belief[-1]
+            moved = self._travel(inside, distance, event)
+            moved = jnp.append((1.0 - exit_) * moved, exit_ * jnp.sum(inside) + (1.0 - back) * off)
+            moved = moved + back * off * self.arrival
+        else:
+            moved = self._travel(belief, distance, event)
         return (1.0 - self.kidnap) * moved + self.kidnap * jnp.sum(belief) * self.arrival
 
     def pullback(self, values: jax.Array, distance: jax.Array) -> jax.Array:
@@ -140,8 +181,15 @@ class NodeMotion:
         def event(v, jump):
             return (1.0 - jump) * v + jump * self.moves.pullback(v, 0)
 
-        moved = self._travel(values, distance, event)
-        return (1.0 - self.kidnap) * moved + self.kidnap * jnp.sum(self.arrival * values)
+        arriving = jnp.sum(self.arrival * values)
+        if self.unmapped:
+            exit_, back = self._off_map(distance)
+            off = values[-1]
+            moved = (1.0 - exit_) * self._travel(values[:-1], distance, event) + exit_ * off
+            moved = jnp.append(moved, back * arriving + (1.0 - back) * off)
+        else:
+            moved = self._travel(values, distance, event)
+        return (1.0 - self.kidnap) * moved + self.kidnap * arriving
 
     def matrix(self, distance: float) -> np.ndarray:
         """T(x, distance, x') as a dense (S, S) array (for checks on small maps)."""
@@ -150,7 +198,8 @@ class NodeMotion:
                                jnp.asarray(distance, self.extent.dtype)))
 
     def node_belief(self, belief: np.ndarray) -> np.ndarray:
-        """P(node) from a belief over the motion states: (..., S) to (..., N)."""
+        """P(node) from a belief over the motion states: (..., S) to (..., N); with
+        ``unmapped`` these sum to 1 − P(UNMAPPED) (:meth:`unmapped_belief`)."""
         belief = np.asarray(belief, dtype=float)
         node = np.asarray(self.node)
         n = int(node.max()) + 1
@@ -158,7 +207,14 @@ class NodeMotion:
         # one bincount over (row, node) bins: np.add.at is ten times slower
         bins = (node[None, :] + n * np.arange(rows.shape[0])[:, None]).reshape(-1)
         out = np.bincount(bins, weights=rows.reshape(-1), minlength=rows.shape[0] * n)
-        return out.reshape(*belief.shape[:-1], n)
+        out = out.reshape(*belief.shape[:-1], n)
+        return out[..., :-1] if self.unmapped else out
+
+    def unmapped_belief(self, belief: np.ndarray) -> np.ndarray:
+        """P(UNMAPPED) from a belief over the motion states: (..., S) to (...) (zeros
+        without the state)."""
+        belief = np.asarray(belief, dtype=float)
+        return belief[..., -1] if self.unmapped else np.zeros(belief.shape[:-1])
 
 
 def map_delta_d(topomap: TopologicalMap) -> float:
@@ -186,7 +242,8 @@ def node_motion(topomap: TopologicalMap, config: MotionConfig = MotionConfig(),
     than with the same chance at every step, which keeps the belief from lagging a place
     behind in look-alike corridors.  ``directed``: a state also holds the neighbour the
     robot came from, and it goes on to another neighbour, back only with probability
-    ``u_turn`` (a dead end sends it back).
+    ``u_turn`` (a dead end sends it back).  ``exit_rate``: the UNMAPPED state last (its
+    node index N).
     """
     if len(topomap) == 0:
         raise DomainError(f"map {topomap.name!r} has no nodes to localize in")
@@ -221,5 +278,11 @@ def node_motion(topomap: TopologicalMap, config: MotionConfig = MotionConfig(),
     per_node = np.bincount(node, minlength=n)
     dtype = jnp.result_type(float)
     extent = node_extents(topomap, config.min_extent, delta_d)[node] / phases
+    arrival = 1.0 / (n * per_node[node])
+    unmapped = config.exit_rate is not None
+    if unmapped:
+        node, arrival = np.append(node, n), np.append(arrival, 0.0)
     return NodeMotion(moves, jnp.asarray(extent, dtype), jnp.asarray(config.kidnap, dtype),
-                      jnp.asarray(node), jnp.asarray(1.0 / (n * per_node[node]), dtype))
+                      jnp.asarray(node), jnp.asarray(arrival, dtype),
+                      jnp.asarray(config.exit_rate or 0.0, dtype),
+                      jnp.asarray(config.return_rate, dtype), unmapped)

@@ -15,6 +15,7 @@ simulated drive with a kidnapping.
 from __future__ import annotations
 
 from collections import Counter
+from dataclasses import replace
 
 import numpy as np
 import pomdp_py
@@ -38,7 +39,7 @@ from fingerprint_slam.sim.lidar import simulate_scan
 from fingerprint_slam.sim.planning import Planner, free_space_grid, resample_path
 from fingerprint_slam.sim.world_file import load_world
 from fingerprint_slam.slam import Localizer, LocalizerConfig, MappingConfig, MotionConfig, build_map
-from fingerprint_slam.slam.localizer import localization_program
+from fingerprint_slam.slam.localizer import UNMAPPED, localization_program
 from fingerprint_slam.slam.motion import node_motion
 from programs.pomdp_localization import pomdp_localization
 from tests.fingerprint_slam.slam.factories import chain_map, noisy_copy
@@ -247,6 +248,75 @@ def test_directed_phased_filter_step_matches_brute_force(setting, distance):
     answer = localizer.program.ask("S", known=["SE", "D", "Fp"])(
         {"SE": state, "D": distance, "Fp": observed})
     np.testing.assert_allclose(answer.probs, post, rtol=1e-9, atol=1e-12)
+
+
+def oracle_unmapped_transition(inner: np.ndarray, arrival: np.ndarray, distance: float,
+                               kidnap: float, exit_rate: float, return_rate: float):
+    """T over [the map's states, UNMAPPED] from motion's definition: the map's states move
+    by ``inner`` (no kidnap mass) and leave for UNMAPPED with e = 1 − exp(−ρ d); UNMAPPED
+    is left with r = 1 − exp(−α d) for a(·); mixed with κ a(·), a 0 on UNMAPPED."""
+    e, r = 1 - np.exp(-exit_rate * distance), 1 - np.exp(-return_rate * distance)
+    k = len(arrival)
+    T = np.zeros((k + 1, k + 1))
+    T[:k, :k] = (1 - e) * inner
+    T[:k, k] = e
+    T[k, :k] = r * arrival
+    T[k, k] = 1 - r
+    a = np.append(arrival, 0.0)
+    return (1 - kidnap) * T + kidnap * a, a
+
+
+@pytest.mark.parametrize("phases, directed", [(1, False), (2, True)])
+@pytest.mark.parametrize("distance", [0.0, 0.4, 6.0])
+def test_the_unmapped_state_matches_its_definition(phases, directed, distance):
+    topomap = chain_map(np.random.default_rng(3), n=4, members=5, loop=False)
+    config = MotionConfig(0.03, 0.3, phases, directed, 0.1, exit_rate=0.05, return_rate=0.2)
+    motion = node_motion(topomap, config)
+    inner, states, arrival = oracle_directed_transition(topomap, distance, 0.0, 0.15, 0.3,
+                                                        phases, 0.1 if directed else 1.0)
+    if not directed:  # one state per node: the undirected chain of the thesis
+        inner = oracle_transition(topomap, distance, 0.0, 0.15, 0.3)
+        states, arrival = [(s, -1, 0) for s in range(4)], np.full(4, 0.25)
+    expected, a = oracle_unmapped_transition(inner, arrival, distance, 0.03, 0.05, 0.2)
+    assert motion.unmapped and motion.num_states == len(states) + 1 and motion.num_nodes == 4
+    np.testing.assert_array_equal(np.asarray(motion.node), [*(s for s, _, _ in states), 4])
+    np.testing.assert_allclose(np.asarray(motion.arrival), a, rtol=1e-12)
+    T = motion.matrix(distance)
+    np.testing.assert_allclose(T, expected, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(T.sum(axis=1), 1.0, rtol=1e-12)
+    values = np.random.default_rng(5).random(len(a))
+    np.testing.assert_allclose(np.asarray(motion.pullback(values, distance)), T @ values,
+                               rtol=1e-9, atol=1e-15)
+    belief = np.random.default_rng(6).dirichlet(np.ones(len(a)))
+    np.testing.assert_allclose(motion.node_belief(belief),
+                               np.bincount([s for s, _, _ in states], weights=belief[:-1]),
+                               rtol=1e-12)
+    assert motion.unmapped_belief(belief) == belief[-1]
+
+
+@pytest.mark.parametrize("distance", [0.15, 3.0])
+def test_the_unmapped_filter_step_matches_brute_force(setting, distance):
+    """The UNMAPPED state observes the place model's reference score: OS = exp(β r)."""
+    topomap, model, motion, observed, _ = setting
+    config = replace(motion, exit_rate=0.1, return_rate=0.3)
+    inner = oracle_transition(topomap, distance, 0.0, 0.15, motion.min_extent)
+    T, _ = oracle_unmapped_transition(inner, np.full(5, 0.2), distance, motion.kidnap, 0.1, 0.3)
+    _, _, os = oracle_update(topomap, model, motion, observed, np.full(5, 0.2), distance)
+    os = np.append(os, np.exp(model.sharpness * model.reference_score))
+    state = np.random.default_rng(8).dirichlet(np.ones(6))
+    post = os * (state @ T)
+    post /= post.sum()
+    localizer = Localizer(topomap, model, LocalizerConfig(config))
+    result = localizer.step(state, distance, observed)
+    np.testing.assert_allclose(result.state, post, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(result.belief, post[:5], rtol=1e-9, atol=1e-12)
+    assert result.unmapped == pytest.approx(post[5], rel=1e-9)
+    assert result.best == int(np.argmax(post[:5]))
+    assert result.entropy == pytest.approx(-np.sum(post * np.log(post)), rel=1e-9)
+    answer = localizer.program.ask("S", known=["SE", "D", "Fp"])(
+        {"SE": state, "D": distance, "Fp": observed})
+    np.testing.assert_allclose(answer.probs, post, rtol=1e-9, atol=1e-12)
+    assert localizer.program.variable("S").values[-1] == UNMAPPED
 
 
 def test_the_observation_term_is_swapped_by_replacing_one_form(setting):

@@ -12,7 +12,8 @@ from tests.conftest import shared_path
 
 FRACTIONS = ("coverage", "chance", "success_localizable", "success_same_half",
              "descriptor_only_success", "loop_recall_at_99", "loop_recall_at_100",
-             "loop_recall_at_99_appearance", "loop_recall_at_100_appearance")
+             "loop_recall_at_99_appearance", "loop_recall_at_100_appearance",
+             "unmapped_belief_localizable", "unmapped_belief_elsewhere")
 COUNTS = ("map_nodes", "loops_closed", "false_merges")
 
 
@@ -36,4 +37,5 @@ def test_evaluate_log_writes_the_figures_of_both_place_models(tmp_path):
     text = (out / "report.md").read_text()
     assert "| laser-submap | fingerprint |" in text and "k_R = 2e-05 m" in text
     assert "by appearance alone" in text and "3.0 σ" in text
+    assert "UNMAPPED state, entered at 0.05 per metre" in text
     assert load_config(out / "config.toml", cls=LogConfig) == LogConfig()

@@ -12,7 +12,13 @@ from hypothesis import strategies as st
 from bayesprog.errors import DomainError
 from fingerprint_slam.place import FingerprintModel
 from fingerprint_slam.place.fingerprint_model import fingerprint_keys
-from fingerprint_slam.slam import Localizer, LocalizerConfig, MotionConfig, ResetConfig
+from fingerprint_slam.slam import (
+    Localizer,
+    LocalizerConfig,
+    MotionConfig,
+    ResetConfig,
+    encoded_scores,
+)
 from fingerprint_slam.slam.gating import (
     GatingConfig,
     NodeIndex,
@@ -35,8 +41,8 @@ def small_world(seed: int = 0, n: int = 120):
     return topomap, rng
 
 
-def localizers(topomap, gating=SMALL, reset=True, model=MODEL):
-    config = LocalizerConfig(motion=MotionConfig(kidnap=0.01),
+def localizers(topomap, gating=SMALL, reset=True, model=MODEL, exit_rate=None):
+    config = LocalizerConfig(motion=MotionConfig(kidnap=0.01, exit_rate=exit_rate),
                              reset=ResetConfig() if reset else None, gating=gating)
     return (Localizer(topomap, model, config),
             Localizer(topomap, model, replace(config, gating=GatingConfig(exact=True))))
@@ -140,9 +146,10 @@ def test_the_outside_mass_by_hand():
         pytest.approx(expected)
 
 
-def test_a_gated_step_is_the_engines_answer_with_the_gated_scores():
+@pytest.mark.parametrize("exit_rate", [None, 0.05], ids=["in-map", "unmapped-state"])
+def test_a_gated_step_is_the_engines_answer_with_the_gated_scores(exit_rate):
     topomap, rng = small_world()
-    gated, full = localizers(topomap)
+    gated, full = localizers(topomap, exit_rate=exit_rate)
     assert gated.index is not None and full.index is None
     true, readings, distances = drive(topomap, rng)
     belief = gated.uniform()
@@ -155,7 +162,8 @@ def test_a_gated_step_is_the_engines_answer_with_the_gated_scores():
         assert np.array_equal(res.scores[nodes], everywhere[nodes])
         assert np.all(np.delete(res.scores, nodes) == everywhere[nodes].min())
         # the posterior is the engine's filter step with these scores
-        oracle = gated.filter.step(belief, d, res.scores, encoded=True)
+        oracle = gated.filter.step(belief, d, encoded_scores(res.scores, MODEL, gated.motion),
+                                   encoded=True)
         assert np.allclose(res.state, oracle, atol=1e-12)
         belief = res.state
     assert res.best == true[-1]

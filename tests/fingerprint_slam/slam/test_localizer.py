@@ -185,3 +185,35 @@ def test_truth_is_the_node_of_the_nearest_mapping_reading():
     got = truth_nodes(topomap, member_xy, member_node, np.array([[0.4, 0.2], [2.2, 0.1],
                                                                   [9.0, 0.0]]))
     assert got.tolist() == [0, 2, 1]
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_unmapped_state_holds_a_robot_off_the_map(seed):
+    # a robot leaves the end of a chain and, after readings that match no node, comes back
+    # three places behind (a loop through unmapped space)
+    rng = np.random.default_rng(seed)
+    topomap = chain_map(rng, n=6, members=8)
+    path = [3] * 8 + [4] * 8 + [-1] * 20 + [1] * 10
+    fps = [random_fingerprint(rng) if k < 0 else noisy_copy(topomap.nodes[k].mean, rng, 0.15)
+           for k in path]
+    model = MODEL.with_sharpness(1.5)
+    off = Localizer(topomap, model, LocalizerConfig(MotionConfig(exit_rate=0.05)))
+    run = off.run([0.15] * len(fps), fps)
+    plain = Localizer(topomap, model).run([0.15] * len(fps), fps)
+    assert off.num_states == len(topomap) + 1 and plain.unmapped is not None
+    assert np.all(plain.unmapped == 0.0)
+    assert run.unmapped[:16].max() < 0.05 < 0.5 < run.unmapped[16:36].max()
+    assert run.unmapped[-1] < 0.05
+    np.testing.assert_allclose(run.beliefs.sum(axis=1) + run.unmapped, 1.0, rtol=1e-9)
+
+    def found(best):
+        return int(np.flatnonzero(best[36:] != 1)[-1]) + 1 if np.any(best[36:] != 1) else 0
+
+    assert run.best[-1] == 1 and found(run.best) <= found(plain.best) <= 3
+
+
+def test_an_unmapped_state_needs_positive_rates():
+    with pytest.raises(DomainError, match="exit_rate"):
+        MotionConfig(exit_rate=0.0)
+    with pytest.raises(DomainError, match="return_rate"):
+        MotionConfig(exit_rate=0.1, return_rate=-1.0)
