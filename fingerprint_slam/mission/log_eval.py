@@ -12,8 +12,9 @@ per-log setting):
    of: localizable), chance (1 / nodes), success after convergence on the localizable
    steps (right: the most probable node has a mapping reading within ``radius_m`` of the
    robot), the same for the place model's scores alone, the steps and metres to converge,
-   the mean step time; and the success of localizing the mapped part itself (described
-   again with other odometry noise);
+   the mean step time, the localizer's mean P(UNMAPPED) on the localizable steps and on
+   the others; and the success of localizing the mapped part itself (described again
+   with other odometry noise);
 3. all-vs-all loop closure over the whole log (:func:`~fingerprint_slam.mission.
    log_metrics.loop_closure_curve`): each reading's best match among those more than
    ``loop_gap_m`` of travel earlier whose relative heading agrees with the odometry's
@@ -115,6 +116,10 @@ class LogConfig:
 
 def _member_xy(topomap: TopologicalMap, assignment: np.ndarray, true_xy: np.ndarray):
     return [true_xy[assignment == node.id] for node in topomap.nodes]
+
+
+def _mean(values: np.ndarray) -> float | None:
+    return float(np.mean(values)) if values.size else None
 
 
 def _localize(topomap, model, slam, driven: Drive) -> tuple:
@@ -289,7 +294,9 @@ def evaluate_model(path: str | Path, slam: SlamConfig, config: LogConfig,
         "chance": 1.0 / len(topomap),
         "success_localizable": success,
         "success_same_half": same,
-        "descriptor_only_success": float(alone[counted].mean()) if counted.any() else None,
+        "descriptor_only_success": _mean(alone[counted]),
+        "unmapped_belief_localizable": _mean(run.unmapped[counted]),
+        "unmapped_belief_elsewhere": _mean(run.unmapped[~counted]),
         "converged_at_step": converged,
         "converged_after_m": (round(float(travel[min(converged, len(travel) - 1)]), 2)
                               if converged < len(travel) else None),
