@@ -20,6 +20,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from fingerprint_slam.sim.drive import Drive
+from fingerprint_slam.slam.loop_state import TRACKING
 from fingerprint_slam.slam.topomap import TopologicalMap
 
 __all__ = ["convergence", "node_regions", "path_scores", "revisit_episodes", "score_loops",
@@ -91,20 +92,38 @@ def _member_distance(topomap, assignment, true_xy, node_id, point, before: int) 
 
 def score_loops(result, explore: Drive, episodes: list[tuple[int, int]],
                 false_distance: float = 2.0) -> dict:
-    """Loop closures against ground truth: an episode is detected when a loop closes while
-    it lasts; a closure is a false merge when the old node it found the robot in (or an old
-    node a new one was merged into) is more than ``false_distance`` metres from where the
-    robot (or the new node's readings) truly was."""
+    """Loop closures against ground truth.
+
+    A closure is a false merge when the old node it found the robot in (or an old node a
+    new one was merged into) is more than ``false_distance`` metres from where the robot
+    (or the new node's readings) truly was.  An episode is detected when a loop that is
+    not a false merge closes while it lasts (``"closed"``), or when the robot follows the
+    map through all of it (``"followed"``: tracking at every step, each reading in a node
+    with a reading of before the episode within ``false_distance`` of it): a loop closed
+    just before the episode began, and the revisit added no place to the map."""
     xy = explore.true_poses[:, :2]
-    detected = [any(a <= e.step < b for e in result.events) for a, b in episodes]
     false = []
     for e in result.events:
         wrong = _member_distance(result.topomap, result.assignment, xy, e.into, xy[e.step],
                                  e.start) > false_distance
         if wrong:
             false.append({"step": e.step, "into": e.into})
+    wrong_steps = {f["step"] for f in false}
+
+    def followed(a: int, b: int) -> bool:
+        return bool(np.all(np.asarray(result.mode[a:b]) == TRACKING)) and all(
+            _member_distance(result.topomap, result.assignment, xy, int(result.assignment[t]),
+                             xy[t], a) <= false_distance for t in range(a, b))
+
+    how = []
+    for a, b in episodes:
+        if any(a <= e.step < b and e.step not in wrong_steps for e in result.events):
+            how.append("closed")
+        else:
+            how.append("followed" if followed(a, b) else None)
     return {"episodes": [list(map(int, ep)) for ep in episodes],
-            "detected": [bool(d) for d in detected],
+            "detected": [h is not None for h in how],
+            "detected_by": how,
             "events": [{"step": e.step, "start": e.start, "into": e.into,
                         "merged": [list(p) for p in e.merged]} for e in result.events],
             "false": false}

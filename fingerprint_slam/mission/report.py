@@ -158,6 +158,7 @@ def summary(config, setup, explore, slam, topomap, loops, records, scores, compa
                                 else 0.0),
         "loop_closures": len(loops["episodes"]),
         "loop_closures_detected": int(sum(loops["detected"])),
+        "loop_closures_followed": int(sum(h == "followed" for h in loops["detected_by"])),
         "loops_closed": len(loops["events"]),
         "false_merges": len(loops["false"]),
         "mean_step_ms": float(ms.mean()),
@@ -327,9 +328,12 @@ def report_markdown(report: dict) -> str:
         "",
         f"{r['loop_closures']} revisits in the exploration (ground truth: the robot back "
         "within 1 m of a place passed more than 8 m of travel earlier, for at least 3 m); "
-        f"{r['loop_closures_detected']} detected, {r['loops_closed']} loops closed, "
-        f"{r['false_merges']} false merges (closed into a node whose readings lie more than "
-        "2 m from the robot).",
+        f"{r['loop_closures_detected']} detected ({r.get('loop_closures_followed', 0)} of "
+        "them without a loop closed during the revisit: the robot followed the map through "
+        "all of it, on nodes with readings within 2 m, after a loop closed just before), "
+        f"{r['loops_closed']} loops closed, {r['false_merges']} false merges (closed into a "
+        "node whose readings lie more than 2 m from the robot; a false merge detects "
+        "nothing).",
         "",
         *(["![fingerprints](fingerprints.png)", ""] if r.get("fingerprints_png") else []),
         "## Timings",

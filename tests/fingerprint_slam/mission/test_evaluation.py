@@ -7,9 +7,11 @@ import numpy as np
 from fingerprint_slam.mission.evaluation import (
     node_regions,
     path_scores,
+    score_loops,
     strict_error_causes,
     truth_sets,
 )
+from fingerprint_slam.slam.loop_state import MAPPING, TRACKING, LoopEvent, SlamResult
 from tests.fingerprint_slam.slam.factories import chain_map
 
 
@@ -67,3 +69,27 @@ def test_strict_errors_are_sorted_by_cause():
     margins = sorted(causes["margin_m"])
     assert margins[1] < 0.55  # a step (0.25 m) across a boundary midway between readings
     assert margins[2] > 2.9  # the far node
+
+
+def _revisit(assigned: int, events=(), mode: int = TRACKING):
+    """Nine readings 1 m apart on the x axis in nodes 0, 1, 2 (three each), then three
+    more back over the first three (the episode (9, 12)), assigned to ``assigned``."""
+    xy = np.array([[float(x), 0.0] for x in [*range(9), 0, 1, 2]])
+    assignment = np.array([0, 0, 0, 1, 1, 1, 2, 2, 2, assigned, assigned, assigned])
+    modes = np.array([MAPPING] * 9 + [mode] * 3)
+    result = SlamResult(chain_map(np.random.default_rng(0), n=3), assignment, tuple(events),
+                        modes, np.zeros(12), np.zeros(12))
+    return score_loops(result, _Drive(xy), [(9, 12)])
+
+
+def test_a_revisit_is_detected_by_a_loop_closed_during_it_or_followed_on_the_map():
+    assert _revisit(0, [LoopEvent(10, 9, (), 0)])["detected_by"] == ["closed"]
+    # a loop closed before the episode, the robot then on the old nodes all through it
+    followed = _revisit(0, [LoopEvent(8, 7, (), 0)])
+    assert followed["detected_by"] == ["followed"] and followed["detected"] == [True]
+    # followed on the wrong nodes (node 1's readings lie 3 m away), or mapped anew
+    assert _revisit(1, [LoopEvent(8, 7, (), 1)])["detected"] == [False]
+    assert _revisit(0, mode=MAPPING)["detected"] == [False]
+    # a false merge during the episode detects nothing
+    false = _revisit(2, [LoopEvent(10, 9, (), 2)], mode=MAPPING)
+    assert false["detected"] == [False] and false["false"] == [{"step": 10, "into": 2}]
