@@ -3,9 +3,10 @@ plain numpy/scipy reference of the same step.
 
 A step is what the robot does with each new scan: the submap update and the descriptor
 (:meth:`LaserSubmapModel.describe`), the candidates (the best views by descriptor), their
-verification by scan matching, and the POMDP belief update with the mission's localizer
-(4 phases of the stay in each node and the neighbour it was entered from, sensor
-resetting), run by the engine's filter of the localization program
+verification by scan matching, and the POMDP belief update with the real-log localizer
+(``LOG_LOCALIZER``: 4 phases of the stay in each node and the neighbour it was entered
+from, the UNMAPPED state, sensor resetting), run by the engine's filter of the localization
+program
 (:meth:`Localizer.step`).  The map's nodes are made of real readings of freiburg-079
 (its off-line map, its nodes copied up to 1,000, each copy a place of its own) with 4
 exemplars per node (``max_views``); its edges join consecutive nodes plus random
@@ -13,7 +14,8 @@ shortcuts.
 
 The reference does the same work in plain numpy/scipy (``benchmarks/laser_retrieval.py``'s
 ``ref_step``: vectorised splatting, ray marching and exhaustive search over the same pose
-grid, the same candidates) and a dense numpy belief update over the nodes; both are timed
+grid, the same candidates) and a dense numpy belief update over the nodes and UNMAPPED;
+both are timed
 on the same scans in the same run, medians of repeats, the ratio last.
 
     python benchmarks/laser_step.py [--repeats 30]
@@ -32,11 +34,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import laser_retrieval as LR
 
-from fingerprint_slam.mission import PRESETS, log_drive
+from fingerprint_slam.mission import LOG_LOCALIZER, log_drive
 from fingerprint_slam.place import Reading
 from fingerprint_slam.place.laser_model import LaserSubmapModel
 from fingerprint_slam.slam import Localizer, MappingConfig, build_map
-from fingerprint_slam.slam.motion import node_motion
+from fingerprint_slam.slam.motion import MotionConfig, node_motion
 from fingerprint_slam.slam.topomap import MapEdge, TopologicalMap
 
 NODES = 1000
@@ -66,11 +68,13 @@ def main() -> None:
     drive = log_drive(LOG, model, seed=0)
     base, _ = build_map(drive.descriptors, drive.odometry, model, MappingConfig(theta=0.999))
     topomap = thousand_node_map(base, rng)
-    localizer = Localizer(topomap, model, PRESETS["mission"].localizer)
+    localizer = Localizer(topomap, model, LOG_LOCALIZER)
     belief = localizer.uniform()
     bank = localizer.views.bank
-    dense = node_motion(topomap).matrix(0.15)
-    node_belief = np.full(NODES, 1.0 / NODES)
+    motion = LOG_LOCALIZER.motion
+    dense = node_motion(topomap, MotionConfig(exit_rate=motion.exit_rate,
+                                              return_rate=motion.return_rate)).matrix(0.15)
+    node_belief = np.append(np.full(NODES, 1.0 / NODES), 0.0)
 
     # scans and the submaps before them, replayed from the log
     scans = [s for s in LR.read_carmen_scans(LOG)]
@@ -91,6 +95,7 @@ def main() -> None:
         scores = np.full(NODES, model.floor_score)
         if best[1] >= 0:
             scores[localizer.views.owner[best[1]]] = -(1 - max(best[0], 0.0)) / config.match_scale
+        scores = np.append(scores, model.reference_score)
         posterior = (node_belief @ dense) * np.exp(model.sharpness * (scores - scores.max()))
         return posterior / posterior.sum()
 

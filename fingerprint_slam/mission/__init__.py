@@ -23,7 +23,14 @@ from fingerprint_slam.mission.evaluation import (
     truth_nodes,
     truth_sets,
 )
-from fingerprint_slam.mission.logs import LOG_SLAM, localize_log, log_drive, map_log, map_model
+from fingerprint_slam.mission.logs import (
+    LOG_LOCALIZER,
+    LOG_SLAM,
+    localize_log,
+    log_drive,
+    map_log,
+    map_model,
+)
 from fingerprint_slam.mission.report import PAPER_TABLE_1, report_markdown
 from fingerprint_slam.mission.run import (
     MissionSetup,
@@ -37,6 +44,7 @@ from fingerprint_slam.mission.run import (
 
 __all__ = [
     "CONDITIONS",
+    "LOG_LOCALIZER",
     "LOG_SLAM",
     "PAPER_TABLE_1",
     "PRESETS",
