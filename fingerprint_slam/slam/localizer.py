@@ -144,7 +144,7 @@ class RunResult(NamedTuple):
 def motion_state_names(topomap: TopologicalMap, motion: NodeMotion) -> list[Any]:
     """The values of S: node ids for one state per node, else (node id, k) for the k-th
     motion state of a node; then :data:`UNMAPPED` when the motion has that state."""
-    node = np.asarray(motion.node)[: motion.moves.num_states]
+    node = motion.map_node
     off_map = [UNMAPPED] if motion.unmapped else []
     if node.size == len(topomap):
         return [*topomap.ids, *off_map]
@@ -236,8 +236,7 @@ class Localizer:
                        for a, b in zip(topomap.nodes, self.topomap.nodes, strict=True))):
             return Localizer(topomap, self.model, self.config)
         c = self.config.motion
-        node = np.asarray(self.motion.node)[: self.motion.moves.num_states]
-        extent = node_extents(topomap, c.min_extent)[node]
+        extent = node_extents(topomap, c.min_extent)[self.motion.map_node]
         extent = jnp.asarray(extent / c.phases, self.motion.extent.dtype)
         new = object.__new__(Localizer)
         for name, value in (("topomap", topomap), ("model", self.model),

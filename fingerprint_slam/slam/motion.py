@@ -128,6 +128,11 @@ class NodeMotion:
     def num_nodes(self) -> int:
         return int(np.asarray(self.node).max()) + 1 - int(self.unmapped)
 
+    @property
+    def map_node(self) -> np.ndarray:
+        """(S_map,) the node index of each state on the map (UNMAPPED left out)."""
+        return np.asarray(self.node)[: self.moves.num_states]
+
     def _travel(self, x: jax.Array, distance: jax.Array, event) -> jax.Array:
         """Σ_a Poisson(a; λ) Pᵃ x, λ = |d| max_x 1/ℓ_x: ``event`` applies P, one event of
         the uniformised chain (a state x jumps with probability (1/ℓ_x) / max 1/ℓ), until

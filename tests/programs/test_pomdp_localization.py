@@ -279,6 +279,7 @@ def test_the_unmapped_state_matches_its_definition(phases, directed, distance):
         states, arrival = [(s, -1, 0) for s in range(4)], np.full(4, 0.25)
     expected, a = oracle_unmapped_transition(inner, arrival, distance, 0.03, 0.05, 0.2)
     assert motion.unmapped and motion.num_states == len(states) + 1 and motion.num_nodes == 4
+    np.testing.assert_array_equal(motion.map_node, [s for s, _, _ in states])
     np.testing.assert_array_equal(np.asarray(motion.node), [*(s for s, _, _ in states), 4])
     np.testing.assert_allclose(np.asarray(motion.arrival), a, rtol=1e-12)
     T = motion.matrix(distance)
