@@ -31,12 +31,51 @@ def odometry_readings(
 ) -> np.ndarray:
     """(T, 3) dead-reckoned poses (metres, radians) from the wheel displacements between
     consecutive true poses, each disturbed by the slip noise of eq. 2.2 (none without
-    ``rng``); the first pose is the true one."""
+    ``rng``); the first pose is the true one.
+
+    Each step is the true relative motion plus what the noisy wheels change in eq. 2.3:
+    u' = u + f(δρ_R', δρ_L') − f(δρ_R, δρ_L), u the true step in the previous pose's
+    frame, f eq. 2.3's step from the wheel displacements of :func:`~fingerprint_slam.
+    sensors.wheels_between` and δρ' those displacements with slip.  Along an arc (a
+    differential drive's step) u = f(δρ_R, δρ_L) and this is eq. 2.3 with the noisy
+    wheels; a step eq. 2.3 cannot drive (a logged laser pose that moved sideways, or
+    poses far apart across a turn) keeps its true relative motion, so without noise the
+    true poses come back exactly instead of an error that no noise model predicts."""
     true_poses = np.asarray(true_poses, dtype=float)
-    right, left = wheels_between(true_poses, odometry.wheelbase)
-    if rng is not None:
-        right, left = odometry.measure(rng, right, left)
-    return odometry.integrate(true_poses[0], right, left)
+    wheelbase = odometry.wheelbase
+    right, left = wheels_between(true_poses, wheelbase)
+    true_step = _local_steps(true_poses)
+    step = true_step if rng is None else (
+        true_step + _arc_steps(*odometry.measure(rng, right, left), wheelbase)
+        - _arc_steps(right, left, wheelbase))
+    theta = true_poses[0, 2] + np.concatenate([[0.0], np.cumsum(step[:, 2])])
+    c, s = np.cos(theta[:-1]), np.sin(theta[:-1])
+    out = np.empty_like(true_poses)
+    out[:, 0] = true_poses[0, 0] + np.concatenate(
+        [[0.0], np.cumsum(c * step[:, 0] - s * step[:, 1])])
+    out[:, 1] = true_poses[0, 1] + np.concatenate(
+        [[0.0], np.cumsum(s * step[:, 0] + c * step[:, 1])])
+    out[:, 2] = _wrapped(theta)
+    return out
+
+
+def _local_steps(poses: np.ndarray) -> np.ndarray:
+    """(T−1, 3) each pose in the previous one's frame (dx, dy, wrapped dθ)."""
+    d = np.diff(poses[:, :2], axis=0)
+    c, s = np.cos(poses[:-1, 2]), np.sin(poses[:-1, 2])
+    return np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1],
+                            _wrapped(np.diff(poses[:, 2]))])
+
+
+def _wrapped(angle: np.ndarray) -> np.ndarray:
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _arc_steps(right: np.ndarray, left: np.ndarray, wheelbase: float) -> np.ndarray:
+    """(T−1, 3) eq. 2.3's step in the previous pose's frame for the wheel displacements."""
+    d_rho, d_theta = 0.5 * (right + left), (right - left) / wheelbase
+    return np.column_stack([d_rho * np.cos(0.5 * d_theta), d_rho * np.sin(0.5 * d_theta),
+                            d_theta])
 
 
 @dataclass(frozen=True, eq=False)

@@ -30,3 +30,25 @@ def test_dead_reckoning_spreads_as_eq_2_4_predicts():
     empirical = np.cov(ends.T)
     np.testing.assert_allclose(np.diag(empirical), np.diag(cov), rtol=0.12)
     assert np.corrcoef(ends[:, 0], ends[:, 2])[0, 1] * cov[0, 2] > 0  # the same coupling
+
+
+def test_without_noise_the_true_poses_come_back_even_where_eq_2_3_cannot_drive():
+    """Logged laser poses move sideways and lie far apart across turns; without noise the
+    odometry is the truth itself, not eq. 2.3's arc through the two ends."""
+    rng = np.random.default_rng(3)
+    truth = np.cumsum(rng.uniform(-0.6, 0.6, (80, 3)), axis=0)  # steps with sideways parts
+    truth[:, 2] = (truth[:, 2] + math.pi) % (2 * math.pi) - math.pi
+    np.testing.assert_allclose(odometry_readings(truth, Odometry(), None), truth, atol=1e-9)
+
+
+def test_along_arcs_the_noise_is_eq_2_3_with_the_slipping_wheels():
+    """On a differential drive's own path, the odometry is eq. 2.3 integrated with the
+    noisy wheel displacements, draw for draw."""
+    odometry = Odometry(wheelbase=0.5, k_right=2e-4, k_left=3e-4)
+    rng = np.random.default_rng(8)
+    right, left = rng.uniform(0.0, 0.3, 200), rng.uniform(0.0, 0.3, 200)
+    truth = odometry.integrate(np.array([1.0, -2.0, 0.4]), right, left)
+    noisy = odometry.integrate(truth[0], *odometry.measure(np.random.default_rng(9), right,
+                                                           left))
+    np.testing.assert_allclose(odometry_readings(truth, odometry, np.random.default_rng(9)),
+                               noisy, atol=1e-9)
