@@ -13,8 +13,9 @@ Three records, one per sensor of the BIBA robot, each usable with simulated or r
 
 The odometry maths is in pure, vectorised functions (:func:`odometry_step`,
 :func:`odometry_jacobians`, :func:`propagate_covariance`, :func:`integrate_odometry`,
-:func:`wheel_displacements`, :func:`sample_wheel_slip`); :class:`Odometry` only holds the
-robot's constants and forwards to them.
+:func:`wheel_displacements`, :func:`sample_wheel_slip`,
+:func:`relative_position_covariance`); :class:`Odometry` only holds the robot's constants and
+forwards to them.
 
 A record built from bad values (wrong shapes, NaN bearings, range limits that are not
 positive and finite, a non-finite pose or timestamp) raises
@@ -25,20 +26,24 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from bayesprog.errors import DomainError, finite_real
 
 __all__ = [
+    "DeadReckoningSums",
     "LaserScan",
     "Odometry",
     "PanoramicImage",
+    "dead_reckoning_sums",
     "heading_variance",
     "integrate_odometry",
     "odometry_jacobians",
     "odometry_step",
     "propagate_covariance",
+    "relative_position_covariance",
     "sample_wheel_slip",
     "wheel_displacements",
     "wheels_between",
@@ -211,6 +216,70 @@ def heading_variance(poses: np.ndarray, wheelbase: float, k_right: float, k_left
     return np.concatenate([[0.0], np.cumsum(step)])
 
 
+class DeadReckoningSums(NamedTuple):
+    """Running sums over the steps of (T, 3) odometric poses from which the covariance of
+    eq. 2.4 between any two of them is read in O(1) (:func:`relative_position_covariance`).
+
+    With C_s the step noise ∇f_u U ∇f_uᵀ of step s (eq. 2.4, world frame) and a_s = J p_s
+    = (−y_s, x_s): ``pp`` Σ C_s^{xy,xy} (T, 2, 2), ``pt`` Σ C_s^{xy,θ} (T, 2), ``pt_a``
+    Σ C_s^{xy,θ} a_sᵀ (T, 2, 2), ``tt`` Σ C_s^{θθ} (T,), ``tt_a`` Σ C_s^{θθ} a_s (T, 2),
+    ``tt_aa`` Σ C_s^{θθ} a_s a_sᵀ (T, 2, 2), each summed over the steps up to pose t
+    (0 at the first); ``poses`` the poses."""
+
+    poses: np.ndarray
+    pp: np.ndarray
+    pt: np.ndarray
+    pt_a: np.ndarray
+    tt: np.ndarray
+    tt_a: np.ndarray
+    tt_aa: np.ndarray
+
+
+def dead_reckoning_sums(poses: np.ndarray, wheelbase: float, k_right: float, k_left: float
+                        ) -> DeadReckoningSums:
+    """The :class:`DeadReckoningSums` of the (T, 3) odometric poses under eq. 2.2, the
+    wheel displacements of :func:`wheels_between`."""
+    poses = np.asarray(poses, dtype=float)
+    right, left = wheels_between(poses, wheelbase)
+    a = poses[:-1, 2] + 0.5 * (right - left) / wheelbase
+    c, s, b = np.cos(a), np.sin(a), 0.25 * (right + left) / wheelbase
+    fu = np.stack([np.column_stack([0.5 * c - b * s, 0.5 * c + b * s]),
+                   np.column_stack([0.5 * s + b * c, 0.5 * s - b * c]),
+                   np.column_stack([np.full_like(c, 1 / wheelbase),
+                                    np.full_like(c, -1 / wheelbase)])], axis=1)
+    u = np.column_stack([k_right * np.abs(right), k_left * np.abs(left)])
+    step = np.einsum("sik,sk,sjk->sij", fu, u, fu)
+    rot = np.column_stack([-poses[1:, 1], poses[1:, 0]])  # a_s at the pose the step reaches
+
+    def running(x: np.ndarray) -> np.ndarray:
+        return np.concatenate([np.zeros((1, *x.shape[1:])), np.cumsum(x, axis=0)])
+
+    pt, tt = step[:, :2, 2], step[:, 2, 2]
+    return DeadReckoningSums(poses, running(step[:, :2, :2]), running(pt),
+                             running(pt[:, :, None] * rot[:, None, :]), running(tt),
+                             running(tt[:, None] * rot),
+                             running(tt[:, None, None] * rot[:, :, None] * rot[:, None, :]))
+
+
+def relative_position_covariance(sums: DeadReckoningSums, i: int, j: int) -> np.ndarray:
+    """(2, 2) the covariance (m²) of pose j's dead-reckoned position in pose i's frame
+    (i < j), eq. 2.4 started from certainty at pose i: Σ_s C_s^{xy} + C_s^{xy,θ} r_sᵀ +
+    r_s C_s^{θ,xy} + C_s^{θθ} r_s r_sᵀ over the steps s between them, r_s = J (p_j − p_s)
+    the lever of step s's heading error on pose j, rotated into pose i's frame."""
+    def d(x: np.ndarray) -> np.ndarray:
+        return x[j] - x[i]
+
+    p = sums.poses[j]
+    aj = np.array([-p[1], p[0]])
+    pt, pt_a, tt_a = d(sums.pt), d(sums.pt_a), d(sums.tt_a)
+    world = (d(sums.pp) + np.outer(pt, aj) - pt_a + np.outer(aj, pt) - pt_a.T
+             + d(sums.tt) * np.outer(aj, aj) - np.outer(aj, tt_a) - np.outer(tt_a, aj)
+             + d(sums.tt_aa))
+    c, s = math.cos(sums.poses[i, 2]), math.sin(sums.poses[i, 2])
+    rot = np.array([[c, -s], [s, c]])
+    return rot.T @ world @ rot
+
+
 def odometry_step(
     pose: np.ndarray, d_right: np.ndarray | float, d_left: np.ndarray | float, wheelbase: float
 ) -> np.ndarray:
@@ -353,6 +422,11 @@ class Odometry:
         """:func:`heading_variance` of the (T, 3) odometric poses with this robot's
         constants."""
         return heading_variance(poses, self.wheelbase, self.k_right, self.k_left)
+
+    def dead_reckoning(self, poses: np.ndarray) -> DeadReckoningSums:
+        """:func:`dead_reckoning_sums` of the (T, 3) odometric poses with this robot's
+        constants."""
+        return dead_reckoning_sums(poses, self.wheelbase, self.k_right, self.k_left)
 
     def integrate(self, pose0: np.ndarray, d_right, d_left) -> np.ndarray:
         """:func:`integrate_odometry` with this robot's wheelbase."""

@@ -17,9 +17,9 @@ per-log setting):
    with other odometry noise);
 3. all-vs-all loop closure over the whole log (:func:`~fingerprint_slam.mission.
    log_metrics.loop_closure_curve`): each reading's best match among those more than
-   ``loop_gap_m`` of travel earlier whose relative heading agrees with the odometry's
-   (:func:`heading_consistent`); recall at 99 % and 100 % precision, and the same for the
-   match alone (appearance only, no odometry);
+   ``loop_gap_m`` of travel earlier whose relative heading and position agree with the
+   odometry's (:func:`heading_consistent`, :func:`position_consistent`); recall at 99 %
+   and 100 % precision, and the same for the match alone (appearance only, no odometry);
 4. the map of the whole log with loop closing: nodes, loops closed, false merges (readings
    merged more than ``false_merge_m`` apart).
 """
@@ -48,7 +48,7 @@ from fingerprint_slam.mission.log_metrics import (
 )
 from fingerprint_slam.mission.logs import LOG_SLAM, calibrated_sharpness, log_drive, log_progress
 from fingerprint_slam.place.model import PlaceModel
-from fingerprint_slam.sensors import Odometry
+from fingerprint_slam.sensors import DeadReckoningSums, Odometry, relative_position_covariance
 from fingerprint_slam.sim.drive import Drive
 from fingerprint_slam.slam.localizer import Localizer
 from fingerprint_slam.slam.loops import map_with_loops
@@ -56,7 +56,8 @@ from fingerprint_slam.slam.mapping import build_map
 from fingerprint_slam.slam.topomap import MapNode, TopologicalMap
 
 __all__ = ["LogConfig", "LoopDetections", "evaluate_log", "evaluate_model",
-           "heading_consistent", "loop_closure_scores", "resolve_reading"]
+           "heading_consistent", "loop_closure_scores", "position_consistent",
+           "resolve_reading"]
 
 
 @dataclass(frozen=True)
@@ -71,11 +72,16 @@ class LogConfig:
     are excluded; false_merge_m: a merge of readings farther apart (metres) is false;
     loops: build the map of the whole log with loop closing; resolve_reach_m, resolve_m,
     resolve_deg: the place resolution of a loop-closure match (:func:`resolve_reading`);
-    odometry: the constants of eq. 2.2 the odometry is made with (and its heading error
-    predicted by); heading_gate: a loop-closure match whose relative heading differs from
-    the odometry's by more than this many standard deviations is not a detection (None:
-    appearance only), heading_floor_deg the match's own heading error (degrees) added to
-    the odometry's (:func:`heading_consistent`).
+    odometry: the constants of eq. 2.2 the odometry is made with (and its error predicted
+    by); heading_gate: a loop-closure match whose relative heading differs from the
+    odometry's by more than this many standard deviations is not a detection (None: no
+    heading test), heading_floor_deg the match's own heading error (degrees) added to the
+    odometry's (:func:`heading_consistent`); position_gate: nor is a match whose relative
+    position lies farther than this Mahalanobis distance from the odometry's (None: no
+    position test; 3.44 leaves out the 0.27 % of a 2-D Gaussian that 3 σ leaves out of a
+    1-D one), position_floor_m the match's own position error (metres, standard
+    deviation) added to the odometry's (:func:`position_consistent`).  With neither gate
+    the detections are by appearance alone.
     """
 
     slam: SlamConfig = field(default_factory=lambda: LOG_SLAM["laser-submap"])
@@ -93,6 +99,8 @@ class LogConfig:
     odometry: Odometry = field(default_factory=Odometry)
     heading_gate: float | None = 3.0
     heading_floor_deg: float = 2.0
+    position_gate: float | None = 3.44
+    position_floor_m: float = 0.3
 
     def __post_init__(self) -> None:
         if not 0.0 < self.split < 1.0:
@@ -100,8 +108,11 @@ class LogConfig:
         if self.heading_gate is not None and not self.heading_gate > 0:
             raise DomainError(f"LogConfig.heading_gate = {self.heading_gate!r}: must be > 0 "
                               "standard deviations (or None)")
+        if self.position_gate is not None and not self.position_gate > 0:
+            raise DomainError(f"LogConfig.position_gate = {self.position_gate!r}: must be > "
+                              "0 (a Mahalanobis distance, or None)")
         for name in ("radius_m", "heading_deg", "loop_gap_m", "false_merge_m",
-                     "heading_floor_deg"):
+                     "heading_floor_deg", "position_floor_m"):
             if not getattr(self, name) > 0:
                 raise DomainError(f"LogConfig.{name} must be > 0")
         unknown = [m for m in self.compare if m not in LOG_SLAM]
@@ -173,11 +184,34 @@ def heading_consistent(pose: np.ndarray, t: int, j: int, odometry: np.ndarray,
     return bool(turn <= config.heading_gate * sigma)
 
 
+def position_consistent(pose: np.ndarray, t: int, j: int, odometry: np.ndarray,
+                        sums: DeadReckoningSums, config: LogConfig) -> bool:
+    """Whether a match of reading ``j`` at ``pose`` (j's pose (dx, dy, dθ) in reading t's
+    frame) agrees with the odometry on where reading t lies from j: rᵀ (Σ + f² I)⁻¹ r ≤ z²
+    with r the match's position of t in j's frame less the odometry's (metres), Σ the
+    covariance of eq. 2.4 between them (:func:`~fingerprint_slam.sensors.
+    relative_position_covariance` of ``sums``, from the (T, 3) ``odometry``), f =
+    ``position_floor_m`` and z = ``position_gate`` (always True when it is None).
+
+    After a short travel dead reckoning knows well where the robot is, so a corridor or a
+    row of like rooms that matches a place metres off is not the loop; after a long one
+    the covariance is wide and the test lets the match decide."""
+    if config.position_gate is None:
+        return True
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    matched = np.array([-(c * pose[0] + s * pose[1]), s * pose[0] - c * pose[1]])
+    d = odometry[t, :2] - odometry[j, :2]
+    cj, sj = math.cos(odometry[j, 2]), math.sin(odometry[j, 2])
+    residual = matched - np.array([cj * d[0] + sj * d[1], -sj * d[0] + cj * d[1]])
+    cov = relative_position_covariance(sums, j, t) + config.position_floor_m ** 2 * np.eye(2)
+    return bool(residual @ np.linalg.solve(cov, residual) <= config.position_gate ** 2)
+
+
 class LoopDetections(NamedTuple):
     """Each reading's loop-closure detection (T,): ``score`` the best score (−inf: none)
-    and ``best`` the detected earlier reading (−1: none), with the odometric heading gate
-    (:func:`heading_consistent`); ``appearance_score`` and ``appearance_best`` the same by
-    the match alone."""
+    and ``best`` the detected earlier reading (−1: none), with the odometric gates
+    (:func:`heading_consistent`, :func:`position_consistent`); ``appearance_score`` and
+    ``appearance_best`` the same by the match alone."""
 
     score: np.ndarray
     best: np.ndarray
@@ -191,13 +225,14 @@ def loop_closure_scores(model: PlaceModel, driven: Drive, config: LogConfig,
     earlier.
 
     With a place model that gives verified matches with relative poses (``matches``), the
-    detection is the best match that resolves (:func:`resolve_reading`) and, with the gate,
-    agrees with the odometry's heading; otherwise the reading of the best score (no pose
-    to gate: the appearance and gated detections are the same)."""
+    detection is the best match that resolves (:func:`resolve_reading`) and, with the
+    gates, agrees with the odometry's heading and position; otherwise the reading of the
+    best score (no pose to gate: the appearance and gated detections are the same)."""
     nodes = tuple(MapNode(t, d, (d,)) for t, d in enumerate(driven.descriptors))
     views = model.views(TopologicalMap(nodes, (), "readings"), 0)
     travelled, odometry = driven.travelled, driven.odometry
     variance = config.odometry.heading_variance(odometry)
+    sums = config.odometry.dead_reckoning(odometry)
     score, appearance_score = np.full(len(driven), -np.inf), np.full(len(driven), -np.inf)
     best, appearance_best = (np.full(len(driven), -1, dtype=np.int64) for _ in range(2))
     matches = getattr(model, "matches", None)
@@ -220,7 +255,8 @@ def loop_closure_scores(model: PlaceModel, driven: Drive, config: LogConfig,
                     continue
                 if appearance_best[t] < 0:
                     appearance_score[t], appearance_best[t] = s, k
-                if heading_consistent(pose, t, j, odometry, variance, config):
+                if (heading_consistent(pose, t, j, odometry, variance, config)
+                        and position_consistent(pose, t, j, odometry, sums, config)):
                     score[t], best[t] = s, k
                     break
     return LoopDetections(score, best, appearance_score, appearance_best)

@@ -57,6 +57,24 @@ def _cell(value, fmt: str) -> str:
     return f"{100 * value:.1f} %" if fmt == "pct" else fmt.format(value)
 
 
+def _loop_gates(c: dict) -> str:
+    """The sentence on the odometric tests of a loop-closure match (LogConfig ``c``)."""
+    tests = []
+    if c.get("heading_gate") is not None:
+        tests.append(f"whose relative heading differs from the odometry's by more than "
+                     f"{c['heading_gate']} σ (eq. 2.2's heading variance over the travel "
+                     f"between the two readings, plus ({c['heading_floor_deg']}°)² for the "
+                     "match)")
+    if c.get("position_gate") is not None:
+        tests.append(f"whose relative position lies farther than Mahalanobis distance "
+                     f"{c['position_gate']} from the odometry's (eq. 2.4's covariance between "
+                     f"the two readings, plus ({c['position_floor_m']} m)² for the match)")
+    if not tests:
+        return "appearance alone. "
+    return ("a match " + ", or ".join(tests) + " is not a detection, and the figures by "
+            "appearance alone leave the odometry out. ")
+
+
 def log_report_markdown(report: dict) -> str:
     """The report in Markdown: the figures of every place model side by side."""
     models = list(report["by_model"])
@@ -86,11 +104,7 @@ def log_report_markdown(report: dict) -> str:
         + "Loop closure: every reading's best match among the readings more than "
         f"{c['loop_gap_m']} m of travel earlier, a true detection within {c['radius_m']} m "
         f"and {c['heading_deg']}°; "
-        + ("a match whose relative heading differs from the odometry's by more than "
-           f"{c['heading_gate']} σ (eq. 2.2's heading variance over the travel between the "
-           f"two readings, plus ({c['heading_floor_deg']}°)² for the match) is not a "
-           "detection, and the figures by appearance alone leave that test out. "
-           if c.get("heading_gate") is not None else "appearance alone. ")
+        + _loop_gates(c)
         + f"A merge of readings more than {c['false_merge_m']} m apart is false.",
         "",
         "![loop closure](loop_closure.png)",

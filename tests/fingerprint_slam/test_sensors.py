@@ -19,6 +19,7 @@ from fingerprint_slam.sensors import (
     odometry_jacobians,
     odometry_step,
     propagate_covariance,
+    relative_position_covariance,
     sample_wheel_slip,
     wheel_displacements,
     wheels_between,
@@ -159,6 +160,41 @@ def test_heading_variance_is_the_heading_row_of_eq_2_4():
         expected.append(cov[2, 2])
     np.testing.assert_allclose(drive.heading_variance(poses), expected, rtol=1e-9, atol=1e-15)
     assert heading_variance(poses, 0.5, 0.0, 0.0).max() == 0.0
+
+
+def test_relative_position_covariance_is_eq_2_4_started_at_the_first_pose():
+    """Between any two poses of a curvy path, the running sums give the position block of
+    eq. 2.4 propagated step by step from certainty at pose i, in pose i's frame."""
+    drive = Odometry(wheelbase=0.5, k_right=4e-4, k_left=1e-4)
+    poses = drive.integrate(np.array([1.0, 2.0, 0.7]), *_curvy_path(np.random.default_rng(4)))
+    right, left = wheels_between(poses, drive.wheelbase)
+    sums = drive.dead_reckoning(poses)
+    for i, j in ((0, 1), (0, 120), (17, 18), (17, 95), (60, 61), (60, 120)):
+        cov = np.zeros((3, 3))
+        for s in range(i, j):
+            cov = drive.covariance(poses[s], cov, right[s], left[s])
+        c, s_ = math.cos(poses[i, 2]), math.sin(poses[i, 2])
+        rot = np.array([[c, -s_], [s_, c]])
+        np.testing.assert_allclose(relative_position_covariance(sums, i, j),
+                                   rot.T @ cov[:2, :2] @ rot, rtol=1e-9, atol=1e-15)
+
+
+def test_relative_position_covariance_matches_the_spread_of_noisy_odometry():
+    """Over 3 000 noisy runs along a true path, the spread of pose j's position in pose i's
+    frame is the predicted covariance (a second-order shortening aside)."""
+    drive = Odometry(wheelbase=0.5, k_right=2e-4, k_left=3e-4)
+    truth = drive.integrate(np.zeros(3), *_curvy_path(np.random.default_rng(5)))
+    rng = np.random.default_rng(7)
+    i, j = 20, 110
+    rel = []
+    for _ in range(3000):
+        odo = odometry_readings(truth, drive, rng)
+        c, s = math.cos(odo[i, 2]), math.sin(odo[i, 2])
+        d = odo[j, :2] - odo[i, :2]
+        rel.append([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
+    predicted = relative_position_covariance(drive.dead_reckoning(truth), i, j)
+    np.testing.assert_allclose(np.cov(np.array(rel).T), predicted, rtol=0.12,
+                               atol=0.12 * np.sqrt(np.outer(*[np.diag(predicted)] * 2)).max())
 
 
 def test_heading_variance_matches_the_heading_error_of_noisy_odometry():

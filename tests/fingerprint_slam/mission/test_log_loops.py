@@ -1,4 +1,4 @@
-"""All-vs-all loop closure on a log: the odometric heading gate on a scripted place model
+"""All-vs-all loop closure on a log: the odometric heading and position gates on a scripted place model
 (the matches are given, so the detection rule alone is under test)."""
 
 from __future__ import annotations
@@ -10,7 +10,12 @@ import numpy as np
 import pytest
 
 from bayesprog.errors import DomainError
-from fingerprint_slam.mission.log_eval import LogConfig, heading_consistent, loop_closure_scores
+from fingerprint_slam.mission.log_eval import (
+    LogConfig,
+    heading_consistent,
+    loop_closure_scores,
+    position_consistent,
+)
 from fingerprint_slam.sensors import Odometry
 from fingerprint_slam.sim.drive import Drive
 
@@ -63,7 +68,8 @@ def test_a_match_turned_against_the_odometry_is_not_a_detection():
     others = np.delete(np.arange(len(d)), query)
     assert np.all(gated.best[others] == -1) and np.all(np.isneginf(gated.score[others]))
     # no gate: the best match, as by appearance
-    open_ = loop_closure_scores(model, d, replace(LogConfig(), heading_gate=None))
+    open_ = loop_closure_scores(model, d, replace(LogConfig(), heading_gate=None,
+                                                  position_gate=None))
     assert open_.best[query] == open_.appearance_best[query] == 25
     # odometry so poor that 40 m of travel may turn the heading by radians: 25 passes
     loose = replace(LogConfig(), odometry=Odometry(k_right=0.05, k_left=0.05))
@@ -88,8 +94,30 @@ def test_the_heading_gate_widens_with_the_travel_between_the_readings():
                               replace(config, heading_gate=None))
 
 
+def test_a_match_placed_off_the_odometry_is_not_a_detection():
+    """Readings 0.5 m apart on a straight line: the match's position of the query (reading
+    t) in reading j's frame against the odometry's, with Mahalanobis distance
+    |e| / sqrt(Σ + floor²)."""
+    config = LogConfig()  # gate 3.44, floor 0.3 m
+    odometry = np.column_stack([np.linspace(0.0, 40.0, 81), np.zeros(81), np.zeros(81)])
+
+    def claim(t, j, lateral):  # j's pose in t's frame when t lies `lateral` m to the left
+        return np.array([odometry[j, 0] - odometry[t, 0], -lateral, 0.0])
+
+    exact = Odometry(k_right=0.0, k_left=0.0).dead_reckoning(odometry)
+    assert position_consistent(claim(80, 78, 1.0), 80, 78, odometry, exact, config)  # 3.33
+    assert not position_consistent(claim(80, 78, 1.1), 80, 78, odometry, exact, config)
+    # eq. 2.2's drift over 40 m: lateral σ² ≈ (k_R + k_L) / d² · L³ / 3 = 3.4 m²
+    noisy = Odometry().dead_reckoning(odometry)
+    assert position_consistent(claim(80, 0, 3.0), 80, 0, odometry, noisy, config)
+    assert not position_consistent(claim(80, 78, 3.0), 80, 78, odometry, noisy, config)
+    assert position_consistent(claim(80, 78, 3.0), 80, 78, odometry, exact,
+                               replace(config, position_gate=None))
+
+
 @pytest.mark.parametrize("field, value", [("heading_gate", 0.0), ("heading_gate", -1.0),
-                                          ("heading_floor_deg", 0.0)])
+                                          ("heading_floor_deg", 0.0), ("position_gate", 0.0),
+                                          ("position_floor_m", -0.1)])
 def test_bad_heading_gate_settings_are_named(field, value):
     with pytest.raises(DomainError, match=field):
         LogConfig(**{field: value})
