@@ -39,6 +39,7 @@ import math
 import os
 import statistics
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import NamedTuple
 
@@ -316,6 +317,14 @@ def ref_step(state, scan, pose, bank, config):
     images = np.stack([ref_polar(points - np.asarray(o), config)
                        for o in config.query_offsets_m])
     index, _, guesses = LS.retrieve(images, bank, config)
+    if config.recent_m > 0:  # the views the scans of the last recent_m metres retrieve
+        recent = LS.submap_points(state, config, config.recent_m)
+        more, _, more_guesses = LS.retrieve(
+            np.stack([ref_polar(recent - np.asarray(o), config) for o in config.query_offsets_m]),
+            bank, replace(config, top_k=config.recent_top_k))
+        new = ~np.isin(more, index)
+        index, guesses = np.concatenate([index, more[new]]), np.concatenate([guesses,
+                                                                             more_guesses[new]])
     coarse_f, fine_f, x0, y0, centroids, newest = ref_grid(state, config)
     tree = cKDTree(centroids)
     fine, factor = config.match_resolution_m, config.coarse_factor

@@ -63,13 +63,16 @@ class LaserReading(NamedTuple):
     verification: ``points`` (P, 2) float32 endpoints within the match radius in the
     reading's frame (metres), ``owner`` (P,) int32 the scan of each, ``origins`` (K, 2)
     float32 the scans' sensor positions (metres, same frame).  A reading loaded from a map
-    file has only ``stored`` (the others empty): it can be matched against, not query."""
+    file has only ``stored`` (the others empty): it can be matched against, not query.
+    ``recent`` (A, R, S) float32 the polar images of the scans of the last ``recent_m``
+    metres alone (None when ``recent_m`` is 0)."""
 
     stored: SubmapDescriptor
     queries: np.ndarray
     points: np.ndarray
     owner: np.ndarray
     origins: np.ndarray
+    recent: np.ndarray | None = None
 
     @property
     def can_query(self) -> bool:
@@ -174,9 +177,11 @@ class LaserSubmapModel:
         owner = np.repeat(np.arange(len(state.chunks)), [c.shape[0] for c in state.chunks])
         near = np.einsum("ij,ij->i", raw, raw) < config.match_radius_m ** 2
         origins = to_frame(np.stack(state.origins), state.pose, inverse=True)
+        recent = (query_images(submap_points(state, config, config.recent_m), config)
+                  if config.recent_m > 0 else None)
         return state, LaserReading(stored, query_images(points, config),
                                    raw[near].astype(np.float32), owner[near].astype(np.int32),
-                                   origins.astype(np.float32))
+                                   origins.astype(np.float32), recent)
 
     # ----------------------------------------------------------------- nodes
 
@@ -223,6 +228,13 @@ class LaserSubmapModel:
             return None, None
         config = self.submap if top_k is None else replace(self.submap, top_k=top_k)
         index, _, guesses = retrieve(descriptor.queries, views.bank, config, allowed)
+        if config.recent_m > 0 and descriptor.recent is not None:
+            more, _, more_guesses = retrieve(descriptor.recent, views.bank,
+                                             replace(config, top_k=config.recent_top_k),
+                                             allowed)
+            new = ~np.isin(more, index)
+            index = np.concatenate([index, more[new]])
+            guesses = np.concatenate([guesses, more_guesses[new]])
         if index.size == 0:
             return None, None
         grid = match_grid(descriptor.points, config, descriptor.origins, descriptor.owner)

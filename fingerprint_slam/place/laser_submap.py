@@ -99,7 +99,10 @@ class SubmapConfig:
     for a loop-closure query, which has no belief to narrow it and is not timed per step:
     :meth:`~fingerprint_slam.place.laser_model.LaserSubmapModel.matches`).  A bank of at
     most ``exhaustive_views`` references (allowed ones) is compared by descriptor in full;
-    a larger one only at the ``candidates`` nearest ring keys of each query image.
+    a larger one only at the ``candidates`` nearest ring keys of each query image.  With
+    ``recent_m`` > 0 the ``recent_top_k`` best by the images of the scans of the last
+    ``recent_m`` metres alone are verified too (a place re-entered from unmapped ground,
+    whose submap holds a path the map never saw).
 
     Scan matching (:mod:`~fingerprint_slam.place.submap_match`): fine cells of
     ``match_resolution_m`` metres, coarse cells ``coarse_factor`` times that, with spreads
@@ -133,6 +136,8 @@ class SubmapConfig:
     exhaustive_views: int = 5000
     top_k: int = 10
     loop_top_k: int = 25
+    recent_m: float = 0.75
+    recent_top_k: int = 3
     match_resolution_m: float = 0.05
     coarse_factor: int = 4
     match_sigma_m: float = 0.1
@@ -161,11 +166,12 @@ class SubmapConfig:
             if not getattr(self, name) > 0:
                 raise DomainError(f"SubmapConfig.{name} must be > 0, got {getattr(self, name)}")
         for name in ("max_scans", "rings", "sectors", "candidates", "top_k", "loop_top_k",
-                     "coarse_factor", "refine_cells", "refine_stride"):
+                     "recent_top_k", "coarse_factor", "refine_cells", "refine_stride"):
             if not getattr(self, name) >= 1:
                 raise DomainError(f"SubmapConfig.{name} must be >= 1, got {getattr(self, name)}")
         for name in ("window_rad", "free_margin_m", "free_penalty", "flip_weight",
-                     "flip_floor", "exhaustive_views", "newest_power", "slack_weight"):
+                     "flip_floor", "exhaustive_views", "newest_power", "slack_weight",
+                     "recent_m"):
             if not getattr(self, name) >= 0:
                 raise DomainError(f"SubmapConfig.{name} must be >= 0, got {getattr(self, name)}")
         if not 0 <= self.levels <= 8:
@@ -261,12 +267,18 @@ def submap_push(state: SubmapState, scan: LaserScan, odometric_pose, config: Sub
                        (*state.travel[first:], now), pose)
 
 
-def submap_points(state: SubmapState, config: SubmapConfig) -> np.ndarray:
+def submap_points(state: SubmapState, config: SubmapConfig, within_m: float | None = None
+                  ) -> np.ndarray:
     """(P, 2) float64 endpoints of the submap in the frame of its newest pose (metres),
-    those within ``config.radius_m``, oldest scan first; (0, 2) for an empty submap."""
+    those within ``config.radius_m``, oldest scan first; (0, 2) for an empty submap.
+    ``within_m``: only the scans of the last so many metres of travel."""
     if state.pose is None:
         return np.zeros((0, 2))
-    local = to_frame(np.concatenate(state.chunks), state.pose, inverse=True)
+    chunks = state.chunks
+    if within_m is not None:
+        chunks = [c for c, t in zip(chunks, state.travel, strict=True)
+                  if t >= state.travel[-1] - within_m]
+    local = to_frame(np.concatenate(chunks), state.pose, inverse=True)
     return local[np.einsum("ij,ij->i", local, local) < config.radius_m ** 2]
 
 

@@ -1,5 +1,5 @@
-"""All-vs-all loop closure on a log: the odometric heading and position gates on a scripted place model
-(the matches are given, so the detection rule alone is under test)."""
+"""All-vs-all loop closure on a log: the odometric heading and position gates on a scripted
+place model (the matches are given, so the detection rule alone is under test)."""
 
 from __future__ import annotations
 

@@ -13,6 +13,7 @@ from fingerprint_slam.io.mapfile import MapFileError, load_map, save_map
 from fingerprint_slam.mission.logs import log_drive
 from fingerprint_slam.place import PlaceModel, resolve_place_model
 from fingerprint_slam.place.laser_model import LaserReading, LaserSubmapModel
+from fingerprint_slam.place.laser_submap import retrieve
 from fingerprint_slam.place.submap_match import match_grid, match_slack
 from fingerprint_slam.slam import MappingConfig, build_map
 from tests.conftest import shared_path
@@ -69,7 +70,8 @@ def test_a_loop_closure_query_verifies_its_own_number_of_candidates(intel):
     views = model.views(build_map(first.descriptors, first.odometry, model, MAPPING)[0], 0)
     assert views.owner.size > 6
     reading = again.descriptors[60]
-    plain = LaserSubmapModel(submap=replace(model.submap, top_k=6, slack_weight=0.0))
+    plain = LaserSubmapModel(submap=replace(model.submap, top_k=6, slack_weight=0.0,
+                                            recent_m=0.0))
     _, verified = plain.view_scores(views, reading)
     support = dict(zip(verified.index.tolist(), verified.support.tolist(), strict=True))
     narrow = replace(plain, submap=replace(plain.submap, top_k=2, loop_top_k=6))
@@ -89,6 +91,29 @@ def test_a_loop_closure_query_verifies_its_own_number_of_candidates(intel):
         confidence = max(support[j] - 0.5 * slack, 0.0)
         assert score == pytest.approx(-(1.0 - confidence) / model.submap.match_scale)
         assert score <= score0 + 1e-12
+
+
+def test_the_recent_scans_add_the_views_they_retrieve_best(intel):
+    """With ``recent_m`` > 0 a reading also carries the polar images of its last
+    ``recent_m`` metres of scans, and verification takes the ``top_k`` best views by the
+    full images and those of the ``recent_top_k`` best by the recent images."""
+    model, first, again = intel
+    views = model.views(build_map(first.descriptors, first.odometry, model, MAPPING)[0])
+    config = model.submap
+    assert config.recent_m > 0 and config.recent_top_k >= 1
+    added = 0
+    for reading in again.descriptors[20::15]:
+        assert reading.recent.shape == reading.queries.shape
+        full, _, _ = retrieve(reading.queries, views.bank, config)
+        recent, _, _ = retrieve(reading.recent, views.bank,
+                                replace(config, top_k=config.recent_top_k))
+        expected = set(full.tolist()) | set(recent.tolist())
+        verified = model.view_scores(views, reading)[1].index  # in the order of support
+        assert verified.size == len(expected) and set(verified.tolist()) == expected
+        added += len(expected) - full.size
+        off = replace(model, submap=replace(config, recent_m=0.0))
+        assert sorted(off.view_scores(views, reading)[1].index.tolist()) == sorted(full)
+    assert added > 0  # the recent images do retrieve views of their own
 
 
 def test_a_laser_map_survives_its_file(intel, tmp_path):

@@ -168,6 +168,13 @@ def test_incremental_submap_equals_the_brute_force_transform(config):
         local = local[np.hypot(local[:, 0], local[:, 1]) < config.radius_m]
         assert len(state.chunks) == len(kept)
         np.testing.assert_allclose(submap_points(state, config), local, atol=1e-9)
+        # the recent scans alone: those of the last 0.75 m of travel
+        recent = [k for k in kept if travel[t] - travel[k] <= 0.75 + 1e-12]
+        world = np.concatenate([_place(own[kept.index(k)], poses[k]) for k in recent])
+        d = world - pose[:2]
+        local = np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], axis=1)
+        local = local[np.hypot(local[:, 0], local[:, 1]) < config.radius_m]
+        np.testing.assert_allclose(submap_points(state, config, 0.75), local, atol=1e-9)
 
 
 def test_empty_submap_has_no_points():
