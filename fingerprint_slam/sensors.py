@@ -241,14 +241,10 @@ def dead_reckoning_sums(poses: np.ndarray, wheelbase: float, k_right: float, k_l
     wheel displacements of :func:`wheels_between`."""
     poses = np.asarray(poses, dtype=float)
     right, left = wheels_between(poses, wheelbase)
-    a = poses[:-1, 2] + 0.5 * (right - left) / wheelbase
-    c, s, b = np.cos(a), np.sin(a), 0.25 * (right + left) / wheelbase
-    fu = np.stack([np.column_stack([0.5 * c - b * s, 0.5 * c + b * s]),
-                   np.column_stack([0.5 * s + b * c, 0.5 * s - b * c]),
-                   np.column_stack([np.full_like(c, 1 / wheelbase),
-                                    np.full_like(c, -1 / wheelbase)])], axis=1)
-    u = np.column_stack([k_right * np.abs(right), k_left * np.abs(left)])
-    step = np.einsum("sik,sk,sjk->sij", fu, u, fu)
+    step = np.zeros((len(right), 3, 3))
+    for k, (pose, r, lft) in enumerate(zip(poses[:-1], right, left, strict=True)):
+        step[k] = propagate_covariance(pose, np.zeros((3, 3)), r, lft, wheelbase, k_right,
+                                       k_left)
     rot = np.column_stack([-poses[1:, 1], poses[1:, 0]])  # a_s at the pose the step reaches
 
     def running(x: np.ndarray) -> np.ndarray:

@@ -53,7 +53,7 @@ from fingerprint_slam.sim.drive import Drive
 from fingerprint_slam.slam.localizer import Localizer
 from fingerprint_slam.slam.loops import map_with_loops
 from fingerprint_slam.slam.mapping import build_map
-from fingerprint_slam.slam.topomap import MapNode, TopologicalMap
+from fingerprint_slam.slam.topomap import MapNode, TopologicalMap, relative_pose
 
 __all__ = ["LogConfig", "LoopDetections", "evaluate_log", "evaluate_model",
            "heading_consistent", "loop_closure_scores", "position_consistent",
@@ -198,11 +198,8 @@ def position_consistent(pose: np.ndarray, t: int, j: int, odometry: np.ndarray,
     the covariance is wide and the test lets the match decide."""
     if config.position_gate is None:
         return True
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    matched = np.array([-(c * pose[0] + s * pose[1]), s * pose[0] - c * pose[1]])
-    d = odometry[t, :2] - odometry[j, :2]
-    cj, sj = math.cos(odometry[j, 2]), math.sin(odometry[j, 2])
-    residual = matched - np.array([cj * d[0] + sj * d[1], -sj * d[0] + cj * d[1]])
+    matched = relative_pose(pose, (0.0, 0.0, 0.0))[:2]  # the query in j's frame
+    residual = np.subtract(matched, relative_pose(odometry[j], odometry[t])[:2])
     cov = relative_position_covariance(sums, j, t) + config.position_floor_m ** 2 * np.eye(2)
     return bool(residual @ np.linalg.solve(cov, residual) <= config.position_gate ** 2)
 

@@ -101,6 +101,7 @@ def test_the_recent_scans_add_the_views_they_retrieve_best(intel):
     views = model.views(build_map(first.descriptors, first.odometry, model, MAPPING)[0])
     config = model.submap
     assert config.recent_m > 0 and config.recent_top_k >= 1
+    off = replace(model, submap=replace(config, recent_m=0.0))
     added = 0
     for reading in again.descriptors[20::15]:
         assert reading.recent.shape == reading.queries.shape
@@ -111,7 +112,6 @@ def test_the_recent_scans_add_the_views_they_retrieve_best(intel):
         verified = model.view_scores(views, reading)[1].index  # in the order of support
         assert verified.size == len(expected) and set(verified.tolist()) == expected
         added += len(expected) - full.size
-        off = replace(model, submap=replace(config, recent_m=0.0))
         assert sorted(off.view_scores(views, reading)[1].index.tolist()) == sorted(full)
     assert added > 0  # the recent images do retrieve views of their own
 
