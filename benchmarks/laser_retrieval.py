@@ -307,8 +307,10 @@ def ref_search(field, points, thetas, dx, dy, x0, y0, res, window):
     return best
 
 
-def ref_step(state, scan, pose, bank, config):
-    """One query step in plain numpy/scipy; returns the best candidate and its quality."""
+def ref_step(state, scan, pose, bank, config, every=False):
+    """One query step in plain numpy/scipy; returns the best candidate's support and index
+    or, with ``every``, (support, index, (dx, dy) the candidate's position in the query's
+    frame) for every verified candidate."""
     state = LS.submap_push(state, scan, pose, config)
     points = LS.submap_points(state, config)
     near = points[np.hypot(points[:, 0], points[:, 1]) < config.match_radius_m]
@@ -342,7 +344,7 @@ def ref_step(state, scan, pose, bank, config):
         dx, dy = dx + ox * fine, dy + oy * fine
         q = ref_search(fine_f, pts, thetas[r:r + 1], dx, dy, x0, y0, fine, 0)[0]
         if q <= 0:
-            return 0.0, 1.0
+            return 0.0, 1.0, (dx, dy)
         c, s = math.cos(thetas[r]), math.sin(thetas[r])
         placed = cKDTree(np.stack([c * pts[:, 0] - s * pts[:, 1] + dx,
                                    s * pts[:, 0] + c * pts[:, 1] + dy], axis=1))
@@ -354,17 +356,19 @@ def ref_step(state, scan, pose, bank, config):
                                     0.0))
 
         present = explained(newest) if newest.shape[0] else 1.0
-        return math.sqrt(q * explained(tree.data)), present
+        return math.sqrt(q * explained(tree.data)), present, (dx, dy)
 
-    best = (-np.inf, -1)
+    found = []
     for j, guess in zip(index, guesses, strict=True):
         pts, search = bank.points[j], bank.search_points[j]
-        q, present = quality(pts, search, guess)
+        q, present, at = quality(pts, search, guess)
         flipped = (quality(pts, search, guess + np.array([0.0, 0.0, math.pi]))[0]
                    if q > config.flip_floor else 0.0)
-        best = max(best, ((q - config.flip_weight * flipped) * present ** config.newest_power,
-                          int(j)))
-    return best
+        found.append(((q - config.flip_weight * flipped) * present ** config.newest_power,
+                      int(j), at))
+    if every:
+        return found
+    return max(((v, j) for v, j, _ in found), default=(-np.inf, -1))
 
 
 def lib_step(state, scan, pose, bank, config):

@@ -14,7 +14,8 @@ shortcuts.
 
 The reference does the same work in plain numpy/scipy (``benchmarks/laser_retrieval.py``'s
 ``ref_step``: vectorised splatting, ray marching and exhaustive search over the same pose
-grid, the same candidates) and a dense numpy belief update over the nodes and UNMAPPED;
+grid, the same candidates, each scored with the position term of its match) and a dense
+numpy belief update over the nodes and UNMAPPED;
 both are timed
 on the same scans in the same run, medians of repeats, the ratio last.
 
@@ -91,10 +92,14 @@ def main() -> None:
         return localizer.step(belief, 0.15, reading)
 
     def reference(i):
-        best = LR.ref_step(states[i], scans[i], drive.odometry[i], bank, config)
         scores = np.full(NODES, model.floor_score)
-        if best[1] >= 0:
-            scores[localizer.views.owner[best[1]]] = -(1 - max(best[0], 0.0)) / config.match_scale
+        for support, j, (dx, dy) in LR.ref_step(states[i], scans[i], drive.odometry[i], bank,
+                                                config, every=True):
+            placed = -(1 - max(support, 0.0)) / config.match_scale
+            if model.position_sigma_m > 0:
+                placed -= 0.5 * (dx * dx + dy * dy) / model.position_sigma_m ** 2
+            k = localizer.views.owner[j]
+            scores[k] = max(scores[k], placed)
         scores = np.append(scores, model.reference_score)
         posterior = (node_belief @ dense) * np.exp(model.sharpness * (scores - scores.max()))
         return posterior / posterior.sum()

@@ -10,13 +10,20 @@ views of a map: the best views by descriptor (:func:`~fingerprint_slam.place.
 laser_submap.retrieve`) are verified by correlative scan matching
 (:func:`~fingerprint_slam.place.submap_match.verify`), and
 
-    s(o, view) = −(1 − max(support, 0)) / match_scale       (verified candidates)
+    s(o, view) = max(−(1 − max(support, 0)) / match_scale − ½ |t|² / σ², −1 / match_scale)
+                                                             (verified candidates)
     s(o, view) = −1 / match_scale                            (every other view)
 
 support being the match quality less the quality of the view turned by π (weighed by the
-share of the reading's newest scan the view explains when ``newest_power`` > 0); a node's
-score is its best view's.  OS = exp(β s).  A node keeps its medoid reading (by descriptor
-distance) and is matched by it and a few members.  The model does not update nodes.
+share of the reading's newest scan the view explains when ``newest_power`` > 0), t the
+view's position in the reading's frame found by the match and σ ``position_sigma_m``; a
+node's score is its best view's.  OS = exp(β s).  The position term is there because a
+submap of the last metres changes little over a metre of travel: the neighbouring node
+explains the reading almost as well as the node the robot is in, and only the match's
+offset tells them apart.  Loop-closure queries (``matches``) leave it out: they look for
+a place matched at any offset within the search window.  A node keeps its medoid reading
+(by descriptor distance) and is matched by it and a few members.  The model does not
+update nodes.
 """
 
 from __future__ import annotations
@@ -125,7 +132,10 @@ class LaserSubmapModel:
     sharpness: β of OS = exp(β s); exemplars: the members a node is matched by besides its
     medoid; max_views bounds the views of a map (a large map gets fewer exemplars per node);
     reference_support: the support a reading has with the view of the place it is in,
-    whose score is loop closing's likelihood of "a place not mapped yet"; submap: the
+    whose score is loop closing's likelihood of "a place not mapped yet";
+    position_sigma_m: σ (metres) of the position term of a verified view's score (module
+    docstring; 0 leaves it out), by default half the metre within which two readings are
+    one place, so that a view matched 1 m away loses 2 of the score; submap: the
     constants of the submap, descriptor and scan matching (:class:`~fingerprint_slam.place.
     laser_submap.SubmapConfig`).
     """
@@ -134,6 +144,7 @@ class LaserSubmapModel:
     exemplars: int = 30
     max_views: int = 5000
     reference_support: float = 0.35
+    position_sigma_m: float = 0.5
     submap: SubmapConfig = field(default_factory=SubmapConfig)
     name: str = field(default="laser-submap", init=False)
 
@@ -145,6 +156,9 @@ class LaserSubmapModel:
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise DomainError(f"LaserSubmapModel.{name} = {value!r}: must be an integer "
                                   f">= {low}")
+        if not self.position_sigma_m >= 0 or not math.isfinite(self.position_sigma_m):
+            raise DomainError(f"LaserSubmapModel.position_sigma_m = {self.position_sigma_m!r}: "
+                              "must be >= 0 metres (0: no position term)")
         if not 0.0 <= self.reference_support < 1.0:
             raise DomainError(f"LaserSubmapModel.reference_support = "
                               f"{self.reference_support!r}: must lie in [0, 1)")
@@ -243,20 +257,35 @@ class LaserSubmapModel:
     def view_scores(self, views: LaserViews, descriptor: LaserReading,
                     allowed: np.ndarray | None = None, top_k: int | None = None
                     ) -> tuple[np.ndarray, Any]:
-        """(V,) the score of each view (the floor unless verified) and the verification
-        of the ``top_k`` best views by descriptor (default the configuration's)."""
+        """(V,) the score of each view by its support alone (the floor unless verified;
+        no position term) and the verification of the ``top_k`` best views by descriptor
+        (default the configuration's)."""
         out = np.full(views.owner.shape[0], self.floor_score)
         verified, _ = self._verified(views, descriptor, allowed, top_k)
         if verified is not None:
             out[verified.index] = verified.scores
         return out, verified
 
+    def placed_scores(self, scores: np.ndarray, poses: np.ndarray) -> np.ndarray:
+        """(k,) the scores of verified views less the position term, max(s − ½ |t|² / σ²,
+        floor): t (k, 2) the view's position in the reading's frame (metres, from ``poses``
+        (k, 3)), σ = ``position_sigma_m`` (0: the scores as they are)."""
+        if self.position_sigma_m == 0:
+            return np.asarray(scores, dtype=float)
+        t = np.asarray(poses, dtype=float)[:, :2]
+        placed = scores - 0.5 * np.einsum("ij,ij->i", t, t) / self.position_sigma_m ** 2
+        return np.maximum(placed, self.floor_score)
+
     def scores(self, views: LaserViews, descriptor: LaserReading,
                allowed: np.ndarray | None = None) -> np.ndarray:
-        """(N,) s(o, n): the best score of node n's views (module docstring); ``allowed``
-        (N,) bool restricts the nodes that may match (the others get the floor)."""
+        """(N,) s(o, n): the best score of node n's views, with the position term (module
+        docstring); ``allowed`` (N,) bool restricts the nodes that may match (the others
+        get the floor)."""
         view_allowed = None if allowed is None else np.asarray(allowed, bool)[views.owner]
-        per_view, _ = self.view_scores(views, descriptor, view_allowed)
+        per_view = np.full(views.owner.shape[0], self.floor_score)
+        verified, _ = self._verified(views, descriptor, view_allowed, None)
+        if verified is not None:
+            per_view[verified.index] = self.placed_scores(verified.scores, verified.poses)
         out = np.full(views.nodes, self.floor_score)
         np.maximum.at(out, views.owner, per_view)
         return out
@@ -351,7 +380,8 @@ def laser_submap_model(**options: Any) -> LaserSubmapModel:
     unknown option."""
     submap = {k: v for k, v in options.items() if k in _SUBMAP_FIELDS}
     own = {k: v for k, v in options.items() if k not in _SUBMAP_FIELDS}
-    unknown = set(own) - {"sharpness", "exemplars", "max_views", "reference_support"}
+    unknown = set(own) - {"sharpness", "exemplars", "max_views", "reference_support",
+                          "position_sigma_m"}
     if unknown:
         raise DomainError(f"laser-submap: unknown option {sorted(unknown)[0]!r}")
     if "query_offsets_m" in submap:

@@ -116,6 +116,48 @@ def test_the_recent_scans_add_the_views_they_retrieve_best(intel):
     assert added > 0  # the recent images do retrieve views of their own
 
 
+def test_the_position_term_by_hand():
+    """max(s − ½ |t|² / σ², floor), t the matched view's (dx, dy); σ = 0 leaves s."""
+    scores = np.array([-1.0, -2.0, -9.5])
+    poses = np.array([[0.3, 0.4, 0.2], [0.0, 0.0, 1.0], [1.0, 1.0, 0.0]])
+    model = LaserSubmapModel(position_sigma_m=0.5)
+    assert model.floor_score == -10.0
+    assert model.placed_scores(scores, poses) == pytest.approx([-1.5, -2.0, -10.0])
+    off = LaserSubmapModel(position_sigma_m=0.0)
+    assert off.placed_scores(scores, poses) == pytest.approx(scores)
+    with pytest.raises(DomainError, match="position_sigma_m"):
+        LaserSubmapModel(position_sigma_m=-0.1)
+
+
+def test_a_node_scores_its_best_view_placed_where_the_match_puts_it(intel):
+    """A node's score is the best of its verified views' scores less the position term of
+    each match; the nodes the term picks are as near the robot as those without it, or
+    nearer (the truth of the map's and the query's readings)."""
+    model, first, again = intel
+    assert model.position_sigma_m > 0
+    topomap, assignment = build_map(first.descriptors, first.odometry, model, MAPPING,
+                                    true_poses=first.true_poses)
+    views = model.views(topomap)
+    off = replace(model, position_sigma_m=0.0)
+    xy = [first.true_poses[assignment == node.id, :2] for node in topomap.nodes]
+    near = {0.0: [], model.position_sigma_m: []}
+    for t in range(0, len(again), 2):
+        reading = again.descriptors[t]
+        _, verified = off.view_scores(views, reading)
+        expected = np.full(len(topomap), model.floor_score)
+        np.maximum.at(expected, views.owner[verified.index],
+                      model.placed_scores(verified.scores, verified.poses))
+        scores = model.scores(views, reading)
+        assert scores == pytest.approx(expected)
+        assert np.all(scores <= off.scores(views, reading) + 1e-12)
+        for m, s in ((off, off.scores(views, reading)), (model, scores)):
+            gap = np.hypot(*(xy[int(np.argmax(s))] - again.true_poses[t, :2]).T).min()
+            near[m.position_sigma_m].append(gap)
+    plain, placed = (np.array(v) for v in near.values())
+    assert np.all(placed <= 1.0)
+    assert np.sum(placed <= 0.5) >= np.sum(plain <= 0.5)
+
+
 def test_a_laser_map_survives_its_file(intel, tmp_path):
     model, first, _ = intel
     topomap, _ = build_map(first.descriptors[:80], first.odometry[:80], model, MAPPING,
