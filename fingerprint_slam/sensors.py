@@ -47,6 +47,7 @@ __all__ = [
     "sample_wheel_slip",
     "wheel_displacements",
     "wheels_between",
+    "wrap_angles",
 ]
 
 
@@ -197,7 +198,7 @@ def wheels_between(poses: np.ndarray, wheelbase: float) -> tuple[np.ndarray, np.
     the mid heading θ + δθ/2."""
     poses = np.asarray(poses, dtype=float)
     d = np.diff(poses[:, :2], axis=0)
-    d_theta = _wrap(np.diff(poses[:, 2]))
+    d_theta = wrap_angles(np.diff(poses[:, 2]))
     mid = poses[:-1, 2] + 0.5 * d_theta
     d_rho = np.hypot(d[:, 0], d[:, 1]) * np.sign(
         np.cos(mid) * d[:, 0] + np.sin(mid) * d[:, 1] + 1e-12)
@@ -293,7 +294,7 @@ def odometry_step(
     out = np.empty(np.broadcast_shapes(pose.shape, (*d_rho.shape, 3)))
     out[..., 0] = pose[..., 0] + d_rho * np.cos(heading)
     out[..., 1] = pose[..., 1] + d_rho * np.sin(heading)
-    out[..., 2] = _wrap(pose[..., 2] + d_theta)
+    out[..., 2] = wrap_angles(pose[..., 2] + d_theta)
     return out
 
 
@@ -349,7 +350,7 @@ def integrate_odometry(
     out = np.empty((d_rho.size + 1, 3))
     out[:, 0] = float(pose0[0]) + np.concatenate([[0.0], np.cumsum(d_rho * np.cos(heading))])
     out[:, 1] = float(pose0[1]) + np.concatenate([[0.0], np.cumsum(d_rho * np.sin(heading))])
-    out[:, 2] = _wrap(theta)
+    out[:, 2] = wrap_angles(theta)
     return out
 
 
@@ -369,7 +370,8 @@ def sample_wheel_slip(
     return noisy_r, noisy_l
 
 
-def _wrap(angle):
+def wrap_angles(angle) -> np.ndarray:
+    """Angles in radians (any shape), wrapped to [−π, π)."""
     return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
 
 

@@ -282,8 +282,7 @@ class LaserSubmapModel:
         docstring); ``allowed`` (N,) bool restricts the nodes that may match (the others
         get the floor)."""
         view_allowed = None if allowed is None else np.asarray(allowed, bool)[views.owner]
-        per_view = np.full(views.owner.shape[0], self.floor_score)
-        verified, _ = self._verified(views, descriptor, view_allowed, None)
+        per_view, verified = self.view_scores(views, descriptor, view_allowed)
         if verified is not None:
             per_view[verified.index] = self.placed_scores(verified.scores, verified.poses)
         out = np.full(views.nodes, self.floor_score)
@@ -372,6 +371,7 @@ class LaserSubmapModel:
 
 
 _SUBMAP_FIELDS = {f.name for f in fields(SubmapConfig)}
+_OWN_FIELDS = {f.name for f in fields(LaserSubmapModel) if f.init} - {"submap"}
 
 
 def laser_submap_model(**options: Any) -> LaserSubmapModel:
@@ -380,8 +380,7 @@ def laser_submap_model(**options: Any) -> LaserSubmapModel:
     unknown option."""
     submap = {k: v for k, v in options.items() if k in _SUBMAP_FIELDS}
     own = {k: v for k, v in options.items() if k not in _SUBMAP_FIELDS}
-    unknown = set(own) - {"sharpness", "exemplars", "max_views", "reference_support",
-                          "position_sigma_m"}
+    unknown = set(own) - _OWN_FIELDS
     if unknown:
         raise DomainError(f"laser-submap: unknown option {sorted(unknown)[0]!r}")
     if "query_offsets_m" in submap:

@@ -19,7 +19,7 @@ import numpy as np
 from bayesprog.errors import DomainError
 from fingerprint_slam.fingerprint import wrap_angle
 from fingerprint_slam.place.model import PlaceModel, Reading
-from fingerprint_slam.sensors import Odometry, wheels_between
+from fingerprint_slam.sensors import Odometry, wheels_between, wrap_angles
 from fingerprint_slam.sim.geometry import region_at
 from fingerprint_slam.sim.world import World
 
@@ -55,7 +55,7 @@ def odometry_readings(
         [[0.0], np.cumsum(c * step[:, 0] - s * step[:, 1])])
     out[:, 1] = true_poses[0, 1] + np.concatenate(
         [[0.0], np.cumsum(s * step[:, 0] + c * step[:, 1])])
-    out[:, 2] = _wrapped(theta)
+    out[:, 2] = wrap_angles(theta)
     return out
 
 
@@ -64,11 +64,7 @@ def _local_steps(poses: np.ndarray) -> np.ndarray:
     d = np.diff(poses[:, :2], axis=0)
     c, s = np.cos(poses[:-1, 2]), np.sin(poses[:-1, 2])
     return np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1],
-                            _wrapped(np.diff(poses[:, 2]))])
-
-
-def _wrapped(angle: np.ndarray) -> np.ndarray:
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+                            wrap_angles(np.diff(poses[:, 2]))])
 
 
 def _arc_steps(right: np.ndarray, left: np.ndarray, wheelbase: float) -> np.ndarray:
@@ -172,5 +168,5 @@ def _moved(odometry_poses: np.ndarray, start: np.ndarray) -> np.ndarray:
     c, s = math.cos(turn), math.sin(turn)
     rel = odometry_poses[:, :2] - first[:2]
     xy = start[:2] + np.column_stack([c * rel[:, 0] - s * rel[:, 1], s * rel[:, 0] + c * rel[:, 1]])
-    theta = (odometry_poses[:, 2] + turn + math.pi) % (2 * math.pi) - math.pi
+    theta = wrap_angles(odometry_poses[:, 2] + turn)
     return np.column_stack([xy, theta])
