@@ -23,8 +23,8 @@ from fingerprint_slam.sim.drive import Drive
 from fingerprint_slam.slam.loop_state import TRACKING
 from fingerprint_slam.slam.topomap import TopologicalMap
 
-__all__ = ["convergence", "node_regions", "path_scores", "revisit_episodes", "score_loops",
-           "strict_error_causes", "truth_nodes", "truth_sets"]
+__all__ = ["convergence", "node_regions", "path_scores", "place_model_local", "revisit_episodes",
+           "score_loops", "strict_error_causes", "truth_nodes", "truth_sets"]
 
 
 def truth_nodes(topomap: TopologicalMap, member_xy: np.ndarray, member_node: np.ndarray,
@@ -179,6 +179,11 @@ def strict_error_causes(rec: dict, topomap: TopologicalMap, member_xy: np.ndarra
     miss the true node: each strict error (most
     probable node ≠ true node) is counted under every cause that holds.
 
+    Besides the errors, ``place_model_local`` counts the counted steps where the place
+    model's score of the true node (``rec["scores"]``, (T, N)) is above that of every map
+    neighbour of it: the observation's own resolution at a node boundary, which a filter
+    that follows its observations there does not exceed by much.
+
     ``lag``: the most probable node is the true node of one of the 3 steps before (the
     belief still in the node just left) and ``early``: of one of the 3 steps after;
     ``neighbour``: a map edge joins it to the true node; ``lenient``: right by the
@@ -193,7 +198,8 @@ def strict_error_causes(rec: dict, topomap: TopologicalMap, member_xy: np.ndarra
     index = np.array([topomap.index(int(i)) for i in member_node])
     ids = [n.id for n in topomap.nodes]
     wrong = np.flatnonzero(counted & (best != truth))
-    out = {"errors": int(wrong.size), "lag": 0, "early": 0, "neighbour": 0, "lenient": 0}
+    out = {"errors": int(wrong.size), "lag": 0, "early": 0, "neighbour": 0, "lenient": 0,
+           "place_model_local": place_model_local(rec["scores"], truth, topomap, counted)}
     changed = np.concatenate([[0], np.flatnonzero(np.diff(truth) != 0) + 1])
     since = wrong - changed[np.searchsorted(changed, wrong, side="right") - 1]
     out["since_boundary"] = np.bincount(np.minimum(since, 3), minlength=4).tolist()
@@ -210,6 +216,23 @@ def strict_error_causes(rec: dict, topomap: TopologicalMap, member_xy: np.ndarra
         margins.append(float(mine.min() - d.min()) if mine.size else math.inf)
     out["margin_m"] = margins
     return out
+
+
+def place_model_local(scores: np.ndarray, truth: np.ndarray, topomap: TopologicalMap,
+                      counted: np.ndarray) -> int:
+    """The ``counted`` steps (T,) booleans at which the place model scores the true node
+    (``truth`` (T,) state indices) strictly above each of its map neighbours: ``scores``
+    (T, N) the model's s(o_t, n) of each step's reading against every node (a step
+    without reading, NaN, counts as not above)."""
+    scores = np.asarray(scores, dtype=float)
+    src, dst, _ = topomap.edge_index()
+    right = 0
+    for t in np.flatnonzero(counted):
+        u = int(truth[t])
+        near = np.concatenate([dst[src == u], src[dst == u]])
+        near = near[near != u]
+        right += int(np.isfinite(scores[t, u]) and bool(np.all(scores[t, u] > scores[t, near])))
+    return right
 
 
 def node_regions(topomap: TopologicalMap, member_xy: np.ndarray, member_node: np.ndarray,

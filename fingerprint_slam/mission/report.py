@@ -76,7 +76,7 @@ def per_region(records, regions: list[str]) -> dict[str, dict]:
 
 
 def _error_summary(scores) -> dict:
-    keys = ("errors", "lag", "early", "neighbour", "lenient")
+    keys = ("errors", "lag", "early", "neighbour", "lenient", "place_model_local")
     out = {k: int(sum(s["strict_errors"][k] for s in scores)) for k in keys}
     margins = np.array([m for s in scores for m in s["strict_errors"]["margin_m"]])
     margins = margins[np.isfinite(margins)]
@@ -377,7 +377,12 @@ def _errors_text(e: dict) -> list[str]:
             f"steps and {e['since_boundary'][3]} 3 or more after the true node changed along "
             f"the path; {e['margin_under_0.5m']} are within 0.5 m of the true "
             "node's region (robot to the chosen node's nearest mapping reading, minus to the "
-            f"nearest; quartiles {', '.join(f'{v:.2f}' for v in q)} m).", ""]
+            f"nearest; quartiles {', '.join(f'{v:.2f}' for v in q)} m). The place model "
+            "alone, choosing only between the true node and its map neighbours, is right at "
+            f"{e['place_model_local']} of the {e['counted']} counted steps "
+            f"({percent(e['place_model_local'] / e['counted'])}): the observation's own "
+            "resolution at a node boundary, which a filter that follows its readings there "
+            "does not exceed by much.", ""]
 
 
 def _motion_text(config: dict) -> str:

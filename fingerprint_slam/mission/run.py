@@ -214,12 +214,13 @@ def localize_drive(topomap: TopologicalMap, driven: Drive, model: PlaceModel,
                    ) -> tuple[TopologicalMap, dict]:
     """Localization of one drive from a uniform belief, updating the map when confident;
     returns the map after it and the per-step records (most probable node, entropy, the
-    node the scores alone pick, beliefs, step times in ms, truth)."""
+    node the scores alone pick, beliefs, the place model's scores, step times in ms,
+    truth)."""
     slam = config.slam
     localizer = Localizer(topomap, model, slam.localizer)
     belief = localizer.uniform()
     steps = driven.steps
-    rows = {"best": [], "entropy": [], "ga_best": [], "beliefs": [], "ms": []}
+    rows = {"best": [], "entropy": [], "ga_best": [], "beliefs": [], "scores": [], "ms": []}
     updates = 0
     for t, descriptor in enumerate(driven.descriptors):
         t0 = time.perf_counter()
@@ -229,6 +230,7 @@ def localize_drive(topomap: TopologicalMap, driven: Drive, model: PlaceModel,
         rows["best"].append(res.best)
         rows["entropy"].append(res.entropy)
         rows["ga_best"].append(int(np.argmax(res.scores)))
+        rows["scores"].append(res.scores)
         rows["beliefs"].append(res.belief)
         updated, node = update_map(topomap, res.belief, descriptor, model, slam.update,
                                    res.scores)

@@ -7,6 +7,7 @@ import numpy as np
 from fingerprint_slam.mission.evaluation import (
     node_regions,
     path_scores,
+    place_model_local,
     score_loops,
     strict_error_causes,
     truth_sets,
@@ -33,7 +34,10 @@ def _record():
         if truth[t] != truth[t - 1]:
             best[t] = truth[t - 1]  # one step late
     best[2] = 2  # at x = 0.5, the far node
-    rec = {"best": best, "truth": truth, "ga_best": truth.copy(),
+    # the place model as a metric oracle: minus the distance to the node's nearest reading
+    gap = np.hypot(*(xy[:, None, :] - member_xy[None, :, :]).transpose(2, 0, 1))
+    scores = -np.stack([gap[:, member_node == k].min(axis=1) for k in range(3)], axis=1)
+    rec = {"best": best, "truth": truth, "ga_best": truth.copy(), "scores": scores,
            "entropy": np.zeros(len(truth)), "updates": 0, "drive": _Drive(xy),
            "places": truth_sets(topomap, member_xy, member_node, xy, 0.75)}
     return topomap, member_xy, member_node, rec
@@ -69,6 +73,20 @@ def test_strict_errors_are_sorted_by_cause():
     margins = sorted(causes["margin_m"])
     assert margins[1] < 0.55  # a step (0.25 m) across a boundary midway between readings
     assert margins[2] > 2.9  # the far node
+
+
+def test_the_place_model_local_resolution_counts_the_true_node_above_its_neighbours():
+    topomap, member_xy, member_node, rec = _record()
+    counted = np.ones(len(rec["best"]), dtype=bool)
+    # above its neighbours everywhere but on the two boundaries (x = 1.5 and 3.5 m: a tie)
+    assert place_model_local(rec["scores"], rec["truth"], topomap, counted) == 21 - 2
+    rec["scores"][10] = np.nan  # a step without a reading is not right
+    counted[:3] = False
+    assert place_model_local(rec["scores"], rec["truth"], topomap, counted) == 18 - 2 - 1
+    # a node neighbour that scores above the true node takes the step
+    rec["scores"][12, 2] = 0.5
+    assert strict_error_causes(rec, topomap, member_xy, member_node,
+                               counted)["place_model_local"] == 18 - 2 - 2
 
 
 def _revisit(assigned: int, events=(), mode: int = TRACKING):
