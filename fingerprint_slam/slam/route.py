@@ -28,8 +28,8 @@ with fingerprints in the place of detected objects):
   is then the shortest such path's length and its direction of travel that of its net
   displacement.  The paper detects the map's nodes and the route's with one detector, at
   junctions, ends and turns; here both are cut by the mapper's node-opening test, which on
-  a new drive may pass two map nodes in one observed place, so that no move of the map is
-  the real one.
+  a new drive may pass two or three map nodes in one observed place, so that no move of
+  one map edge is the real one (the default reach is 3).
 
 The encoder constraint of the paper is on routes of two edges or more ("with a
 first-order matrix it does not make sense to apply turn compatibility"): a route u → v → w
@@ -122,9 +122,10 @@ class RouteConfig:
     (paper: 0.9; 1 switches it off); turn_tolerance: radians between the encoders' turn
     and the map's, between two consecutive edges, for a route to count as consistent
     (45°: half the spacing of the paper's turn classes 0, ±90°, 180°); reach: the most map
-    edges one observed edge may span (1: the paper's adjacency constraint; module doc).  The
-    mission refits gamma, gamma_objects, k1 and k2 on a validation drive
-    (:mod:`~fingerprint_slam.slam.route_fit`).
+    edges one observed edge may span (1: the paper's adjacency constraint; a new drive's
+    observed places, cut by the mapper's test, may join nodes a few map edges apart:
+    module doc).  The mission refits gamma, gamma_objects, k1 and k2 on a validation
+    drive (:mod:`~fingerprint_slam.slam.route_fit`).
     """
 
     gamma: float = 0.5
@@ -134,7 +135,7 @@ class RouteConfig:
     alpha: float = 0.9
     turn_tolerance: float = math.radians(45.0)
     gamma_objects: float = 1.0
-    reach: int = 2
+    reach: int = 3
 
     def __post_init__(self) -> None:
         for name in ("order", "reach"):
