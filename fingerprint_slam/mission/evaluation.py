@@ -220,7 +220,7 @@ def strict_error_causes(rec: dict, topomap: TopologicalMap, member_xy: np.ndarra
 
 def place_model_local(scores: np.ndarray, truth: np.ndarray, topomap: TopologicalMap,
                       counted: np.ndarray) -> int:
-    """The ``counted`` steps (T,) booleans at which the place model scores the true node
+    """How many of the ``counted`` steps ((T,) booleans) the place model scores the true node
     (``truth`` (T,) state indices) strictly above each of its map neighbours: ``scores``
     (T, N) the model's s(o_t, n) of each step's reading against every node (a step
     without reading, NaN, counts as not above)."""
