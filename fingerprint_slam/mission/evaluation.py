@@ -224,15 +224,17 @@ def place_model_local(scores: np.ndarray, truth: np.ndarray, topomap: Topologica
     (``truth`` (T,) state indices) strictly above each of its map neighbours: ``scores``
     (T, N) the model's s(o_t, n) of each step's reading against every node (a step
     without reading, NaN, counts as not above)."""
-    scores = np.asarray(scores, dtype=float)
+    steps = np.flatnonzero(counted)
+    scores = np.asarray(scores, dtype=float)[steps]
+    truth = np.asarray(truth, dtype=np.int64)[steps]
     src, dst, _ = topomap.edge_index()
-    right = 0
-    for t in np.flatnonzero(counted):
-        u = int(truth[t])
-        near = np.concatenate([dst[src == u], src[dst == u]])
-        near = near[near != u]
-        right += int(np.isfinite(scores[t, u]) and bool(np.all(scores[t, u] > scores[t, near])))
-    return right
+    neighbour = np.zeros((len(topomap), len(topomap)), dtype=bool)
+    neighbour[src, dst] = neighbour[dst, src] = True
+    np.fill_diagonal(neighbour, False)
+    own = scores[np.arange(steps.size), truth][:, None]
+    # a NaN score fails every comparison: the step counts as not above
+    above = np.isfinite(own[:, 0]) & np.all(~neighbour[truth] | (own > scores), axis=1)
+    return int(above.sum())
 
 
 def node_regions(topomap: TopologicalMap, member_xy: np.ndarray, member_node: np.ndarray,

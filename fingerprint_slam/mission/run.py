@@ -220,7 +220,7 @@ def localize_drive(topomap: TopologicalMap, driven: Drive, model: PlaceModel,
     localizer = Localizer(topomap, model, slam.localizer)
     belief = localizer.uniform()
     steps = driven.steps
-    rows = {"best": [], "entropy": [], "ga_best": [], "beliefs": [], "scores": [], "ms": []}
+    rows = {"best": [], "entropy": [], "beliefs": [], "scores": [], "ms": []}
     updates = 0
     for t, descriptor in enumerate(driven.descriptors):
         t0 = time.perf_counter()
@@ -229,7 +229,6 @@ def localize_drive(topomap: TopologicalMap, driven: Drive, model: PlaceModel,
         belief = res.state
         rows["best"].append(res.best)
         rows["entropy"].append(res.entropy)
-        rows["ga_best"].append(int(np.argmax(res.scores)))
         rows["scores"].append(res.scores)
         rows["beliefs"].append(res.belief)
         updated, node = update_map(topomap, res.belief, descriptor, model, slam.update,
@@ -238,6 +237,7 @@ def localize_drive(topomap: TopologicalMap, driven: Drive, model: PlaceModel,
             topomap, updates = updated, updates + 1
             localizer = localizer.with_map(topomap)
     out = {k: np.asarray(v) for k, v in rows.items()}
+    out["ga_best"] = out["scores"].argmax(axis=1)
     xy = driven.true_poses[:, :2]
     out["places"] = truth_sets(topomap, member_xy, member_node, xy,
                                config.evaluation.truth_tolerance_m)
