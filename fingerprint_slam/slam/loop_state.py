@@ -71,7 +71,8 @@ class LoopConfig:
     peak moving: an alias, the mapper resumes on the buffered readings.
 
     At the end, nodes whose readings come within ``join`` metres of each other in the
-    odometric frame, or follow each other, are joined by an edge
+    odometric frame, no further apart in travel than ``drift`` trusts the dead reckoning
+    to ``join`` metres, or follow each other, are joined by an edge
     (:func:`~fingerprint_slam.slam.mapping.join_places`; None: not).
     """
 
@@ -179,19 +180,18 @@ class LoopState(NamedTuple):
     when they change).
 
     ``open``: readings of the place being mapped; ``previous``: the committed node the open
-    place follows; ``at`` / ``last_seen``: travel (metres) at each node's medoid and last
-    reading; ``belief`` over [mapped nodes..., NEW]; ``mode``; ``split_at``: the step the
-    belief split; ``old_path``: old nodes the old peak moved through since; ``pending``:
-    readings taken while the mapper is off; ``rise``: first step of the current rise of the
-    old nodes' mass; the streaks of steps a hypothesis held ``resolve``; ``owner``: reading
-    → node id; ``tracked``: reading → most probable old node; ``candidates``: 1 for the
-    mapped nodes that may close a loop; ``views`` of the map's nodes for ``views_ids``."""
+    place follows; ``last_seen``: travel (metres) at each node's last reading; ``belief``
+    over [mapped nodes..., NEW]; ``mode``; ``split_at``: the step the belief split;
+    ``old_path``: old nodes the old peak moved through since; ``pending``: readings taken
+    while the mapper is off; ``rise``: first step of the current rise of the old nodes'
+    mass; the streaks of steps a hypothesis held ``resolve``; ``owner``: reading → node id;
+    ``tracked``: reading → most probable old node; ``candidates``: 1 for the mapped nodes
+    that may close a loop; ``views`` of the map's nodes for ``views_ids``."""
 
     map: TopologicalMap
     segmenter: Segmenter
     open: tuple[int, ...]
     previous: int | None
-    at: dict
     last_seen: dict
     belief: np.ndarray
     mode: int
@@ -213,5 +213,5 @@ def loop_state(name: str, mapping: MappingConfig, model: PlaceModel) -> LoopStat
     """The state before the first reading: an empty map, the belief all on NEW."""
     topomap = TopologicalMap((), (), name, {"theta": mapping.theta, "delta_d": mapping.delta_d,
                                             "place_model": model.name})
-    return LoopState(topomap, Segmenter(), (), None, {}, {}, np.ones(1), MAPPING, -1, (), (),
+    return LoopState(topomap, Segmenter(), (), None, {}, np.ones(1), MAPPING, -1, (), (),
                      0, 0, 0, {}, {}, (), np.zeros(0), None, ())

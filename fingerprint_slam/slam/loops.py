@@ -15,6 +15,7 @@ The configuration, the events and the state are in :mod:`fingerprint_slam.slam.l
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -180,25 +181,56 @@ def loop_filter(state: LoopState, t: int, distance: float, inputs: LoopInputs,
 # --------------------------------------------------------------------------- the mapper
 
 
+def _seen_at(steps: Sequence[int], inputs: LoopInputs) -> tuple[float, np.ndarray]:
+    """A place as the robot saw it over the readings ``steps``: their mean travel (metres)
+    and mean odometric position (x, y metres, the drive's frame)."""
+    run = np.asarray(steps, dtype=np.int64)
+    return float(inputs.travelled[run].mean()), inputs.odometry[run, :2].mean(axis=0)
+
+
+def _last_visit(state: LoopState, node_id: int) -> list[int]:
+    """The latest run of consecutive readings owned by node ``node_id`` (empty if none):
+    where the robot last was in that place.  An edge measured from there is a local
+    odometric move; the node's own pose may be a loop of drift away."""
+    steps = {i for i, o in state.owner.items() if o == node_id}
+    if not steps:
+        return []
+    first = last = max(steps)
+    while first - 1 in steps:
+        first -= 1
+    return list(range(first, last + 1))
+
+
+def _traversed_edge(topomap: TopologicalMap, a: int, seen_a: Sequence[int], b: int,
+                    seen_b: Sequence[int], inputs: LoopInputs) -> TopologicalMap:
+    """The map with the move from node ``a``, seen over readings ``seen_a``, to node ``b``,
+    seen over ``seen_b``: an odometry edge measured between those readings (from the node
+    poses where either is empty)."""
+    if not (seen_a and seen_b):
+        return topomap.add_edge(odometry_edge(topomap.node(a), topomap.node(b), 0.0))
+    (travel_a, xy_a), (travel_b, xy_b) = _seen_at(seen_a, inputs), _seen_at(seen_b, inputs)
+    return topomap.add_edge(odometry_edge(topomap.node(a), topomap.node(b),
+                                          abs(travel_b - travel_a), xy_b - xy_a))
+
+
 def commit(state: LoopState, inputs: LoopInputs) -> LoopState:
     """Make the open place a node joined to the previous one."""
     idx = list(state.open)
     topomap = state.map
     node_id = topomap.next_id
-    node, medoid = node_from_readings(
+    node, _ = node_from_readings(
         node_id, [inputs.descriptors[i] for i in idx], inputs.odometry[idx], inputs.model,
         None if inputs.true_poses is None else inputs.true_poses[idx],
         None if inputs.labels is None else [inputs.labels[i] for i in idx])
     topomap = topomap.add_node(node)
-    at = float(inputs.travelled[idx[medoid]])
     if state.previous is not None and state.previous in topomap:
-        prev = topomap.node(state.previous)
-        topomap = topomap.add_edge(odometry_edge(prev, node, abs(at - state.at[state.previous])))
+        topomap = _traversed_edge(topomap, state.previous, _last_visit(state, state.previous),
+                                  node_id, idx, inputs)
     # the robot is in the next place, still NEW: the committed node starts with no mass,
     # and is recent (not a loop candidate)
     belief = np.concatenate([state.belief[:-1], [0.0], state.belief[-1:]])
     return state._replace(
-        map=topomap, at={**state.at, node_id: at},
+        map=topomap,
         last_seen={**state.last_seen, node_id: float(inputs.travelled[idx[-1]])},
         owner={**state.owner, **dict.fromkeys(idx, node_id)}, belief=belief,
         candidates=np.append(state.candidates, 0.0), previous=node_id, open=())
@@ -308,12 +340,12 @@ def close_loop(state: LoopState, t: int, inputs: LoopInputs) -> LoopState:
             _matching_update(topomap.node(target), inputs.descriptors[i], inputs))
         owner[i] = target
     if state.previous is not None and state.previous in topomap and state.previous != first:
-        # the edge that closes the loop joins the last new place to the first old one; its
-        # length is the travel from the new place's medoid to the robot's entry into the
-        # old one (the old node's own medoid was passed a loop ago)
-        a, b = topomap.node(state.previous), topomap.node(first)
-        entry = float(inputs.travelled[after[0] if after else t])
-        topomap = topomap.add_edge(odometry_edge(a, b, abs(entry - state.at[state.previous])))
+        # the edge that closes the loop joins the last new place to the first old one,
+        # measured to where the robot finds the old one now (the readings tracked to it
+        # from its entry; the old node's own pose and medoid were passed a loop ago)
+        entered = list(itertools.takewhile(lambda i: owner[i] == first, after)) or [t]
+        topomap = _traversed_edge(topomap, state.previous, _last_visit(state, state.previous),
+                                  first, entered, inputs)
     belief = state.belief.copy()
     belief[topomap.index(into)] += belief[-1]
     belief[-1] = 0.0
@@ -439,6 +471,6 @@ def map_with_loops(
     assignment = np.array([state.owner[t] for t in range(steps)], dtype=np.int64)
     topomap = state.map
     if loop.join is not None:
-        topomap = join_places(topomap, assignment, odometry, loop.join)
+        topomap = join_places(topomap, assignment, odometry, loop.join, loop.drift)
     return SlamResult(topomap, assignment, state.events, mode, new_mass, ent, tuple(kept),
                       tuple(traced or ()))

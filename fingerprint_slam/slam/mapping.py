@@ -327,24 +327,41 @@ def build_map(
     return topomap, assignment
 
 
-def odometry_edge(a: MapNode, b: MapNode, travel: float) -> MapEdge:
+def odometry_edge(a: MapNode, b: MapNode, travel: float,
+                  displacement: Sequence[float] | None = None) -> MapEdge:
     """The edge from node ``a`` to node ``b``: b's pose in a's frame and the path length,
     the larger of ``travel`` (metres of odometric path between them) and the straight
-    distance (an edge is never shorter than its displacement)."""
+    distance (an edge is never shorter than its displacement).
+
+    ``displacement`` (x, y metres, map frame): the move from a's place to b's that the
+    odometry measured on this traversal, in the place of the difference of the two node
+    poses; give it when one of them was mapped a loop earlier, whose pose is that loop's
+    odometric drift away from where the robot now finds it.  The edge's heading change
+    stays that of the two poses, so that its reverse is seen from b's frame as before.
+    """
     dx, dy, dtheta = relative_pose(a.pose, b.pose)
+    if displacement is not None:
+        c, s = math.cos(a.pose[2]), math.sin(a.pose[2])
+        x, y = float(displacement[0]), float(displacement[1])
+        dx, dy = c * x + s * y, -s * x + c * y
     return MapEdge(a.id, b.id, dx, dy, dtheta, max(travel, math.hypot(dx, dy)))
 
 
 def join_places(topomap: TopologicalMap, assignment: np.ndarray, odometry: np.ndarray,
-                radius: float = 0.75) -> TopologicalMap:
+                radius: float = 0.75, drift: float = 0.0) -> TopologicalMap:
     """The map with an edge between every two nodes that the drive shows adjacent and no
     edge joins yet: two consecutive readings of theirs (a move the mapper did not record),
-    or two readings within ``radius`` metres of each other in the map's odometric frame.
+    or two readings within ``radius`` metres of each other in the map's odometric frame
+    whose dead reckoning is trusted to that radius: ``drift`` × the metres travelled
+    between them at most ``radius`` (``drift`` the odometric error per metre travelled, as
+    :class:`~fingerprint_slam.slam.loop_state.LoopConfig`'s; 0: every pair).
 
     The second case is one place mapped twice: a crossing entered from another corridor
     and backed out of is a revisit too short to close a loop, and is left as a dead-end
     copy of the crossing, which a robot driving through it could never leave towards the
-    rest of the crossing.  ``assignment[t]`` is the node id of reading t, taken at
+    rest of the crossing.  Two readings a long drive apart are as close in odometry by the
+    drift as often as by the place: an edge between them would join places the robot never
+    moved between.  ``assignment[t]`` is the node id of reading t, taken at
     ``odometry[t]`` (x, y metres, ...).  A new edge holds the displacement between the two
     node poses, its straight length, one traversal.
     """
@@ -354,10 +371,14 @@ def join_places(topomap: TopologicalMap, assignment: np.ndarray, odometry: np.nd
         raise DomainError(f"join_places: {len(assignment)} node ids for {len(xy)} readings")
     if not radius >= 0:
         raise DomainError(f"join_places: radius {radius!r} must be >= 0 metres")
+    if not drift >= 0:
+        raise DomainError(f"join_places: drift {drift!r} must be >= 0 (metres per metre)")
     pairs = {(int(a), int(b)) for a, b in itertools.pairwise(assignment)}
     if radius > 0:
+        travel = odometric_travel(np.asarray(odometry, dtype=float))
         pairs |= {(int(assignment[i]), int(assignment[j]))
-                  for i, j in cKDTree(xy).query_pairs(radius)}
+                  for i, j in cKDTree(xy).query_pairs(radius)
+                  if drift * abs(travel[j] - travel[i]) <= radius}
     for a, b in sorted({(min(p), max(p)) for p in pairs if p[0] != p[1]}):
         if topomap.edge(a, b) is None:
             topomap = topomap.add_edge(odometry_edge(topomap.node(a), topomap.node(b), 0.0))

@@ -391,22 +391,28 @@ class TopologicalMap:
         """The map where node ``drop`` is folded into node ``keep`` (a closed loop).
 
         ``merged`` (with id ``keep``) replaces node ``keep`` when given.  Every edge of
-        ``drop`` is re-attached to ``keep`` through ``drop``'s pose in ``keep``'s frame
-        (taken as the identity: both nodes are the same place); an edge that would join
-        ``keep`` to itself is dropped, and one that duplicates an edge of ``keep`` is
-        averaged into it by :meth:`add_edge`.
+        ``drop`` is re-attached to ``keep`` through ``drop``'s pose in ``keep``'s frame:
+        no translation (both nodes are the same place) and the rotation between the two
+        poses' headings (the robot's when it mapped each, which may differ by half a turn
+        when it passed the place the other way), so that each moved edge keeps its
+        direction in the map frame; an edge that would join ``keep`` to itself is
+        dropped, and one that duplicates an edge of ``keep`` is averaged into it by
+        :meth:`add_edge`.
         """
         if keep == drop:
             raise DataError(f"map {self.name!r}: cannot merge node {keep} into itself")
         self.index(keep)
-        self.index(drop)
         out = self if merged is None else self.replace_node(replace(merged, id=keep))
+        turn = self.node(drop).pose[2] - out.node(keep).pose[2]
+        c, s = math.cos(turn), math.sin(turn)
         moved = [out.edge(drop, other) for other in out.neighbours(drop)]
         out = out.remove_node(drop)
         for edge in moved:
             if edge is None or edge.target == keep:
                 continue
-            out = out.add_edge(replace(edge, source=keep))
+            out = out.add_edge(replace(edge, source=keep, dx=c * edge.dx - s * edge.dy,
+                                       dy=s * edge.dx + c * edge.dy,
+                                       dtheta=edge.dtheta + turn))
         return out
 
     def relabel(self) -> TopologicalMap:

@@ -7,6 +7,7 @@ import itertools
 import math
 
 import numpy as np
+import pytest
 
 from fingerprint_slam.place import FingerprintModel
 from fingerprint_slam.slam import LocalizerConfig, LoopConfig, MappingConfig, map_with_loops
@@ -126,6 +127,37 @@ def test_a_loop_is_detected_and_closed_without_duplicates():
     # every move of the drive is an edge of the map (join_places)
     assert all(a == b or result.topomap.edge(int(a), int(b)) is not None
                for a, b in itertools.pairwise(result.assignment))
+
+
+def _map_frame_move(topomap, edge) -> np.ndarray:
+    """An edge's displacement in the map frame (metres), from its source's heading."""
+    h = topomap.node(edge.source).pose[2]
+    return np.array([math.cos(h) * edge.dx - math.sin(h) * edge.dy,
+                     math.sin(h) * edge.dx + math.cos(h) * edge.dy])
+
+
+def test_edges_are_the_moves_odometry_measured_not_a_loop_of_drift():
+    # the odometry slips 1 m between places 3 and 4 of the first lap: every later pose is
+    # off by that, so the old node 0 lies 1 m from where the robot finds it on the return
+    fps, odo, _ = _ring_drive(1)
+    drifted = odo.copy()
+    drifted[40:, 0] += 1.0
+    result = _ring(fps, drifted)
+    topomap = result.topomap
+    assert len(result.events) == 1 and len(topomap) == 6
+    centre = {n: odo[result.assignment == n, :2].mean(axis=0) for n in topomap.ids}
+    errors = {(e.source, e.target): float(np.linalg.norm(
+        _map_frame_move(topomap, e) - (centre[e.target] - centre[e.source])))
+        for e in topomap.edges}
+    slipped = (int(result.assignment[35]), int(result.assignment[45]))
+    closing = (int(result.assignment[55]), int(result.assignment[0]))
+    for pair, error in errors.items():
+        # the slip itself is in the one edge it happened on; the edge that closes the
+        # ring is measured from the last new place to where the robot re-entered node 0
+        assert error < (1.2 if set(pair) == set(slipped) else 0.3), (pair, error)
+    # and it is one step between places long (10 readings of 0.15 m)
+    edge = topomap.edge(*closing)
+    assert edge is not None and edge.length == pytest.approx(1.5, abs=0.1)
 
 
 def test_no_loop_is_closed_on_a_drive_that_never_returns():

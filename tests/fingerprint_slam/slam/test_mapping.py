@@ -161,5 +161,13 @@ def test_join_places_links_a_place_mapped_twice_and_unrecorded_moves():
     # a radius of 0 joins only the moves
     moves = join_places(topomap, owner, odometry, radius=0.0)
     assert moves.edge(1, 3) is None and moves.edge(2, 4) is not None
+    # node 3's readings come 4.6 m of travel or more after node 1's: at 5 % error per
+    # metre the dead reckoning holds to 0.23 m and the place is joined; at 20 % (0.92 m of
+    # drift) two readings 0.3 m apart say nothing, and only the moves are joined
+    assert join_places(topomap, owner, odometry, 0.75, drift=0.05).edge(1, 3) is not None
+    drifting = join_places(topomap, owner, odometry, 0.75, drift=0.2)
+    assert drifting.edge(1, 3) is None and drifting.edge(2, 4) is not None
     with pytest.raises(DomainError, match="node ids for"):
         join_places(topomap, owner[:-1], odometry)
+    with pytest.raises(DomainError, match="drift"):
+        join_places(topomap, owner, odometry, drift=-0.1)

@@ -58,6 +58,20 @@ def test_merge_folds_a_duplicate_node_and_rewires_its_edges(chain):
         merged.merge(1, 1)
 
 
+def test_merge_keeps_the_map_direction_of_an_edge_mapped_the_other_way(chain):
+    # node 1 mapped again (as 7) by a robot heading the other way, which then turned off
+    # to a side room 3 m north of it: the room is north of node 1 after the merge too
+    dup = MapNode(7, chain.node(1).mean, pose=(2.0, 0.0, math.pi))
+    room = MapNode(9, random_fingerprint(np.random.default_rng(2)), pose=(2.0, 3.0, math.pi / 2))
+    dx, dy, dtheta = relative_pose(dup.pose, room.pose)
+    looped = chain.add_node(dup).add_node(room).add_edge(MapEdge(7, 9, dx, dy, dtheta, 3.0))
+    edge = looped.merge(1, 7).edge(1, 9)
+    assert (edge.dx, edge.dy) == pytest.approx((0.0, 3.0))
+    assert edge.dtheta == pytest.approx(math.pi / 2)
+    assert relative_pose(chain.node(1).pose, room.pose) == pytest.approx(
+        (edge.dx, edge.dy, edge.dtheta))
+
+
 @pytest.mark.parametrize(
     ("build", "message"),
     [
