@@ -141,6 +141,7 @@ def _condition_scores(topomap: TopologicalMap, parts: Sequence[Drive],
     # route of the last 3 edges is a route of the model ("whole") or is not ("broken")
     ael_sums = {name: dict.fromkeys(ORDERS, 0.0)
                 for name in ("continuity", "no_continuity", "whole", "broken")}
+    correct_by_order = dict.fromkeys(ORDERS, 0)
     diagnosis = {"edges": 0, "true_move_not_in_map": 0, "true_turn_rejected": 0,
                  "turns": 0, "places": 0, "place_model_first": 0,
                  "true_route_broken": dict.fromkeys(ORDERS, 0)}
@@ -163,6 +164,7 @@ def _condition_scores(topomap: TopologicalMap, parts: Sequence[Drive],
                                      tuple(ORDERS.values()))
         for name, k in ORDERS.items():
             ends = runs[k].end_weights
+            correct_by_order[name] += int((runs[k].estimate == truth).sum())
             ael_sums["continuity"][name] += ael(ends, truth)
             ael_sums["no_continuity"][name] += no_continuity[k]
             for part_name, where in (("whole", whole), ("broken", ~whole)):
@@ -182,6 +184,8 @@ def _condition_scores(topomap: TopologicalMap, parts: Sequence[Drive],
         method["success"] = method["correct"] / max(1, method["total"])
         method["success_lenient"] = method["correct_lenient"] / max(1, method["total"])
     scores["route"]["ael_by_order"] = ael_sums["continuity"]
+    scores["route"]["success_by_order"] = {name: correct / max(1, scores["route"]["total"])
+                                           for name, correct in correct_by_order.items()}
     scores["route"]["ael_by_order_no_continuity"] = ael_sums["no_continuity"]
     diagnosis["ael_by_order_true_route_whole"] = ael_sums["whole"]
     diagnosis["ael_by_order_true_route_broken"] = ael_sums["broken"]
@@ -200,8 +204,8 @@ def compare_localizers(topomap: TopologicalMap, parts: Sequence[Drive], model: P
     under the conditions of paper 004 (fingerprint descriptors; other descriptors are
     compared in the original condition only): success (strict, and ``success_lenient``)
     and AEL at the observed places of each drive (where the route localizer gives its
-    estimates), for each condition; the route's entry also holds ``ael_by_order`` (orders
-    1, 2, 3) and, under ``"fit"``, the hyperparameters fitted on ``validation`` (drives
+    estimates), for each condition; the route's entry also holds ``ael_by_order`` and
+    ``success_by_order`` (strict; orders 1, 2, 3) and, under ``"fit"``, the hyperparameters fitted on ``validation`` (drives
     apart from ``parts``) and their validation AEL.
 
     The conditions' views are drawn from ``rng`` first, in a fixed order, and the

@@ -12,7 +12,7 @@ def route_summary(comparison: dict) -> dict:
     """The route-consistency figures of the original condition: ``route_success`` (strict)
     beside ``route_pomdp_success`` (the POMDP's, same drives and places), the lenient ones,
     ``route_ael_by_order`` (first, second, third order: W'_1, W'_12, W'_123, paper 003's
-    Fig. 11), the same without the continuity modification (W_1, W_12, W_123) and
+    Fig. 11), ``route_success_by_order`` (strict, the same orders), the same AEL without the continuity modification (W_1, W_12, W_123) and
     ``route_fit`` (the hyperparameters fitted on the validation path)."""
     c = comparison["original"]
     return {
@@ -22,6 +22,7 @@ def route_summary(comparison: dict) -> dict:
         "route_pomdp_success_lenient": c["pomdp"]["success_lenient"],
         "route_places": c["route"]["total"],
         "route_ael_by_order": dict(c["route"]["ael_by_order"]),
+        "route_success_by_order": dict(c["route"]["success_by_order"]),
         "route_ael_by_order_no_continuity": dict(c["route"]["ael_by_order_no_continuity"]),
         "route_fit": dict(c["route"]["fit"]),
         "route_diagnosis": dict(c["route"]["diagnosis"]),
@@ -55,7 +56,10 @@ def route_markdown(r: dict) -> list[str]:
                         ("AEL, W without continuity (this run)",
                          *(round(r["route_ael_by_order_no_continuity"][k], 2)
                            for k in ("first", "second", "third"))),
-                        ("AEL (paper 003, test sequence 1)", 0.90, 0.37, 0.32))),
+                        ("AEL (paper 003, test sequence 1)", 0.90, 0.37, 0.32),
+                        ("strict success, W' (this run)",
+                         *(percent(r["route_success_by_order"][k])
+                           for k in ("first", "second", "third"))))),
         "",
         "Where the route model cannot follow the truth: of the "
         f"{d['edges']} observed edges, {d['true_move_not_in_map']} join true nodes more than "

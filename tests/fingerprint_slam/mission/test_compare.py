@@ -91,6 +91,13 @@ def test_route_aels_split_by_whether_the_true_route_is_whole(alone):
     assert d["true_route_broken"]["first"] <= d["true_route_broken"]["third"] <= d["edges"]
 
 
+def test_route_success_by_order_holds_the_configured_orders_success(alone):
+    route = alone["original"]["route"]
+    assert set(route["success_by_order"]) == {"first", "second", "third"}
+    assert route["success_by_order"]["third"] == route["success"]  # the default order, 3
+    assert all(0 <= v <= 1 for v in route["success_by_order"].values())
+
+
 def test_a_move_beyond_reach_breaks_every_window_that_holds_it():
     topomap = chain_map(np.random.default_rng(0), n=5)
     moves = map_moves(topomap, 1)

@@ -120,6 +120,7 @@ def test_quick_mission_writes_the_report_the_pictures_and_the_map(quick_mission)
     assert report["route_pomdp_success"] == original["pomdp"]["success"]
     assert set(report["route_ael_by_order"]) == {"first", "second", "third"}
     assert all(v >= 0 for v in report["route_ael_by_order"].values())
+    assert report["route_success_by_order"]["third"] == report["route_success"]
     assert report["route_fit"]["validation_edges"] > 0  # fitted on the validation path
     assert "### Route consistency (paper 003)" in text
 
