@@ -202,11 +202,11 @@ def compare_localizers(topomap: TopologicalMap, parts: Sequence[Drive], model: P
                        fit: RouteFitConfig | None = None, workers: int = 1) -> dict:
     """POMDP, the stability mode and the route-consistency localizer on the same drives
     under the conditions of paper 004 (fingerprint descriptors; other descriptors are
-    compared in the original condition only): success (strict, and ``success_lenient``)
-    and AEL at the observed places of each drive (where the route localizer gives its
+    compared in the original condition only): success (strict, and ``success_lenient``) and
+    AEL at the observed places of each drive (where the route localizer gives its
     estimates), for each condition; the route's entry also holds ``ael_by_order`` and
-    ``success_by_order`` (strict; orders 1, 2, 3) and, under ``"fit"``, the hyperparameters fitted on ``validation`` (drives
-    apart from ``parts``) and their validation AEL.
+    ``success_by_order`` (strict; orders 1, 2, 3) and, under ``"fit"``, the hyperparameters
+    fitted on ``validation`` (drives apart from ``parts``) and their validation AEL.
 
     The conditions' views are drawn from ``rng`` first, in a fixed order, and the
     conditions are then localized in up to ``workers`` processes (in this one when it is

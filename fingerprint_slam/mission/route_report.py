@@ -12,8 +12,9 @@ def route_summary(comparison: dict) -> dict:
     """The route-consistency figures of the original condition: ``route_success`` (strict)
     beside ``route_pomdp_success`` (the POMDP's, same drives and places), the lenient ones,
     ``route_ael_by_order`` (first, second, third order: W'_1, W'_12, W'_123, paper 003's
-    Fig. 11), ``route_success_by_order`` (strict, the same orders), the same AEL without the continuity modification (W_1, W_12, W_123) and
-    ``route_fit`` (the hyperparameters fitted on the validation path)."""
+    Fig. 11), ``route_success_by_order`` (strict, the same orders), the same AEL without
+    the continuity modification (W_1, W_12, W_123) and ``route_fit`` (the hyperparameters
+    fitted on the validation path)."""
     c = comparison["original"]
     return {
         "route_success": c["route"]["success"],
