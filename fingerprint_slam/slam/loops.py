@@ -188,17 +188,18 @@ def _seen_at(steps: Sequence[int], inputs: LoopInputs) -> tuple[float, np.ndarra
     return float(inputs.travelled[run].mean()), inputs.odometry[run, :2].mean(axis=0)
 
 
-def _last_visit(state: LoopState, node_id: int) -> list[int]:
-    """The latest run of consecutive readings owned by node ``node_id`` (empty if none):
-    where the robot last was in that place.  An edge measured from there is a local
-    odometric move; the node's own pose may be a loop of drift away."""
-    steps = {i for i, o in state.owner.items() if o == node_id}
-    if not steps:
-        return []
-    first = last = max(steps)
-    while first - 1 in steps:
+def _last_visit(state: LoopState, node_id: int, before: int) -> list[int]:
+    """The latest run of consecutive readings before reading ``before`` owned by node
+    ``node_id`` (empty if none): where the robot last was in that place.  An edge measured
+    from there is a local odometric move; the node's own pose may be a loop of drift
+    away."""
+    last = before - 1
+    while last >= 0 and state.owner.get(last) != node_id:
+        last -= 1
+    first = last
+    while first > 0 and state.owner.get(first - 1) == node_id:
         first -= 1
-    return list(range(first, last + 1))
+    return list(range(first, last + 1)) if last >= 0 else []
 
 
 def _traversed_edge(topomap: TopologicalMap, a: int, seen_a: Sequence[int], b: int,
@@ -224,8 +225,9 @@ def commit(state: LoopState, inputs: LoopInputs) -> LoopState:
         None if inputs.labels is None else [inputs.labels[i] for i in idx])
     topomap = topomap.add_node(node)
     if state.previous is not None and state.previous in topomap:
-        topomap = _traversed_edge(topomap, state.previous, _last_visit(state, state.previous),
-                                  node_id, idx, inputs)
+        topomap = _traversed_edge(topomap, state.previous,
+                                  _last_visit(state, state.previous, min(idx)), node_id, idx,
+                                  inputs)
     # the robot is in the next place, still NEW: the committed node starts with no mass,
     # and is recent (not a loop candidate)
     belief = np.concatenate([state.belief[:-1], [0.0], state.belief[-1:]])
@@ -344,8 +346,9 @@ def close_loop(state: LoopState, t: int, inputs: LoopInputs) -> LoopState:
         # measured to where the robot finds the old one now (the readings tracked to it
         # from its entry; the old node's own pose and medoid were passed a loop ago)
         entered = list(itertools.takewhile(lambda i: owner[i] == first, after)) or [t]
-        topomap = _traversed_edge(topomap, state.previous, _last_visit(state, state.previous),
-                                  first, entered, inputs)
+        topomap = _traversed_edge(topomap, state.previous,
+                                  _last_visit(state, state.previous, t + 1), first, entered,
+                                  inputs)
     belief = state.belief.copy()
     belief[topomap.index(into)] += belief[-1]
     belief[-1] = 0.0
