@@ -31,7 +31,13 @@ from fingerprint_slam.place.model import PlaceModel
 from fingerprint_slam.sim.drive import Drive
 from fingerprint_slam.slam.localizer import Localizer, LocalizerConfig
 from fingerprint_slam.slam.mapping import MappingConfig
-from fingerprint_slam.slam.route import RouteConfig, ael, route_evidence, route_from_evidence
+from fingerprint_slam.slam.route import (
+    RouteConfig,
+    ael,
+    route_evidence,
+    route_from_evidence,
+    shortfalls,
+)
 from fingerprint_slam.slam.route_fit import RouteFitConfig, ael_by_order, fit_route
 from fingerprint_slam.slam.topomap import TopologicalMap
 from fingerprint_slam.threads import worker_threads
@@ -142,6 +148,9 @@ def _condition_scores(topomap: TopologicalMap, parts: Sequence[Drive],
     ael_sums = {name: dict.fromkeys(ORDERS, 0.0)
                 for name in ("continuity", "no_continuity", "whole", "broken")}
     correct_by_order = dict.fromkeys(ORDERS, 0)
+    # edges whose real weight falls short of another state's (AEL's terms > 0): AEL is
+    # their count times their mean shortfall, and the two can move apart with the order
+    errors_by_order = dict.fromkeys(ORDERS, 0)
     diagnosis = {"edges": 0, "true_move_not_in_map": 0, "true_turn_rejected": 0,
                  "turns": 0, "places": 0, "place_model_first": 0,
                  "true_route_broken": dict.fromkeys(ORDERS, 0)}
@@ -165,7 +174,9 @@ def _condition_scores(topomap: TopologicalMap, parts: Sequence[Drive],
         for name, k in ORDERS.items():
             ends = runs[k].end_weights
             correct_by_order[name] += int((runs[k].estimate == truth).sum())
-            ael_sums["continuity"][name] += ael(ends, truth)
+            terms = shortfalls(ends, truth)
+            ael_sums["continuity"][name] += float(terms.sum())
+            errors_by_order[name] += int((terms > 0).sum())
             ael_sums["no_continuity"][name] += no_continuity[k]
             for part_name, where in (("whole", whole), ("broken", ~whole)):
                 if where.any():
@@ -187,6 +198,7 @@ def _condition_scores(topomap: TopologicalMap, parts: Sequence[Drive],
     scores["route"]["success_by_order"] = {name: correct / max(1, scores["route"]["total"])
                                            for name, correct in correct_by_order.items()}
     scores["route"]["ael_by_order_no_continuity"] = ael_sums["no_continuity"]
+    scores["route"]["errors_by_order"] = errors_by_order
     diagnosis["ael_by_order_true_route_whole"] = ael_sums["whole"]
     diagnosis["ael_by_order_true_route_broken"] = ael_sums["broken"]
     scores["route"]["diagnosis"] = diagnosis

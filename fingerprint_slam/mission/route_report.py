@@ -12,7 +12,9 @@ def route_summary(comparison: dict) -> dict:
     """The route-consistency figures of the original condition: ``route_success`` (strict)
     beside ``route_pomdp_success`` (the POMDP's, same drives and places), the lenient ones,
     ``route_ael_by_order`` (first, second, third order: W'_1, W'_12, W'_123, paper 003's
-    Fig. 11), ``route_success_by_order`` (strict, the same orders), the same AEL without
+    Fig. 11), ``route_success_by_order`` (strict, the same orders),
+    ``route_errors_by_order`` (the edges whose real weight falls short of another
+    state's: AEL's terms, whose mean is AEL / errors), the same AEL without
     the continuity modification (W_1, W_12, W_123) and ``route_fit`` (the hyperparameters
     fitted on the validation path)."""
     c = comparison["original"]
@@ -24,6 +26,7 @@ def route_summary(comparison: dict) -> dict:
         "route_places": c["route"]["total"],
         "route_ael_by_order": dict(c["route"]["ael_by_order"]),
         "route_success_by_order": dict(c["route"]["success_by_order"]),
+        "route_errors_by_order": dict(c["route"]["errors_by_order"]),
         "route_ael_by_order_no_continuity": dict(c["route"]["ael_by_order_no_continuity"]),
         "route_fit": dict(c["route"]["fit"]),
         "route_diagnosis": dict(c["route"]["diagnosis"]),
@@ -60,7 +63,8 @@ def route_markdown(r: dict) -> list[str]:
                         ("AEL (paper 003, test sequence 1)", 0.90, 0.37, 0.32),
                         ("strict success, W' (this run)",
                          *(percent(r["route_success_by_order"][k])
-                           for k in ("first", "second", "third"))))),
+                           for k in ("first", "second", "third"))),
+                        *_error_rows(r))),
         "",
         "Where the route model cannot follow the truth: of the "
         f"{d['edges']} observed edges, {d['true_move_not_in_map']} join true nodes more than "
@@ -75,6 +79,20 @@ def route_markdown(r: dict) -> list[str]:
         "",
         *_route_breaks(d),
     ]
+
+
+def _error_rows(r: dict) -> list[tuple]:
+    """The AEL table's rows of its terms: the edges in error (w_norm < 1) and their mean
+    shortfall 1 − w_norm.  A route's weight is a product over its k edges, so the real
+    route of an error falls further short with the order even where errors become fewer."""
+    errors = r.get("route_errors_by_order")
+    if errors is None:
+        return []
+    orders = ("first", "second", "third")
+    ael = r["route_ael_by_order"]
+    return [("edges in error, w_norm < 1 (this run)", *(errors[k] for k in orders)),
+            ("mean shortfall 1 − w_norm of an error (this run)",
+             *(round(ael[k] / errors[k], 3) if errors[k] else "—" for k in orders))]
 
 
 def _route_breaks(d: dict) -> list[str]:

@@ -1,6 +1,7 @@
 """Topological SLAM with any place model: the map, mapping, motion, the localizer (the
 engine's compilation of the POMDP program) and its belief-gated matching, map update, loop
-closing (its reference score calibrated on the exploration), route consistency."""
+closing (its reference score calibrated on the exploration), relaxation of node positions
+over the measured edges, route consistency."""
 
 from fingerprint_slam.slam.gating import GatedMatch, GatingConfig, NodeIndex
 from fingerprint_slam.slam.localizer import (
@@ -26,6 +27,7 @@ from fingerprint_slam.slam.mapping import (
     segment_nodes,
 )
 from fingerprint_slam.slam.motion import MotionConfig, NodeMotion, node_motion
+from fingerprint_slam.slam.relax import relax_map, relaxed_positions, resistance_distances
 from fingerprint_slam.slam.route import RouteConfig, ael, route_localize
 from fingerprint_slam.slam.topomap import MapEdge, MapNode, TopologicalMap, relative_pose
 from fingerprint_slam.slam.update import UpdateConfig, update_map
@@ -63,6 +65,9 @@ __all__ = [
     "map_with_loops",
     "node_motion",
     "relative_pose",
+    "relax_map",
+    "relaxed_positions",
+    "resistance_distances",
     "route_localize",
     "sample_indices",
     "segment_nodes",

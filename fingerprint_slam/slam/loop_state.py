@@ -36,6 +36,11 @@ MAPPING, SPLIT, TRACKING = 0, 1, 2
 NEW = "NEW"
 
 
+#: LoopConfig.relax's choices: raw positions, relaxed positions, and relaxed positions with
+#: joins trusted by the effective resistance
+RELAX = ("off", "positions", "resistance")
+
+
 @dataclass(frozen=True)
 class LoopConfig:
     """Mapping with loop closing by the localizer (paper 001 §III.D, thesis §6.3.6).
@@ -73,7 +78,13 @@ class LoopConfig:
     At the end, nodes whose readings come within ``join`` metres of each other in the
     odometric frame, no further apart in travel than ``drift`` trusts the dead reckoning
     to ``join`` metres, or follow each other, are joined by an edge
-    (:func:`~fingerprint_slam.slam.mapping.join_places`; None: not).
+    (:func:`~fingerprint_slam.slam.mapping.join_places`; None: not).  ``relax``: "off"
+    keeps the raw odometric node positions; "positions" relaxes them over the map's
+    measured edges and joins, which the closed loops tie together
+    (:mod:`~fingerprint_slam.slam.relax`); "resistance" relaxes them first and trusts a
+    join by the effective resistance between the two nodes rather than by the travel
+    between their readings, measuring it between the relaxed positions (``join_places``'
+    ``relax`` and ``trust``).
     """
 
     reference_score: float | None = None
@@ -90,8 +101,12 @@ class LoopConfig:
     gate: float | None = 1.5
     drift: float = 0.03
     join: float | None = 0.75
+    relax: str = "off"
 
     def __post_init__(self) -> None:
+        if self.relax not in RELAX:
+            raise DomainError(f"LoopConfig.relax = {self.relax!r}: must be one of "
+                              f"{', '.join(map(repr, RELAX))}")
         if self.join is not None and not self.join >= 0:
             raise DomainError(f"LoopConfig.join = {self.join!r}: must be >= 0 metres or None")
         if self.reference_score is not None and not self.reference_score <= 0:

@@ -49,6 +49,7 @@ from fingerprint_slam.slam.mapping import (
     segment_push,
 )
 from fingerprint_slam.slam.motion import node_extents
+from fingerprint_slam.slam.relax import relax_map
 from fingerprint_slam.slam.topomap import TopologicalMap
 from fingerprint_slam.slam.update import UpdateConfig, update_map
 from programs.pomdp_localization import pomdp_localization
@@ -473,7 +474,11 @@ def map_with_loops(
         state = commit(state, inputs)
     assignment = np.array([state.owner[t] for t in range(steps)], dtype=np.int64)
     topomap = state.map
+    relax = loop.relax != "off"
     if loop.join is not None:
-        topomap = join_places(topomap, assignment, odometry, loop.join, loop.drift)
+        topomap = join_places(topomap, assignment, odometry, loop.join, loop.drift, relax,
+                              "resistance" if loop.relax == "resistance" else "travel")
+    elif relax:
+        topomap = relax_map(topomap)
     return SlamResult(topomap, assignment, state.events, mode, new_mass, ent, tuple(kept),
                       tuple(traced or ()))

@@ -36,6 +36,7 @@ from scipy.spatial import cKDTree
 
 from bayesprog.errors import DomainError
 from fingerprint_slam.place.model import PlaceModel
+from fingerprint_slam.slam.relax import relax_map, relaxed_positions, resistance_distances
 from fingerprint_slam.slam.topomap import MapEdge, MapNode, TopologicalMap, relative_pose
 
 __all__ = [
@@ -348,13 +349,23 @@ def odometry_edge(a: MapNode, b: MapNode, travel: float,
 
 
 def join_places(topomap: TopologicalMap, assignment: np.ndarray, odometry: np.ndarray,
-                radius: float = 0.75, drift: float = 0.0) -> TopologicalMap:
+                radius: float = 0.75, drift: float = 0.0, relax: bool = False,
+                trust: str = "travel") -> TopologicalMap:
     """The map with an edge between every two nodes that the drive shows adjacent and no
     edge joins yet: two consecutive readings of theirs (a move the mapper did not record),
-    or two readings within ``radius`` metres of each other in the map's odometric frame
-    whose dead reckoning is trusted to that radius: ``drift`` × the metres travelled
-    between them at most ``radius`` (``drift`` the odometric error per metre travelled, as
-    :class:`~fingerprint_slam.slam.loop_state.LoopConfig`'s; 0: every pair).
+    or two readings within ``radius`` metres of each other whose dead reckoning is trusted
+    to that radius (``drift`` the odometric error per metre travelled, as
+    :class:`~fingerprint_slam.slam.loop_state.LoopConfig`'s; 0: every pair):
+
+    * ``trust = "travel"``: in the drive's odometric frame, ``drift`` × the metres
+      travelled between the two readings at most ``radius``;
+    * ``trust = "resistance"`` (needs ``relax``): each node's readings that mapped it
+      (its first run of consecutive readings, whose odometry its pose came from) moved
+      with its relaxed position, and ``drift`` × the effective resistance between the two
+      nodes (:func:`~fingerprint_slam.slam.relax.resistance_distances`, metres) at most
+      ``radius``: after a loop is closed its two ends are as sure of each other as the
+      shorter way round says.  The relaxation keeps the headings as mapped, so a loop's
+      heading drift stays in the relaxed positions.
 
     The second case is one place mapped twice: a crossing entered from another corridor
     and backed out of is a revisit too short to close a loop, and is left as a dead-end
@@ -363,7 +374,11 @@ def join_places(topomap: TopologicalMap, assignment: np.ndarray, odometry: np.nd
     drift as often as by the place: an edge between them would join places the robot never
     moved between.  ``assignment[t]`` is the node id of reading t, taken at
     ``odometry[t]`` (x, y metres, ...).  A new edge holds the displacement between the two
-    node poses, its straight length, one traversal.
+    node poses, its straight length, one traversal.  ``relax``: the node positions are
+    relaxed over the map's edges (:func:`~fingerprint_slam.slam.relax.relax_map`; the
+    returned map keeps them), after the joins for ``trust = "travel"`` (a join between
+    readings close in travel is a local move, measured by the raw poses) and before them
+    for ``"resistance"`` (a join across a loop is measured between relaxed positions).
     """
     assignment = np.asarray(assignment, dtype=np.int64)
     xy = np.asarray(odometry, dtype=float)[:, :2]
@@ -373,8 +388,14 @@ def join_places(topomap: TopologicalMap, assignment: np.ndarray, odometry: np.nd
         raise DomainError(f"join_places: radius {radius!r} must be >= 0 metres")
     if not drift >= 0:
         raise DomainError(f"join_places: drift {drift!r} must be >= 0 (metres per metre)")
+    if trust not in ("travel", "resistance") or (trust == "resistance" and not relax):
+        raise DomainError(f"join_places: trust {trust!r} must be 'travel' or, with relax, "
+                          "'resistance'")
     pairs = {(int(a), int(b)) for a, b in itertools.pairwise(assignment)}
-    if radius > 0:
+    if radius > 0 and trust == "resistance":
+        pairs |= _relaxed_pairs(topomap, assignment, xy, radius, drift)
+        topomap = relax_map(topomap)
+    elif radius > 0:
         travel = odometric_travel(np.asarray(odometry, dtype=float))
         pairs |= {(int(assignment[i]), int(assignment[j]))
                   for i, j in cKDTree(xy).query_pairs(radius)
@@ -382,7 +403,33 @@ def join_places(topomap: TopologicalMap, assignment: np.ndarray, odometry: np.nd
     for a, b in sorted({(min(p), max(p)) for p in pairs if p[0] != p[1]}):
         if topomap.edge(a, b) is None:
             topomap = topomap.add_edge(odometry_edge(topomap.node(a), topomap.node(b), 0.0))
-    return topomap
+    # a join trusted by the travel between its readings is a local move (its two nodes
+    # were mapped close in travel): a measurement like the others, and so relaxed with them
+    return relax_map(topomap) if relax and trust == "travel" else topomap
+
+
+def _relaxed_pairs(topomap: TopologicalMap, assignment: np.ndarray, xy: np.ndarray,
+                   radius: float, drift: float) -> set[tuple[int, int]]:
+    """The node pairs (ids) whose mapping readings lie within ``radius`` of each other
+    once moved with their nodes' relaxed positions, trusted by the effective resistance
+    between the two nodes (:func:`join_places`' ``relax``)."""
+    index = np.array([topomap.index(a) for a in assignment], dtype=np.int64)
+    run = np.cumsum(np.r_[True, index[1:] != index[:-1]]) - 1  # runs of one node
+    nodes, at = np.unique(index, return_index=True)  # each node's first reading
+    first = np.full(len(topomap), -1)
+    first[nodes] = run[at]
+    mapped = np.flatnonzero(run == first[index])
+    shift = relaxed_positions(topomap) - topomap.poses()[:, :2]
+    moved = xy[mapped] + shift[index[mapped]]
+    close = {(int(index[mapped[i]]), int(index[mapped[j]]))
+             for i, j in cKDTree(moved).query_pairs(radius)}
+    close = sorted({(min(p), max(p)) for p in close if p[0] != p[1]})
+    if not close:
+        return set()
+    separation = resistance_distances(topomap, close)
+    ids = topomap.ids
+    return {(ids[a], ids[b]) for (a, b), r in zip(close, separation, strict=True)
+            if drift == 0 or drift * r <= radius}
 
 
 # --------------------------------------------------------------------------- calibration

@@ -79,6 +79,7 @@ __all__ = [
     "route_evidence",
     "route_from_evidence",
     "route_localize",
+    "shortfalls",
     "turn_compatible",
 ]
 
@@ -362,12 +363,13 @@ def route_localize(
                                               config.reach), config)
 
 
-def ael(scores: np.ndarray, truth: np.ndarray) -> float:
-    """The accumulated error of localization (paper 003, eq. 6).
+def shortfalls(scores: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """(E,) each evaluated edge's term of the AEL (paper 003, eq. 5–6): 1 − w_norm where
+    w_norm < 1, else 0, with w_norm = score(true) / max over the other states.
 
     ``scores`` (E, N): the weight of each state after each evaluated edge (route weights
-    or beliefs); ``truth`` (E,): the true state.  With w_norm = score(true) / max over the
-    other states, AEL = Σ (1 − w_norm) over the edges where w_norm < 1 (0 is perfect).
+    or beliefs); ``truth`` (E,): the true state.  An edge with a positive term is a
+    localization error; its size is how far the real weight falls short of the best other.
     """
     scores = np.asarray(scores, dtype=float)
     truth = np.asarray(truth, dtype=np.int64)
@@ -377,4 +379,14 @@ def ael(scores: np.ndarray, truth: np.ndarray) -> float:
     best_other = others.max(axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
         norm = np.where(best_other > 0, real / best_other, np.inf)
-    return float(np.sum(np.where(norm < 1, 1.0 - norm, 0.0)))
+    return np.where(norm < 1, 1.0 - norm, 0.0)
+
+
+def ael(scores: np.ndarray, truth: np.ndarray) -> float:
+    """The accumulated error of localization (paper 003, eq. 6): the sum of
+    :func:`shortfalls` (0 is perfect).
+
+    ``scores`` (E, N): the weight of each state after each evaluated edge (route weights
+    or beliefs); ``truth`` (E,): the true state.
+    """
+    return float(np.sum(shortfalls(scores, truth)))

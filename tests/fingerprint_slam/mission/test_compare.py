@@ -98,6 +98,17 @@ def test_route_success_by_order_holds_the_configured_orders_success(alone):
     assert all(0 <= v <= 1 for v in route["success_by_order"].values())
 
 
+def test_route_errors_by_order_are_the_aels_positive_terms(alone):
+    route = alone["original"]["route"]
+    for k in ("first", "second", "third"):
+        errors = route["errors_by_order"][k]
+        # an error is an edge whose true node another node outweighs: never a success
+        assert errors <= round(route["total"] * (1 - route["success_by_order"][k]))
+        assert (errors == 0) == (route["ael_by_order"][k] == 0)
+        # each term is at most 1
+        assert route["ael_by_order"][k] <= errors + 1e-12
+
+
 def test_a_move_beyond_reach_breaks_every_window_that_holds_it():
     topomap = chain_map(np.random.default_rng(0), n=5)
     moves = map_moves(topomap, 1)

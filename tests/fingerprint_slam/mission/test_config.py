@@ -52,7 +52,8 @@ def _candidates(value):
         return [1, 0.5, 2.0, True, -1.0]
     if isinstance(value, tuple | list):  # a grid of candidates (slam.route_fit), door states
         return [list(value[:1])] if len(value) > 1 else []
-    return {"node": ["previous"], "brute": ["kdtree"], "open": ["as-built"]}.get(value, []) \
+    return {"node": ["previous"], "brute": ["kdtree"], "open": ["as-built"],
+            "off": ["positions"]}.get(value, []) \
         if isinstance(value, str) else []
 
 

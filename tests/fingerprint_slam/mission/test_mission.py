@@ -123,6 +123,10 @@ def test_quick_mission_writes_the_report_the_pictures_and_the_map(quick_mission)
     assert report["route_success_by_order"]["third"] == report["route_success"]
     assert report["route_fit"]["validation_edges"] > 0  # fitted on the validation path
     assert "### Route consistency (paper 003)" in text
+    errors = report["route_errors_by_order"]
+    assert errors == original["route"]["errors_by_order"]
+    assert "edges in error, w_norm < 1 (this run) | " + " | ".join(
+        str(errors[k]) for k in ("first", "second", "third")) in text
 
 
 def test_a_real_log_is_mapped_and_localized(tmp_path):

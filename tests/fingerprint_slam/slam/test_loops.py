@@ -160,6 +160,27 @@ def test_edges_are_the_moves_odometry_measured_not_a_loop_of_drift():
     assert edge is not None and edge.length == pytest.approx(1.5, abs=0.1)
 
 
+def test_the_closed_loop_relaxes_the_node_positions_towards_the_truth():
+    # the same slip: the nodes mapped after it are 1 m off in odometry; the loop-closing
+    # edge, measured where the robot found node 0 again, pulls them back
+    fps, odo, _ = _ring_drive(1)
+    drifted = odo.copy()
+    drifted[40:, 0] += 1.0
+    raw, relaxed = (_ring(fps, drifted, loop={"relax": relax}) for relax in ("off",
+                                                                            "positions"))
+    assert raw.topomap.edges == relaxed.topomap.edges  # the same map, moved
+    centre = {n: odo[relaxed.assignment == n, :2].mean(axis=0) for n in relaxed.topomap.ids}
+
+    def error(topomap):
+        return max(float(np.linalg.norm(topomap.node(n).pose[:2] - c))
+                   for n, c in centre.items())
+
+    assert error(raw.topomap) > 0.9  # the slip, whole
+    assert error(relaxed.topomap) < 0.45  # spread over the loop
+    assert relaxed.topomap.node(relaxed.assignment[0]).pose == raw.topomap.node(
+        raw.assignment[0]).pose  # the first node holds the frame
+
+
 def test_no_loop_is_closed_on_a_drive_that_never_returns():
     fps, odo, truth = _ring_drive(3, laps=0.95)
     result = _ring(fps, odo)

@@ -24,6 +24,7 @@ from fingerprint_slam.slam.route import (
     route_end_weights,
     route_evidence,
     route_localize,
+    shortfalls,
     turn_compatible,
 )
 from fingerprint_slam.slam.route_fit import (
@@ -216,6 +217,14 @@ def test_ael_per_eq_6_by_hand():
     truth = np.array([0, 0, 0, 1])
     # w_norm: 0.2/0.8 = 0.25 (error 0.75), 3 (no error), 1 (ambiguous: 0), 0.4/0.5 (0.2)
     assert ael(scores, truth) == pytest.approx(0.75 + 0.2)
+    # the terms one by one: an error is an edge with a positive term, a tie is none
+    np.testing.assert_allclose(shortfalls(scores, truth), [0.75, 0.0, 0.0, 0.2])
+
+
+def test_shortfalls_are_zero_where_no_other_state_has_weight():
+    scores = np.array([[0.0, 0.0, 0.3], [0.0, 0.0, 0.0]])
+    # the true state alone weighs: discriminating; nothing weighs at all: no shortfall
+    np.testing.assert_array_equal(shortfalls(scores, np.array([2, 0])), [0.0, 0.0])
 
 
 def _synthetic_evidence(rng, truth, n, lookalike):
