@@ -36,7 +36,7 @@ from scipy.spatial import cKDTree
 
 from bayesprog.errors import DomainError
 from fingerprint_slam.place.model import PlaceModel
-from fingerprint_slam.slam.relax import relax_map, relaxed_positions, resistance_distances
+from fingerprint_slam.slam.relax import relax_map, resistance_distances
 from fingerprint_slam.slam.topomap import MapEdge, MapNode, TopologicalMap, relative_pose
 
 __all__ = [
@@ -393,8 +393,9 @@ def join_places(topomap: TopologicalMap, assignment: np.ndarray, odometry: np.nd
                           "'resistance'")
     pairs = {(int(a), int(b)) for a, b in itertools.pairwise(assignment)}
     if radius > 0 and trust == "resistance":
-        pairs |= _relaxed_pairs(topomap, assignment, xy, radius, drift)
-        topomap = relax_map(topomap)
+        relaxed = relax_map(topomap)
+        pairs |= _relaxed_pairs(topomap, relaxed, assignment, xy, radius, drift)
+        topomap = relaxed
     elif radius > 0:
         travel = odometric_travel(np.asarray(odometry, dtype=float))
         pairs |= {(int(assignment[i]), int(assignment[j]))
@@ -408,18 +409,19 @@ def join_places(topomap: TopologicalMap, assignment: np.ndarray, odometry: np.nd
     return relax_map(topomap) if relax and trust == "travel" else topomap
 
 
-def _relaxed_pairs(topomap: TopologicalMap, assignment: np.ndarray, xy: np.ndarray,
-                   radius: float, drift: float) -> set[tuple[int, int]]:
+def _relaxed_pairs(topomap: TopologicalMap, relaxed: TopologicalMap, assignment: np.ndarray,
+                   xy: np.ndarray, radius: float, drift: float) -> set[tuple[int, int]]:
     """The node pairs (ids) whose mapping readings lie within ``radius`` of each other
-    once moved with their nodes' relaxed positions, trusted by the effective resistance
-    between the two nodes (:func:`join_places`' ``relax``)."""
+    once moved with their nodes from ``topomap``'s positions to ``relaxed``'s, trusted by
+    the effective resistance between the two nodes (:func:`join_places`' ``trust =
+    "resistance"``)."""
     index = np.array([topomap.index(a) for a in assignment], dtype=np.int64)
     run = np.cumsum(np.r_[True, index[1:] != index[:-1]]) - 1  # runs of one node
     nodes, at = np.unique(index, return_index=True)  # each node's first reading
     first = np.full(len(topomap), -1)
     first[nodes] = run[at]
     mapped = np.flatnonzero(run == first[index])
-    shift = relaxed_positions(topomap) - topomap.poses()[:, :2]
+    shift = relaxed.poses()[:, :2] - topomap.poses()[:, :2]
     moved = xy[mapped] + shift[index[mapped]]
     close = {(int(index[mapped[i]]), int(index[mapped[j]]))
              for i, j in cKDTree(moved).query_pairs(radius)}
