@@ -85,9 +85,7 @@ def _error_rows(r: dict) -> list[tuple]:
     """The AEL table's rows of its terms: the edges in error (w_norm < 1) and their mean
     shortfall 1 − w_norm.  A route's weight is a product over its k edges, so the real
     route of an error falls further short with the order even where errors become fewer."""
-    errors = r.get("route_errors_by_order")
-    if errors is None:
-        return []
+    errors = r["route_errors_by_order"]
     orders = ("first", "second", "third")
     ael = r["route_ael_by_order"]
     return [("edges in error, w_norm < 1 (this run)", *(errors[k] for k in orders)),

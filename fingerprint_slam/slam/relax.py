@@ -101,12 +101,11 @@ def relaxed_positions(topomap: TopologicalMap) -> np.ndarray:
     np.add.at(rhs, pairs[:, 0], -weighted)
     held = np.zeros(len(topomap), dtype=bool)
     held[anchors] = True
-    for (a, b), w in zip(pairs, 1.0 / lengths, strict=True):
-        if held[a] and not held[b]:
-            rhs[b] += w * raw[a]
-        if held[b] and not held[a]:
-            rhs[a] += w * raw[b]
-    rhs[anchors] = raw[anchors]
+    a, b = pairs[:, 0], pairs[:, 1]
+    weights = (1.0 / lengths)[:, None]
+    np.add.at(rhs, b, np.where(held[a][:, None], weights * raw[a], 0.0))
+    np.add.at(rhs, a, np.where(held[b][:, None], weights * raw[b], 0.0))
+    rhs[anchors] = raw[anchors]  # a held node's row is the identity
     positions = np.column_stack([lu.solve(rhs[:, k]) for k in range(2)])
     if not np.all(np.isfinite(positions)):
         raise DomainError(f"relaxed_positions: map {topomap.name!r} gives non-finite "
