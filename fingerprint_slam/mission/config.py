@@ -148,7 +148,10 @@ class EvaluationConfig:
     twice the shortest test path; 0: no validation path, ``slam.route`` as given);
     workers: processes the localizer comparison runs its test conditions in (None: one
     for a quick mission, else up to four, one per condition, within the machine's CPUs);
-    the figures do not depend on it.
+    the figures do not depend on it; ceiling_sigmas_m: the position errors (metres,
+    isotropic Gaussian) of the oracle localizers whose strict success the report gives
+    as the ceiling the strict truth leaves (:func:`~fingerprint_slam.mission.evaluation.
+    strict_ceiling`; empty: none).
     """
 
     paths: int | None = None
@@ -160,8 +163,12 @@ class EvaluationConfig:
     endpoint_clearance_m: float = 1.0
     route_validation_m: float | None = None
     workers: int | None = None
+    ceiling_sigmas_m: tuple[float, ...] = (0.01, 0.05, 0.1, 0.3)
 
     def __post_init__(self) -> None:
+        bad = [s for s in self.ceiling_sigmas_m if not s >= 0]
+        if bad:
+            raise ConfigError(f"evaluation.ceiling_sigmas_m: {bad[0]!r} must be >= 0 metres")
         if self.workers is not None and (isinstance(self.workers, bool)
                                          or not isinstance(self.workers, int)
                                          or self.workers < 1):

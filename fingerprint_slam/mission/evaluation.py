@@ -7,7 +7,9 @@ or, leniently, every node one of whose mapping readings lies within a tolerance 
 nearest distance (:func:`truth_sets`: the neighbour across a place boundary, a node mapped
 twice over the same place).  :func:`path_scores` counts a localization drive's successes
 after convergence, strict first; :func:`strict_error_causes` sorts its strict errors by
-cause; :func:`node_regions` labels a raster with the node regions;
+cause; :func:`strict_ceiling` is the strict success a localizer that knew the robot's
+position to within a given error would reach; :func:`node_regions` labels a raster with
+the node regions;
 :func:`revisit_episodes` and :func:`score_loops` grade loop closing.
 """
 
@@ -19,12 +21,13 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.spatial import cKDTree
 
+from bayesprog.errors import DomainError
 from fingerprint_slam.sim.drive import Drive
 from fingerprint_slam.slam.loop_state import TRACKING
 from fingerprint_slam.slam.topomap import TopologicalMap
 
 __all__ = ["convergence", "node_regions", "path_scores", "place_model_local", "revisit_episodes",
-           "score_loops", "strict_error_causes", "truth_nodes", "truth_sets"]
+           "score_loops", "strict_ceiling", "strict_error_causes", "truth_nodes", "truth_sets"]
 
 
 def truth_nodes(topomap: TopologicalMap, member_xy: np.ndarray, member_node: np.ndarray,
@@ -174,7 +177,9 @@ def path_scores(rec: dict, kidnapped: Sequence[int], confident: float, recovery:
 
 
 def strict_error_causes(rec: dict, topomap: TopologicalMap, member_xy: np.ndarray,
-                        member_node: np.ndarray, counted: np.ndarray) -> dict:
+                        member_node: np.ndarray, counted: np.ndarray,
+                        member_travel: np.ndarray | None = None, passes_apart: float = 5.0
+                        ) -> dict:
     """Why the counted steps of one drive (``rec`` of a localization with its ``drive``)
     miss the true node: each strict error (most
     probable node ≠ true node) is counted under every cause that holds.
@@ -189,9 +194,14 @@ def strict_error_causes(rec: dict, topomap: TopologicalMap, member_xy: np.ndarra
     ``neighbour``: a map edge joins it to the true node; ``lenient``: right by the
     lenient truth (``rec["places"]``); ``margin_m``: per error, how much farther (metres)
     the robot is from the chosen node's nearest mapping reading than from the true node's
-    (small: a node boundary, or two nodes mapped over one place); ``since_boundary``: the
-    errors 0, 1, 2 and 3 or more steps after the true node last changed along the drive.
-    Returns the counts and the margins."""
+    (small: a node boundary, or two nodes mapped over one place); ``two_passes`` (with
+    ``member_travel``, (M,) the odometric travel, metres, at which each mapping reading
+    was taken): of the errors whose margin is under 0.5 m, those where the chosen node's
+    nearest reading and the nearest reading of all were taken more than ``passes_apart``
+    metres of travel apart: the map holds the robot's place twice, from two passes of the
+    exploration (0 without ``member_travel``); ``since_boundary``: the errors 0, 1, 2 and
+    3 or more steps after the true node last changed along the drive.  Returns the counts
+    and the margins."""
     best, truth = np.asarray(rec["best"]), np.asarray(rec["truth"])
     xy = rec["drive"].true_poses[:, :2]
     member_xy = np.asarray(member_xy, dtype=float)
@@ -199,6 +209,7 @@ def strict_error_causes(rec: dict, topomap: TopologicalMap, member_xy: np.ndarra
     ids = [n.id for n in topomap.nodes]
     wrong = np.flatnonzero(counted & (best != truth))
     out = {"errors": int(wrong.size), "lag": 0, "early": 0, "neighbour": 0, "lenient": 0,
+           "two_passes": 0,
            "place_model_local": place_model_local(rec["scores"], truth, topomap, counted)}
     changed = np.concatenate([[0], np.flatnonzero(np.diff(truth) != 0) + 1])
     since = wrong - changed[np.searchsorted(changed, wrong, side="right") - 1]
@@ -212,8 +223,15 @@ def strict_error_causes(rec: dict, topomap: TopologicalMap, member_xy: np.ndarra
                                 or topomap.edge(ids[int(truth[t])], ids[b]) is not None)
         out["lenient"] += int(rec["places"][t, b])
         d = np.hypot(*(member_xy - xy[t]).T)
-        mine = d[index == b]
-        margins.append(float(mine.min() - d.min()) if mine.size else math.inf)
+        mine = np.flatnonzero(index == b)
+        if not mine.size:
+            margins.append(math.inf)
+            continue
+        chosen = int(mine[np.argmin(d[mine])])
+        margins.append(float(d[chosen] - d.min()))
+        if member_travel is not None and margins[-1] < 0.5:
+            apart = abs(member_travel[chosen] - member_travel[int(np.argmin(d))])
+            out["two_passes"] += int(apart > passes_apart)
     out["margin_m"] = margins
     return out
 
@@ -245,3 +263,30 @@ def node_regions(topomap: TopologicalMap, member_xy: np.ndarray, member_node: np
     index = np.array([topomap.index(int(i)) for i in member_node])
     _, nearest = cKDTree(np.asarray(member_xy, dtype=float)).query(np.asarray(points))
     return index[nearest]
+
+
+def strict_ceiling(topomap: TopologicalMap, member_xy: np.ndarray, member_node: np.ndarray,
+                   true_xy: np.ndarray, sigmas: Sequence[float], rng: np.random.Generator,
+                   repeats: int = 5) -> list[float]:
+    """The strict success of an oracle localizer that knows the robot's position up to an
+    isotropic Gaussian error of ``sigma`` metres and names the node whose region holds the
+    position it believes (:func:`node_regions`): the share of the (T, 2) ``true_xy`` whose
+    region is unchanged by the error, averaged over ``repeats`` draws from ``rng``.
+
+    The strict truth changes at every boundary between two nodes' mapping readings, and
+    a path retracing the mapping drive passes within centimetres of them; this is the
+    figure no localizer of that accuracy can beat on these positions, metric or
+    topological.  Returns one share per sigma (an empty ``true_xy``: 1.0 each)."""
+    true_xy = np.asarray(true_xy, dtype=float).reshape(-1, 2)
+    if not len(true_xy):
+        return [1.0 for _ in sigmas]
+    truth = node_regions(topomap, member_xy, member_node, true_xy)
+    out = []
+    for sigma in sigmas:
+        if not sigma >= 0:
+            raise DomainError(f"strict_ceiling: sigma = {sigma!r} must be >= 0 metres")
+        same = [np.mean(node_regions(topomap, member_xy, member_node,
+                                     true_xy + rng.normal(0.0, sigma, true_xy.shape))
+                        == truth) for _ in range(repeats)]
+        out.append(float(np.mean(same)))
+    return out

@@ -13,13 +13,14 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
+from scipy.spatial import cKDTree
 
 from fingerprint_slam.experiments.report import markdown_table, percent
 from fingerprint_slam.fingerprint import Fingerprint
 from fingerprint_slam.io.atomic import atomic_write_text
 from fingerprint_slam.io.mapfile import save_map
 from fingerprint_slam.mission.config import config_to_dict, config_to_toml
-from fingerprint_slam.mission.evaluation import node_regions
+from fingerprint_slam.mission.evaluation import node_regions, strict_ceiling
 from fingerprint_slam.mission.route_report import route_markdown, route_summary
 from fingerprint_slam.plots import (
     plot_beliefs,
@@ -76,7 +77,8 @@ def per_region(records, regions: list[str]) -> dict[str, dict]:
 
 
 def _error_summary(scores) -> dict:
-    keys = ("errors", "lag", "early", "neighbour", "lenient", "place_model_local")
+    keys = ("errors", "lag", "early", "neighbour", "lenient", "two_passes",
+            "place_model_local")
     out = {k: int(sum(s["strict_errors"][k] for s in scores)) for k in keys}
     margins = np.array([m for s in scores for m in s["strict_errors"]["margin_m"]])
     margins = margins[np.isfinite(margins)]
@@ -88,6 +90,25 @@ def _error_summary(scores) -> dict:
                                  if margins.size else [])
     out["margin_under_0.5m"] = int((margins < 0.5).sum())
     return out
+
+
+def _ceiling(config, topomap, records, member_xy, member_node) -> dict:
+    """The strict success of oracle localizers with the position errors of
+    ``config.evaluation.ceiling_sigmas_m`` over the counted steps (its own random stream,
+    so that no other figure changes), the median distance (m) of those steps to the
+    nearest mapping reading and how many of them enter another node's region than the
+    step before's."""
+    sigmas = tuple(config.evaluation.ceiling_sigmas_m)
+    xy = np.concatenate([rec["drive"].true_poses[rec["counted"], :2] for rec in records]
+                        or [np.zeros((0, 2))])
+    success = strict_ceiling(topomap, member_xy, member_node, xy, sigmas,
+                             np.random.default_rng([config.seed, 2]))
+    near = cKDTree(np.asarray(member_xy, dtype=float)).query(xy)[0] if len(xy) else [np.nan]
+    changes = sum(int((rec["counted"][1:] & (np.diff(rec["truth"]) != 0)).sum())
+                  for rec in records)
+    return {"sigma_m": list(sigmas), "success": success,
+            "nearest_reading_median_m": round(float(np.median(near)), 3),
+            "truth_changes": changes}
 
 
 def _calibrated_text(beta: float, reference: float | None) -> str:
@@ -107,6 +128,7 @@ def summary(config, setup, explore, slam, topomap, loops, records, scores, compa
     whose region, from the mapping readings, holds the robot); ``_lenient`` the lenient
     ones (any node with a mapping reading within the truth tolerance of the nearest)."""
     member_node = slam.assignment if member_node is None else member_node
+    member_xy = explore.true_poses[:, :2] if member_xy is None else member_xy
     kinds = {r.id: r.kind for r in setup.world.regions}
     rooms = sorted(r for r, k in kinds.items() if k == "room")
     owners = node_owners(topomap, explore.labels, member_node)
@@ -147,6 +169,7 @@ def summary(config, setup, explore, slam, topomap, loops, records, scores, compa
         "ga_only_success": sum(s["ga_correct"] for s in scores) / max(1, steps),
         "ga_only_success_lenient": sum(s["ga_correct_lenient"] for s in scores) / max(1, steps),
         "strict_errors": _error_summary(scores),
+        "strict_ceiling": _ceiling(config, topomap, records, member_xy, member_node),
         "scenarios_successful": sum(1 for s in scores if s["converged_at"] < s["steps"]
                                     and s["final_correct"]),
         "kidnappings": len(recovered),
@@ -292,6 +315,7 @@ def report_markdown(report: dict) -> str:
                              for k, s in enumerate(r["per_path"]))),
         "",
         *_errors_text(r["strict_errors"]),
+        *_ceiling_text(r["strict_ceiling"], r["localization_success"]),
         "Per room (the counted steps taken in the room; nodes: those most of whose mapping "
         f"readings lie in it); {r['rooms_recognised']} of {r['rooms']} rooms have a node "
         "of their own and most of their counted steps strictly right:",
@@ -377,12 +401,31 @@ def _errors_text(e: dict) -> list[str]:
             f"steps and {e['since_boundary'][3]} 3 or more after the true node changed along "
             f"the path; {e['margin_under_0.5m']} are within 0.5 m of the true "
             "node's region (robot to the chosen node's nearest mapping reading, minus to the "
-            f"nearest; quartiles {', '.join(f'{v:.2f}' for v in q)} m). The place model "
+            f"nearest; quartiles {', '.join(f'{v:.2f}' for v in q)} m), and of these "
+            f"{e['two_passes']} name a node whose reading there was taken on another pass "
+            "of the exploration (more than 5 m of travel apart from the nearest: the map "
+            "holds the place twice, its revisit's readings in other nodes). The place model "
             "alone, choosing only between the true node and its map neighbours, is right at "
             f"{e['place_model_local']} of the {e['counted']} counted steps "
             f"({percent(e['place_model_local'] / e['counted'])}): the observation's own "
             "resolution at a node boundary, which a filter that follows its readings there "
             "does not exceed by much.", ""]
+
+
+def _ceiling_text(c: dict, success: float) -> list[str]:
+    """What the strict truth leaves a localizer of a given accuracy (:func:`_ceiling`)."""
+    if not c["sigma_m"]:
+        return []
+    return ["The ceiling of the strict truth: a localizer that knew the robot's true "
+            "position to within an isotropic Gaussian error of "
+            f"{' / '.join(f'{100 * s:g}' for s in c['sigma_m'])} cm, naming the node whose "
+            "region holds it, would be strictly right at "
+            f"{' / '.join(percent(v) for v in c['success'])} of the counted steps (the "
+            f"POMDP: {percent(success)}). A counted step lies a median "
+            f"{100 * c['nearest_reading_median_m']:.1f} cm from the nearest mapping reading, "
+            f"and {c['truth_changes']} of them enter another node's region than the step "
+            "before's: the paths retrace the mapping drive, across the boundaries between "
+            "nodes mapped in turn and between nodes mapped on two passes.", ""]
 
 
 def _motion_text(config: dict) -> str:

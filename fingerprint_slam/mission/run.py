@@ -411,7 +411,7 @@ def run_mission(config: MissionConfig, out: str | Path, *, progress: bool = True
                                 config.evaluation.recovery_steps)
             rec["counted"] = score.pop("counted_mask")
             score["strict_errors"] = strict_error_causes(rec, topomap, member_xy, member_node,
-                                                         rec["counted"])
+                                                         rec["counted"], explored.travelled)
             score["doors_changed"] = changes
             scores.append(score)
     timings["localization_s"] = time.perf_counter() - clock

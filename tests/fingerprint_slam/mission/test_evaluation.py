@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
+from scipy.stats import norm
 
+from bayesprog.errors import DomainError
 from fingerprint_slam.mission.evaluation import (
     node_regions,
     path_scores,
     place_model_local,
     score_loops,
+    strict_ceiling,
     strict_error_causes,
     truth_sets,
 )
@@ -73,6 +77,16 @@ def test_strict_errors_are_sorted_by_cause():
     margins = sorted(causes["margin_m"])
     assert margins[1] < 0.55  # a step (0.25 m) across a boundary midway between readings
     assert margins[2] > 2.9  # the far node
+    # no mapping travel: no pass told apart; in one pass: none; node 0's readings taken
+    # on a later pass (20 m of travel on): the late step into node 1 names a node that
+    # holds the place from another pass, the far error is not within 0.5 m
+    assert causes["two_passes"] == 0
+    one_pass = strict_error_causes(rec, topomap, member_xy, member_node, counted,
+                                   member_xy[:, 0])
+    assert one_pass["two_passes"] == 0
+    later = strict_error_causes(rec, topomap, member_xy, member_node, counted,
+                                np.array([20.0, 21.0, 2.0, 3.0, 4.0, 5.0]))
+    assert later["two_passes"] == 1
 
 
 def test_the_place_model_local_resolution_counts_the_true_node_above_its_neighbours():
@@ -111,3 +125,21 @@ def test_a_revisit_is_detected_by_a_loop_closed_during_it_or_followed_on_the_map
     # a false merge during the episode detects nothing
     false = _revisit(2, [LoopEvent(10, 9, (), 2)], mode=MAPPING)
     assert false["detected"] == [False] and false["false"] == [{"step": 10, "into": 2}]
+
+
+def test_the_strict_ceiling_is_the_chance_that_an_error_of_sigma_stays_in_the_region():
+    # collinear readings: node regions are strips with boundaries at x = 1.5 and 3.5 m, so
+    # a position at x keeps its region with probability Phi(gap to the boundaries / sigma)
+    topomap, member_xy, member_node, _ = _record()
+    xy = np.array([[0.4, 0.1], [1.4, 0.1], [2.5, -0.2], [3.45, 0.0]])
+    sigma = 0.1
+    low, high = np.array([-np.inf, -np.inf, 1.5, 1.5]), np.array([1.5, 1.5, 3.5, 3.5])
+    keep = norm.cdf((high - xy[:, 0]) / sigma) - norm.cdf((low - xy[:, 0]) / sigma)
+    got = strict_ceiling(topomap, member_xy, member_node, xy, [0.0, sigma],
+                         np.random.default_rng(0), repeats=4000)
+    assert got[0] == 1.0
+    assert got[1] == pytest.approx(keep.mean(), abs=0.01)
+    assert strict_ceiling(topomap, member_xy, member_node, np.zeros((0, 2)), [0.1],
+                          np.random.default_rng(0)) == [1.0]
+    with pytest.raises(DomainError, match="sigma"):
+        strict_ceiling(topomap, member_xy, member_node, xy, [-0.1], np.random.default_rng(0))

@@ -82,6 +82,7 @@ def test_quick_mission_writes_the_report_the_pictures_and_the_map(quick_mission)
                  "belief.png", "entropy.png", "fingerprints.png"):
         assert (out / name).stat().st_size > 0
     report = json.loads((out / "report.json").read_text())
+    text = (out / "report.md").read_text()
     assert all(key in report for key in REPORT_KEYS)
     assert report["world"] == "office" and report["paths"] == 2
     # loop closing's reference score, calibrated on the exploration, lets every revisit of
@@ -98,6 +99,15 @@ def test_quick_mission_writes_the_report_the_pictures_and_the_map(quick_mission)
         sum(p["correct"] for p in per_path) / sum(p["counted"] for p in per_path))
     errors = report["strict_errors"]
     assert errors["errors"] == sum(p["counted"] - p["correct"] for p in per_path)
+    assert 0 <= errors["two_passes"] <= errors["margin_under_0.5m"] <= errors["errors"]
+    # the ceiling the strict truth leaves an oracle with a position error: 1 at none, and
+    # falling as the error grows (the paths retrace the mapping drive closely)
+    ceiling = report["strict_ceiling"]
+    assert ceiling["sigma_m"] == [0.01, 0.05, 0.1, 0.3]
+    assert 1.0 >= ceiling["success"][0] >= ceiling["success"][-1] > 0.0
+    assert 0.0 <= ceiling["nearest_reading_median_m"] < 0.5
+    assert 0 < ceiling["truth_changes"] <= sum(p["counted"] for p in per_path)
+    assert "The ceiling of the strict truth" in text
     # with the doors open the quick exploration enters rooms, each with a node of its own
     # and a loop through it (more than one node)
     assert report["exploration_doors"] == "open" and report["rooms_visited"] >= 1
@@ -111,7 +121,6 @@ def test_quick_mission_writes_the_report_the_pictures_and_the_map(quick_mission)
     assert all(len(p["doors_changed"]) == 2 for p in per_path)
     assert report["doors_changed_share"] == pytest.approx(0.2)
     assert report["nodes"] == len(load_map(out / "map.json"))
-    text = (out / "report.md").read_text()
     assert "| POMDP localization | 100% |" in text and "Kidnapping | 7/7" in text
     assert set(report["comparison"]) == {"original", "noise", "noise + 25% occlusion",
                                          "noise + 50% occlusion"}
