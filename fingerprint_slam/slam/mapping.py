@@ -392,9 +392,10 @@ def join_places(topomap: TopologicalMap, assignment: np.ndarray, odometry: np.nd
         raise DomainError(f"join_places: trust {trust!r} must be 'travel' or, with relax, "
                           "'resistance'")
     pairs = {(int(a), int(b)) for a, b in itertools.pairwise(assignment)}
-    if radius > 0 and trust == "resistance":
+    if trust == "resistance":
         relaxed = relax_map(topomap)
-        pairs |= _relaxed_pairs(topomap, relaxed, assignment, xy, radius, drift)
+        if radius > 0:
+            pairs |= _relaxed_pairs(topomap, relaxed, assignment, xy, radius, drift)
         topomap = relaxed
     elif radius > 0:
         travel = odometric_travel(np.asarray(odometry, dtype=float))

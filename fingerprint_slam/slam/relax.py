@@ -106,7 +106,7 @@ def relaxed_positions(topomap: TopologicalMap) -> np.ndarray:
     np.add.at(rhs, b, np.where(held[a][:, None], weights * raw[a], 0.0))
     np.add.at(rhs, a, np.where(held[b][:, None], weights * raw[b], 0.0))
     rhs[anchors] = raw[anchors]  # a held node's row is the identity
-    positions = np.column_stack([lu.solve(rhs[:, k]) for k in range(2)])
+    positions = lu.solve(rhs)
     if not np.all(np.isfinite(positions)):
         raise DomainError(f"relaxed_positions: map {topomap.name!r} gives non-finite "
                           "positions")

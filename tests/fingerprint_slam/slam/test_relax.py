@@ -171,6 +171,14 @@ def test_relaxing_with_the_travel_rule_moves_the_nodes_not_the_joins():
     np.testing.assert_allclose(relaxed.poses()[:, :2], relaxed_positions(raw))
 
 
+def test_resistance_trust_relaxes_the_map_even_without_proximity_joins():
+    topomap, assignment, odometry = _square_drive()
+    consecutive = join_places(topomap, assignment, odometry, 0.0, 0.03, relax=True,
+                              trust="resistance")
+    assert consecutive.edge(16, 2) is None  # radius 0: consecutive readings only
+    np.testing.assert_allclose(consecutive.poses()[:, :2], relaxed_positions(topomap))
+
+
 def test_resistance_trust_needs_the_relaxation():
     topomap, assignment, odometry = _square_drive()
     with pytest.raises(DomainError, match="trust"):
